@@ -1,0 +1,106 @@
+"""The ``seex`` command line: ``seex <command> key=value ...``.
+
+This module only dispatches. Each command lives with the code it drives; heavy modules are
+imported inside the command so that ``seex tasks`` or ``seex --help`` start instantly.
+
+Bad input never produces a traceback (unless ``debug=true`` is among the arguments): it prints
+one line ``seex <command>: error: <problem and fix>`` and exits with status 2.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+
+from seex.errors import SeexError
+
+USAGE = """usage: seex <command> [key=value ...]
+
+commands:
+  tasks                       list the tasks, their domains and expert scores
+  env-preview                 write a PNG strip of frames and ground-truth masks
+  pretrain                    reward-free pre-training (Hydra; -m for sweeps)
+  finetune                    fine-tune a snapshot on a task with its reward (Hydra; -m for sweeps)
+  eval                        evaluate any snapshot under any distractor set
+  analyze separation          score the learned mask against the ground-truth agent mask
+  demo                        the main job end to end at a CPU-friendly size
+
+`seex <command> --help` lists every option of a command with its help text.
+"""
+
+
+def _tasks(argv: list[str]) -> None:
+    from seex.envs import EXPERT_SCORES, TASKS, domain_of
+
+    if argv:
+        raise SeexError(f"'seex tasks' takes no arguments, got {argv}")
+    print(f"{'task':<26}{'domain':<11}expert score")
+    for task in TASKS:
+        print(f"{task:<26}{domain_of(task):<11}{EXPERT_SCORES[task]:g}")
+
+
+def _env_preview(argv: list[str]) -> None:
+    from seex.run.commands import env_preview
+
+    env_preview(argv)
+
+
+def _hydra(command: str) -> Callable[[list[str]], None]:
+    def run(argv: list[str]) -> None:
+        from seex.run.hydra_app import run_command
+
+        run_command(command, argv)
+
+    return run
+
+
+def _analyze(argv: list[str]) -> None:
+    from seex.run.commands import analyze
+
+    analyze(argv)
+
+
+def _demo(argv: list[str]) -> None:
+    from seex.run.demo import demo
+
+    demo(argv)
+
+
+COMMANDS: dict[str, Callable[[list[str]], None]] = {
+    "tasks": _tasks,
+    "env-preview": _env_preview,
+    "pretrain": _hydra("pretrain"),
+    "finetune": _hydra("finetune"),
+    "eval": _hydra("eval"),
+    "analyze": _analyze,
+    "demo": _demo,
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``seex`` console script. Returns the exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help", "help"):
+        print(USAGE)
+        return 0 if argv else 2
+    command, rest = argv[0], argv[1:]
+    if command not in COMMANDS:
+        print(f"seex: error: unknown command '{command}'. Valid commands: "
+              f"{', '.join(COMMANDS)}", file=sys.stderr)
+        return 2
+    debug = any(a.lower() in ("debug=true", "debug=1") for a in rest)
+    try:
+        COMMANDS[command](rest)
+    except SeexError as error:
+        if debug:
+            raise
+        print(f"seex {command}: error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"seex {command}: interrupted", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

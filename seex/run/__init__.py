@@ -1,0 +1,1 @@
+"""Running seex: the one training loop, pre-training / fine-tuning / evaluation, checkpoints."""

@@ -1,0 +1,88 @@
+"""Checkpoints and snapshots: plain data written atomically, read with ``weights_only=True``.
+
+A *checkpoint* (``run_dir/checkpoints/ckpt_<frame>.pt``) holds everything needed to continue a
+run: agent and optimiser states, counters, RNG states, the logger position, the number of replay
+episodes it covers, and the resolved config. The last two are kept. A *snapshot*
+(``run_dir/snapshots/snapshot_<frame>.pt``) holds the agent and the config, to be fine-tuned or
+evaluated. Nothing is pickled: only tensors, numbers, strings, lists and dicts.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import sys
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from seex.errors import SeexError
+
+_CKPT = re.compile(r"^ckpt_(\d+)\.pt$")
+FORMAT = 1  # bump when the layout of the saved dicts changes
+
+
+def save(data: dict[str, Any], path: str | Path) -> Path:
+    """Write ``data`` to ``path`` atomically (temporary file in the same folder + rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(tmp, "wb") as handle:
+        torch.save({"format": FORMAT, **data}, handle)
+        handle.flush()
+        os.fsync(handle.fileno())
+    os.replace(tmp, path)
+    return path
+
+
+def load(path: str | Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:
+    """Read a checkpoint or snapshot; a missing, truncated or foreign file is a SeexError."""
+    path = Path(path)
+    if not path.is_file():
+        raise SeexError(f"no such file: {path} (give the path of a .pt snapshot or checkpoint)")
+    try:
+        data = torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as error:
+        kind = type(error).__name__
+        raise SeexError(f"{path} is truncated or corrupted and cannot be read ({kind}); use "
+                        "another snapshot or re-run the command that wrote it") from None
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise SeexError(f"{path} is not a seex file of format {FORMAT}; it was written by another "
+                        "program or another version of seex")
+    return data
+
+
+def checkpoints(directory: str | Path) -> list[Path]:
+    """Checkpoint files in ``directory``, newest (highest frame) first."""
+    directory = Path(directory)
+    if not directory.is_dir():
+        return []
+    found = [(int(m.group(1)), p) for p in directory.iterdir() if (m := _CKPT.match(p.name))]
+    return [p for _, p in sorted(found, reverse=True)]
+
+
+def save_checkpoint(data: dict[str, Any], directory: str | Path, frame: int, keep: int = 2) -> Path:
+    """Write ``ckpt_<frame>.pt`` and delete all but the ``keep`` newest checkpoints."""
+    path = save(data, Path(directory) / f"ckpt_{frame}.pt")
+    for old in checkpoints(directory)[keep:]:
+        old.unlink(missing_ok=True)
+    return path
+
+
+def latest_checkpoint(directory: str | Path) -> dict[str, Any] | None:
+    """The newest readable checkpoint; unreadable ones are reported and skipped.
+
+    Raises:
+        SeexError: when checkpoints exist but none of them can be read.
+    """
+    found = checkpoints(directory)
+    for path in found:
+        try:
+            return load(path)
+        except SeexError as error:
+            print(f"seex: warning: {error}; trying the previous checkpoint", file=sys.stderr)
+    if found:
+        raise SeexError(f"no checkpoint in {directory} can be read ({', '.join(map(str, found))}); "
+                        "delete the run directory to start again")
+    return None

@@ -1,0 +1,93 @@
+"""One logger, several outputs: ``metrics.jsonl`` always, TensorBoard by default, wandb opt-in.
+
+Keys are namespaced ``phase/component/name`` (``pretrain/wm/endo/kl``, ``episode/return``,
+``perf/fps``). Each call to :meth:`Logger.write` is one JSON line with the ``frame``. The logger's
+position (the byte length of ``metrics.jsonl``) goes into checkpoints: resuming truncates the
+file there, so no frame is duplicated or missing past the resume point.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+
+class Logger:
+    """Write metric dictionaries to every configured output.
+
+    Args:
+        run_dir: the run directory (``metrics.jsonl`` and ``tb/`` go there).
+        tensorboard: also write TensorBoard event files.
+        wandb: also log to Weights & Biases (project ``seex``).
+        position: byte offset to truncate ``metrics.jsonl`` to (from a checkpoint); ``None``
+            starts a new file.
+        frame: the frame a resumed run continues from (TensorBoard purges later events).
+        config: the resolved config (for wandb).
+    """
+
+    def __init__(self, run_dir: str | Path, tensorboard: bool = True, wandb: bool = False,
+                 position: int | None = None, frame: int = 0, config: dict | None = None):
+        self.path = Path(run_dir) / "metrics.jsonl"
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        with open(self.path, "ab") as handle:
+            handle.truncate(position if position is not None else 0)
+        self._file = open(self.path, "a", encoding="utf-8")
+        self._tb = self._wandb = None
+        if tensorboard:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self._tb = SummaryWriter(str(Path(run_dir) / "tb"), purge_step=frame or None)
+        if wandb:
+            self._wandb = _start_wandb(run_dir, config or {})
+
+    @property
+    def position(self) -> int:
+        """Byte length of ``metrics.jsonl`` written so far (flushed)."""
+        self._file.flush()
+        return self.path.stat().st_size
+
+    def write(self, frame: int, metrics: dict[str, Any]) -> None:
+        """Log ``metrics`` (numbers) at ``frame``; non-finite values become ``null`` in JSON."""
+        clean = {key: _number(value) for key, value in metrics.items()}
+        self._file.write(json.dumps({"frame": int(frame), **clean}) + "\n")
+        self._file.flush()
+        if self._tb is not None:
+            for key, value in clean.items():
+                if value is not None:
+                    self._tb.add_scalar(key, value, frame)
+        if self._wandb is not None:
+            self._wandb.log(clean, step=frame)
+
+    def close(self) -> None:
+        """Flush and close every output."""
+        self._file.close()
+        if self._tb is not None:
+            self._tb.close()
+        if self._wandb is not None:
+            self._wandb.finish()
+
+
+def _number(value: Any) -> float | None:
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def _start_wandb(run_dir: str | Path, config: dict):
+    try:
+        import wandb
+    except ImportError:
+        from seex.errors import SeexError
+
+        raise SeexError("logger.wandb=true needs the wandb package: .venv/bin/pip install wandb") from None
+    return wandb.init(project="seex", dir=str(run_dir), config=config, resume="allow",
+                      id=Path(run_dir).resolve().name)
+
+
+def read_metrics(run_dir: str | Path) -> list[dict[str, Any]]:
+    """All lines of ``run_dir/metrics.jsonl`` as dictionaries."""
+    path = Path(run_dir) / "metrics.jsonl"
+    if not path.exists():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]

@@ -1,0 +1,73 @@
+"""Replay: episodes on disk, uniform chunk sampling, truncation for resume."""
+
+import numpy as np
+import pytest
+
+from seex.errors import SeexError
+from seex.replay import Replay
+
+
+def _episode(length: int, marker: int, action_dim: int = 2) -> dict[str, np.ndarray]:
+    image = np.full((length, 4, 4, 3), marker, np.uint8)
+    image[:, 0, 0, 0] = np.arange(length) % 256  # step index inside the episode
+    return {
+        "image": image,
+        "action": np.full((length, action_dim), marker, np.float32),
+        "reward": np.arange(length, dtype=np.float32),
+        "is_first": np.arange(length) == 0,
+        "is_terminal": np.zeros(length, bool),
+    }
+
+
+def _fill(replay: Replay, episode: dict[str, np.ndarray]) -> None:
+    for t in range(len(episode["image"])):
+        replay.add_step({key: value[t] for key, value in episode.items()})
+    replay.end_episode()
+
+
+def test_chunks_are_consecutive_steps_of_one_episode(tmp_path):
+    replay = Replay(tmp_path, length=5, seed=0)
+    for marker, length in [(1, 7), (2, 30), (3, 5)]:
+        _fill(replay, _episode(length, marker))
+    batch = replay.sample(64)
+    assert batch["image"].shape == (64, 5, 4, 4, 3) and str(batch["image"].dtype) == "torch.uint8"
+    steps = batch["image"][:, :, 0, 0, 0].numpy().astype(int)
+    assert (np.diff(steps, axis=1) == 1).all()  # consecutive
+    markers = batch["image"][:, :, 1, 1, 0].numpy()
+    assert (markers == markers[:, :1]).all()  # never across episodes
+    assert batch["is_first"][:, 0].all() and (batch["action"][:, 0] == 0).all()
+    assert not batch["is_first"][:, 1:].any()
+
+
+def test_sampling_is_uniform_over_chunks(tmp_path):
+    replay = Replay(None, length=5, seed=1)
+    _fill(replay, _episode(6, 1))   # 2 chunks
+    _fill(replay, _episode(23, 2))  # 19 chunks
+    markers = replay.sample(20000)["image"][:, 0, 1, 1, 0].numpy()
+    assert abs((markers == 1).mean() - 2 / 21) < 0.01
+
+
+def test_episodes_survive_reopening_and_truncate(tmp_path):
+    replay = Replay(tmp_path, length=3)
+    for marker in range(4):
+        _fill(replay, _episode(10, marker))
+    replay.add_step({k: v[0] for k, v in _episode(10, 9).items()})  # in flight: lost
+    again = Replay(tmp_path, length=3)
+    assert again.episodes == 4 and again.steps == 40
+    assert (again.episode(2)["image"][:, 1, 1, 0] == 2).all()
+    again.truncate(2)
+    assert again.episodes == 2 and again.steps == 20
+    assert Replay(tmp_path, length=3).episodes == 2
+
+
+def test_unreadable_episode_is_a_clear_error(tmp_path):
+    replay = Replay(tmp_path, length=3)
+    _fill(replay, _episode(10, 1))
+    next(tmp_path.glob("*.npz")).write_bytes(b"garbage")
+    with pytest.raises(SeexError, match="unreadable"):
+        Replay(tmp_path, length=3)
+
+
+def test_sampling_before_data_raises():
+    with pytest.raises(RuntimeError, match="no finished episode"):
+        Replay(None, length=50).sample(1)

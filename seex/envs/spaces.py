@@ -37,7 +37,8 @@ def check_action(action, space: spaces.Box) -> np.ndarray:
         ActionError: wrong shape, non-finite values, or values outside the bounds; the message
             names the expected shape and bounds.
     """
-    expected = f"expected shape {space.shape} with values in [{space.low.min():g}, {space.high.max():g}]"
+    bounds = f"[{space.low.min():g}, {space.high.max():g}]"
+    expected = f"expected shape {space.shape} with values in {bounds}"
     try:
         array = np.asarray(action, dtype=np.float32)
     except (TypeError, ValueError) as error:

@@ -1,0 +1,141 @@
+"""toy_reach: API, reward, expert score, exogeneity of background and look-alike, seeding."""
+
+import numpy as np
+import pytest
+
+from seex.envs import EXPERT_SCORES, ActionError, make_env
+from seex.envs.toy import EPISODE_STEPS, ToyReach, scripted_action
+
+
+def rollout(env, actions, seed=0):
+    """Images, agent masks and rewards of one episode driven by ``actions``."""
+    obs, info = env.reset(seed=seed)
+    images, masks, rewards = [obs["image"]], [info["agent_mask"]], []
+    for action in actions:
+        obs, reward, _, _, info = env.step(action)
+        images.append(obs["image"])
+        masks.append(info["agent_mask"])
+        rewards.append(reward)
+    return np.stack(images), np.stack(masks), np.array(rewards)
+
+
+@pytest.fixture(scope="module", params=["none", "driving"])
+def env(request):
+    return make_env("toy_reach", distractors=request.param, seed=0)
+
+
+def test_shapes_and_types(env):
+    obs, info = env.reset(seed=3)
+    assert obs["image"].dtype == np.uint8 and obs["image"].shape == (64, 64, 3)
+    assert info["agent_mask"].dtype == np.bool_ and info["agent_mask"].shape == (64, 64)
+    assert info["distractor_mask"].dtype == np.bool_ and info["distractor_mask"].shape == (64, 64)
+    assert info["state"].dtype == np.float32 and info["state"].shape == (4,)
+    assert env.action_space.shape == (2,) and env.observation_space.contains(obs)
+    obs, reward, terminated, truncated, info = env.step(np.zeros(2, np.float32))
+    assert 0.0 <= reward <= 1.0 and not terminated and not truncated
+
+
+def test_agent_and_lookalike_cover_five_to_eight_percent(env):
+    """Both discs are as large as the walker (5–8 % of the image) when fully visible."""
+    _, info = env.reset(seed=0)
+    for _ in range(30):
+        _, _, _, _, info = env.step(env.action_space.sample())
+        assert 0.05 <= info["agent_mask"].mean() <= 0.08
+        assert not np.any(info["agent_mask"] & info["distractor_mask"])
+        apart = np.linalg.norm(info["state"][:2] - info["distractor_state"]) * 64 > 20
+        if apart:  # the look-alike is not occluded by the agent
+            assert info["distractor_mask"].sum() == info["agent_mask"].sum()
+
+
+def test_lookalike_looks_like_the_agent():
+    """With no overlap, the look-alike's pixels are a translated copy of the agent's."""
+    env = make_env("toy_reach", distractors="none", seed=0)
+    obs, info = env.reset(seed=0)  # seed 0: the two discs are apart
+    agent, lookalike = info["agent_mask"], info["distractor_mask"]
+    assert agent.sum() == lookalike.sum() == 253
+    shift = np.argwhere(lookalike).min(0) - np.argwhere(agent).min(0)
+    assert np.array_equal(np.roll(agent, shift, axis=(0, 1)), lookalike)
+    image = obs["image"]
+    moved = np.roll(image, shift, axis=(0, 1))
+    assert np.array_equal(moved[lookalike], image[lookalike])
+
+
+def test_episode_truncates_at_limit():
+    env = make_env("toy_reach", distractors="none", seed=0)
+    env.reset(seed=0)
+    flags = [env.step(np.zeros(2))[3] for _ in range(EPISODE_STEPS)]
+    assert flags[-1] and not any(flags[:-1])
+
+
+def test_actions_move_the_agent_and_are_clipped_to_canvas():
+    env = make_env("toy_reach", distractors="none", seed=0)
+    _, info = env.reset(seed=0)
+    start = info["state"][:2].copy()
+    _, _, _, _, info = env.step(np.array([1.0, 0.0], np.float32))
+    assert info["state"][0] * 64 == pytest.approx(min(start[0] * 64 + 4, 54), abs=1e-4)
+    for _ in range(40):
+        _, _, _, _, info = env.step(np.array([-1.0, -1.0], np.float32))
+    assert np.allclose(info["state"][:2] * 64, 9.0) and info["agent_mask"].any()
+
+
+def test_expert_score_matches_scripted_controller():
+    """EXPERT_SCORES['toy_reach'] is the scripted controller's mean return (50 episodes)."""
+    env, returns = ToyReach(None, seed=0), []
+    for seed in range(50):
+        _, info = env.reset(seed=seed)
+        total, done = 0.0, False
+        while not done:
+            _, reward, terminated, truncated, info = env.step(scripted_action(info["state"]))
+            total, done = total + reward, terminated or truncated
+        returns.append(total)
+    assert np.mean(returns) == pytest.approx(EXPERT_SCORES["toy_reach"], abs=0.5)
+    actions = np.random.default_rng(0).uniform(-1, 1, (EPISODE_STEPS, 2)).astype(np.float32)
+    _, _, random_rewards = rollout(ToyReach(None, seed=0), actions)
+    assert random_rewards.sum() < 0.5 * EXPERT_SCORES["toy_reach"]
+
+
+def test_exogeneity_outside_agent_masks(env):
+    """Same seed, different actions → identical pixels wherever neither episode shows the agent."""
+    rng = np.random.default_rng(0)
+    first = rng.uniform(-1, 1, (40, 2)).astype(np.float32)
+    second = -first
+    images_a, masks_a, _ = rollout(env, first, seed=7)
+    images_b, masks_b, _ = rollout(env, second, seed=7)
+    outside = ~(masks_a | masks_b)
+    assert np.array_equal(images_a[outside], images_b[outside])
+    assert not np.array_equal(images_a, images_b)  # the actions did change something
+
+
+def test_background_moves_with_video_and_not_without():
+    for distractors, moving in [("none", False), ("driving", True)]:
+        env = make_env("toy_reach", distractors=distractors, seed=0)
+        images, masks, _ = rollout(env, np.zeros((5, 2), np.float32), seed=1)
+        corner = images[:, :4, :4]  # far from the goal; discs rarely there
+        assert np.any(corner != corner[0]) == moving or masks[:, :4, :4].any()
+
+
+def test_seeding_is_deterministic():
+    actions = np.random.default_rng(1).uniform(-1, 1, (20, 2)).astype(np.float32)
+    a = rollout(make_env("toy_reach", distractors="driving", seed=0), actions, seed=4)
+    b = rollout(make_env("toy_reach", distractors="driving", seed=0), actions, seed=4)
+    c = rollout(make_env("toy_reach", distractors="driving", seed=0), actions, seed=5)
+    assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+    assert not np.array_equal(a[0], c[0])
+    unseeded = [make_env("toy_reach", distractors="none", seed=9).reset()[0]["image"]
+                for _ in range(2)]
+    assert np.array_equal(*unseeded)
+
+
+@pytest.mark.parametrize("action", [np.zeros(3), np.zeros((1, 2)), np.array([1.5, 0.0]),
+                                    np.array([np.nan, 0.0])])
+def test_bad_action_raises(action):
+    env = make_env("toy_reach", distractors="none", seed=0)
+    env.reset(seed=0)
+    with pytest.raises(ActionError, match=r"expected shape \(2,\) with values in \[-1, 1\]"):
+        env.step(action)
+
+
+def test_random_goal_mode_moves_goal():
+    env = make_env("toy_reach", distractors="none", seed=0, goal="random")
+    goals = {tuple(env.reset(seed=s)[1]["state"][2:]) for s in range(5)}
+    assert len(goals) == 5

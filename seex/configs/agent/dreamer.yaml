@@ -1,0 +1,6 @@
+# @package _global_
+# Dreamer: one-branch world model, no intrinsic reward. Pre-trained with random actions
+# (reward=none) unless reward=extrinsic is given (a supervised Dreamer on the pre-training task).
+agent:
+  name: dreamer
+reward: none

@@ -1,0 +1,134 @@
+"""Typed configuration of the commands (Hydra structured configs).
+
+Every field carries its help text in ``metadata["help"]``; ``seex <command> --help`` prints it.
+Defaults are the paper's protocol (REFERENCE.md §1); presets (``seex/configs/preset/*.yaml``)
+hold only what differs at smaller sizes, and agents (``seex/configs/agent/*.yaml``) what differs
+per method.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields, is_dataclass
+from typing import Any
+
+from seex.agent.config import AgentConfig
+
+
+def opt(default: Any, help: str, **kwargs: Any) -> Any:  # noqa: A002 - the natural name
+    """A dataclass field with a default and its help text."""
+    if isinstance(default, list | dict):
+        return field(default_factory=lambda: type(default)(default), metadata={"help": help},
+                     **kwargs)
+    if is_dataclass(default):
+        return field(default_factory=type(default), metadata={"help": help}, **kwargs)
+    return field(default=default, metadata={"help": help}, **kwargs)
+
+
+@dataclass
+class TrainConfig:
+    """The schedule of the one training loop (in environment frames = agent steps × repeat)."""
+
+    seed_frames: int = opt(4000, "frames before updates start: random actions in pre-training, "
+                                 "the pre-trained actor in fine-tuning")
+    train_every: int = opt(10, "frames between two world-model/agent updates")
+    log_every: int = opt(1000, "frames between two metric lines in metrics.jsonl")
+    checkpoint_every: int = opt(50000, "frames between two resumable checkpoints")
+    eval_every: int = opt(10000, "fine-tuning frames between two evaluations")
+    eval_episodes: int = opt(10, "episodes per evaluation (the actor's mean action)")
+    eval_top_k: int = opt(0, "if > 0, also report the mean of the best k evaluation episodes "
+                             "(the paper's appendix statistic); never the default score")
+    media_every: int = opt(50000, "frames between two reconstruction strips in media/")
+    max_episode_frames: int = opt(0, "if > 0, cut episodes to this many frames (debug runs)")
+
+
+@dataclass
+class LoggerConfig:
+    """Where metrics go: metrics.jsonl always, TensorBoard by default, wandb opt-in."""
+
+    tensorboard: bool = opt(True, "write TensorBoard event files to run_dir/tb")
+    wandb: bool = opt(False, "also log to Weights & Biases (needs the wandb package)")
+    progress: bool = opt(True, "show a progress bar on the terminal")
+
+
+@dataclass
+class CommonConfig:
+    """Options every training command has."""
+
+    seed: int = opt(0, "random seed (agent, replay sampling, environment episodes)")
+    device: str = opt("auto", "torch device: auto | cpu | cuda | cuda:N")
+    render: str = opt("paper", "MuJoCo render quality: paper (shadows, anti-aliasing) | fast")
+    preset_name: str = opt("paper", "name of the preset in use (set by preset=..., recorded)")
+    debug: bool = opt(False, "show full tracebacks instead of one-line errors")
+    train: TrainConfig = opt(TrainConfig(), "training schedule")
+    logger: LoggerConfig = opt(LoggerConfig(), "logging outputs")
+
+
+@dataclass
+class PretrainConfig(CommonConfig):
+    """``seex pretrain``: reward-free pre-training with snapshots."""
+
+    task: str = opt("walker_stand", "environment task (its reward is never shown to intrinsic "
+                                    "agents); `seex tasks` lists them")
+    distractors: str = opt("driving", "video distractors: none | driving | random | a folder")
+    frames: int = opt(2_000_000, "pre-training frames")
+    snapshots: list[int] = opt([100_000, 500_000, 1_000_000, 2_000_000],
+                               "frames at which snapshots are written (plus one at the end)")
+    reward: str = opt("intrinsic", "what behaviour maximises: intrinsic | extrinsic | none "
+                                   "(none = random actions throughout)")
+    run_dir: str = opt("runs/pretrain/${agent.name}/${task}/${distractors}/"
+                       "${preset_name}-f${frames}-s${seed}", "run directory")
+    agent: AgentConfig = opt(AgentConfig(), "the agent: world model, behaviour, intrinsic reward")
+
+
+@dataclass
+class FinetuneConfig(CommonConfig):
+    """``seex finetune``: fine-tune a pre-training snapshot on a task with its reward."""
+
+    snapshot: str = opt("???", "path to a pre-training snapshot (run_dir/snapshots/*.pt)")
+    task: str = opt("???", "task to fine-tune on; `seex tasks` lists them")
+    distractors: str = opt("", "video distractors (empty: those of the pre-training run)")
+    frames: int = opt(100_000, "fine-tuning frames")
+    transfer_critic: bool = opt(False, "also copy the pre-trained critic (off in the protocol)")
+    run_dir: str = opt("", "run directory (empty: runs/finetune/<pre-training run>/<task>-s<seed>)")
+    agent: AgentConfig = opt(AgentConfig(), "read from the snapshot's run; agent.* overrides given "
+                                            "here apply on top (e.g. learning rates)")
+
+
+@dataclass
+class EvalConfig:
+    """``seex eval``: evaluate a snapshot (pre-training or fine-tuning) on a task."""
+
+    snapshot: str = opt("???", "path to a snapshot .pt file")
+    task: str = opt("", "task (empty: the snapshot's task)")
+    distractors: str = opt("", "video distractors (empty: the snapshot's)")
+    episodes: int = opt(10, "evaluation episodes")
+    top_k: int = opt(0, "if > 0, also report the mean of the best k episodes")
+    seed: int = opt(1000, "seed of the evaluation episodes")
+    render: str = opt("", "render quality (empty: the snapshot's)")
+    device: str = opt("auto", "torch device")
+    out: str = opt("", "write the result as JSON here (empty: print only)")
+    debug: bool = opt(False, "show full tracebacks")
+
+
+SCHEMAS: dict[str, type] = {
+    "pretrain": PretrainConfig,
+    "finetune": FinetuneConfig,
+    "eval": EvalConfig,
+}
+
+
+def option_help(config: Any, prefix: str = "") -> list[tuple[str, str, str]]:
+    """Flatten a dataclass instance into ``(key, default, help)`` rows for ``--help``."""
+    rows = []
+    for f in fields(config):
+        value = getattr(config, f.name)
+        if is_dataclass(value):
+            rows.extend(option_help(value, prefix + f.name + "."))
+        else:
+            rows.append((prefix + f.name, repr(value), f.metadata.get("help", "")))
+    return rows
+
+
+def valid_keys(schema: type) -> list[str]:
+    """Every dotted key the schema accepts."""
+    return [row[0] for row in option_help(schema())]

@@ -1,0 +1,79 @@
+"""``seex demo`` (what ``make demo`` runs): the main job end to end at a CPU-friendly size.
+
+SeeX pre-training on distracted walker → fine-tuning on walker_walk → evaluation → mask IoU,
+with the same commands a user types (printed before each step), then a short summary. The
+sizes are chosen to finish within about 20 minutes on a 2-core CPU; they show that the pipeline
+works, not the paper's scores (those need ``preset=paper`` and 2M frames on a GPU, see README).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from seex.run.config import opt
+
+
+@dataclass
+class DemoConfig:
+    """``seex demo``: pre-train → fine-tune → evaluate → separation, small and on the CPU."""
+
+    out: str = opt("demo_runs", "folder for the two run directories and the summary")
+    task: str = opt("walker_walk", "fine-tuning task (pre-training uses its domain's primal task)")
+    distractors: str = opt("driving", "distractor set of both phases")
+    preset: str = opt("small", "preset of both phases")
+    pretrain_frames: int = opt(12000, "pre-training frames")
+    finetune_frames: int = opt(8000, "fine-tuning frames")
+    eval_episodes: int = opt(2, "evaluation episodes")
+    render: str = opt("fast", "render quality (fast keeps the demo within its time on a CPU)")
+    seed: int = opt(0, "seed")
+
+
+def demo(argv: list[str]) -> dict:
+    """Run the demo; returns the summary (also written to ``<out>/summary.json``)."""
+    from seex.envs import PRIMAL_TASKS, domain_of
+    from seex.run.commands import SeparationConfig, _help, parse, separation
+    from seex.run.hydra_app import run_command
+
+    if any(a in ("-h", "--help") for a in argv):
+        print(_help(DemoConfig, "demo"))
+        return {}
+    cfg = parse(DemoConfig, argv, "demo")
+    out = Path(cfg.out)
+    pretrain_dir, finetune_dir = out / "pretrain", out / f"finetune_{cfg.task}"
+    common = [f"distractors={cfg.distractors}", f"preset={cfg.preset}", f"seed={cfg.seed}",
+              f"render={cfg.render}"]
+    pretrain = ["agent=seex", f"task={PRIMAL_TASKS[domain_of(cfg.task)]}",
+                f"frames={cfg.pretrain_frames}", f"snapshots=[{cfg.pretrain_frames}]",
+                f"run_dir={pretrain_dir}", *common]
+    snapshot = pretrain_dir / "snapshots" / f"snapshot_{cfg.pretrain_frames}.pt"
+    finetune = [f"snapshot={snapshot}", f"task={cfg.task}", f"frames={cfg.finetune_frames}",
+                f"train.eval_every={cfg.finetune_frames}",
+                f"train.eval_episodes={cfg.eval_episodes}", f"run_dir={finetune_dir}", *common]
+    _say("seex pretrain " + " ".join(pretrain))
+    run_command("pretrain", pretrain)
+    _say("seex finetune " + " ".join(finetune))
+    run_command("finetune", finetune)
+    _say(f"seex analyze separation snapshot={snapshot} episodes=1")
+    masks = separation(parse(SeparationConfig, [f"snapshot={snapshot}", "episodes=1",
+                                                f"out={out / 'separation.json'}"], "analyze"))
+    result = json.loads((finetune_dir / "result.json").read_text())
+    summary = {"finetune": result, "separation": {k: masks[k] for k in (
+        "mask_iou", "soft_iou", "agent_area", "distractor_iou") if k in masks},
+        "media": sorted(str(p) for p in out.glob("*/media/*.png"))[-4:],
+        "run_dirs": [str(pretrain_dir), str(finetune_dir)]}
+    (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    _say("summary")
+    print(f"  normalised score on {cfg.task}: {result['normalized_score']:.3f} "
+          f"(return {result['return_mean']:.1f} / expert; {cfg.finetune_frames} FT frames after "
+          f"{cfg.pretrain_frames} PT frames)")
+    print(f"  learned mask IoU vs ground truth: {masks['mask_iou']:.3f} "
+          f"(an all-ones mask scores {masks['agent_area']:.3f})")
+    print(f"  reconstruction strips: {', '.join(summary['media']) or 'none'}")
+    print(f"  everything: {out}/ (summary.json, run directories explained in README.md)")
+    return summary
+
+
+def _say(text: str) -> None:
+    print(f"\n== {text}", flush=True)

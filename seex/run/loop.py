@@ -1,0 +1,304 @@
+"""The one training loop. Pre-training and fine-tuning are two configurations of it.
+
+A :class:`Phase` says what differs (the reward behaviour maximises, the policy during the seed
+frames, whether snapshots or evaluations are due); :func:`train` reads like the protocol:
+
+    until the frame budget is spent:
+        act (random / pre-trained actor during the seed frames, the agent after), step, store
+        every `train_every` frames after the seed frames: one agent update on a replay batch
+        every `log_every` frames: a metrics line; at snapshot frames: a snapshot
+        every `eval_every` frames (fine-tuning): evaluate; every `media_every`: a strip PNG
+        at an episode end after `checkpoint_every` frames: a resumable checkpoint
+
+Frames are environment frames (agent steps × action repeat), as in URLB.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from seex.envs import EXPERT_SCORES
+from seex.run import checkpoint
+from seex.run.media import write_strip
+
+
+class Every:
+    """True once each time the counter crosses a multiple of ``period`` (0 = never)."""
+
+    def __init__(self, period: int, start: int = 0):
+        self.period, self.last = int(period), int(start)
+
+    def __call__(self, frame: int) -> bool:
+        if self.period <= 0 or frame // self.period == self.last // self.period:
+            return False
+        self.last = frame
+        return True
+
+
+class Until:
+    """True while the counter is below ``limit``."""
+
+    def __init__(self, limit: int):
+        self.limit = int(limit)
+
+    def __call__(self, frame: int) -> bool:
+        return frame < self.limit
+
+
+@dataclass
+class Phase:
+    """What distinguishes pre-training from fine-tuning.
+
+    Attributes:
+        name: metric namespace, ``pretrain`` or ``finetune``.
+        frames: frame budget of the phase.
+        reward: what behaviour maximises: ``intrinsic``, ``extrinsic`` or ``none`` (random
+            actions throughout, no behaviour learning).
+        seed_policy: the policy of the seed frames: ``random`` or ``agent``.
+        snapshots: frames at which snapshots are written (the end always gets one).
+        evaluate: whether evaluations run every ``eval_every`` frames.
+    """
+
+    name: str
+    frames: int
+    reward: str
+    seed_policy: str
+    snapshots: list[int] = field(default_factory=list)
+    evaluate: bool = False
+
+
+@dataclass
+class Counters:
+    """Progress of a run; saved in checkpoints."""
+
+    frame: int = 0
+    episode: int = 0
+    updates: int = 0
+
+    def as_dict(self) -> dict[str, int]:
+        return {"frame": self.frame, "episode": self.episode, "updates": self.updates}
+
+
+@dataclass
+class Run:
+    """Everything the loop works on. Built by :mod:`seex.run.session` (tests inject fakes).
+
+    ``make_env(seed)`` builds an environment; ``snapshot_data()`` returns the extra fields of
+    snapshots (config, kind); ``progress`` is a callable ``(counters, info) -> None``.
+    """
+
+    cfg: Any
+    run_dir: Path
+    agent: Any
+    replay: Any
+    logger: Any
+    env: Any
+    eval_env: Any
+    action_repeat: int
+    rng: np.random.Generator
+    snapshot_data: Callable[[], dict]
+    progress: Callable[[Counters, dict], None] = lambda counters, info: None
+    counters: Counters = field(default_factory=Counters)
+
+    def episode_seed(self, index: int) -> int:
+        """Seed of training episode ``index``: deterministic, so a resumed run sees the same."""
+        return int(self.cfg.seed) * 1_000_003 + index
+
+
+def train(run: Run, phase: Phase) -> None:
+    """Run ``phase`` from ``run.counters`` to ``phase.frames`` frames."""
+    cfg, c = run.cfg.train, run.counters
+    start = c.frame
+    update, log, media = Every(cfg.train_every, start), Every(cfg.log_every, start), Every(
+        cfg.media_every, start)
+    evaluate = Every(cfg.eval_every if phase.evaluate else 0, start)
+    checkpoint_due = Every(cfg.checkpoint_every, start)
+    pending_checkpoint, until = False, Until(phase.frames)
+    metrics: dict[str, float] = {}
+    episode = _Episode(run, run.episode_seed(c.episode))
+    clock = _Clock(c.frame)
+    while until(c.frame):
+        seeding = c.frame < cfg.seed_frames
+        action = _act(run, phase, episode, seeding)
+        done = episode.step(action)
+        c.frame += run.action_repeat
+        if update(c.frame) and not seeding and run.replay.can_sample():
+            metrics = _update(run, phase)
+        if log(c.frame):
+            run.logger.write(c.frame, {**metrics, **clock.perf(c.frame, c.updates)})
+        if phase.evaluate and evaluate(c.frame):
+            evaluation(run, phase)
+        if media(c.frame) and run.replay.can_sample():
+            _media(run, phase)
+        _maybe_snapshot(run, phase, c.frame)
+        pending_checkpoint |= checkpoint_due(c.frame)
+        if done or episode.cut(cfg.max_episode_frames, run.action_repeat):
+            run.replay.end_episode()
+            c.episode += 1
+            run.logger.write(c.frame, {"episode/return": episode.ret,
+                                       "episode/length": episode.length})
+            run.progress(c, {"return": episode.ret})
+            if pending_checkpoint and until(c.frame):
+                save_checkpoint(run)
+                pending_checkpoint = False
+            episode = _Episode(run, run.episode_seed(c.episode))
+        else:
+            run.progress(c, {})
+    save_snapshot(run, c.frame)
+    if phase.evaluate and (not run.cfg.train.eval_every or c.frame % cfg.eval_every):
+        evaluation(run, phase)  # the final score is always measured at the last frame
+
+
+class _Episode:
+    """The episode in flight: steps the env and writes each step to replay."""
+
+    def __init__(self, run: Run, seed: int):
+        self.run, self.ret, self.length = run, 0.0, 0
+        obs, _ = run.env.reset(seed=seed)
+        self.obs = obs
+        self.state = None
+        self.action_dim = run.env.action_space.shape[0]
+        run.replay.add_step(_replay_step(obs["image"], np.zeros(self.action_dim, np.float32), 0.0,
+                                         True, False))
+
+    def step(self, action: np.ndarray) -> bool:
+        obs, reward, terminated, truncated, _ = self.run.env.step(action)
+        self.obs, self.ret, self.length = obs, self.ret + float(reward), self.length + 1
+        self.run.replay.add_step(_replay_step(obs["image"], action, reward, False, terminated))
+        return bool(terminated or truncated)
+
+    def cut(self, max_frames: int, repeat: int) -> bool:
+        return max_frames > 0 and self.length * repeat >= max_frames
+
+
+def _replay_step(image, action, reward, first, terminal) -> dict[str, np.ndarray]:
+    return {"image": image, "action": np.asarray(action, np.float32),
+            "reward": np.float32(reward), "is_first": np.bool_(first),
+            "is_terminal": np.bool_(terminal)}
+
+
+def _act(run: Run, phase: Phase, episode: _Episode, seeding: bool) -> np.ndarray:
+    if phase.reward == "none" or (seeding and phase.seed_policy == "random"):
+        low, high = run.env.action_space.low, run.env.action_space.high
+        return run.rng.uniform(low, high).astype(np.float32)
+    obs = {"image": episode.obs["image"][None],
+           "is_first": np.asarray([episode.length == 0])}
+    action, episode.state = run.agent.act(obs, episode.state, mode="train")
+    return np.asarray(action[0], np.float32)
+
+
+def _update(run: Run, phase: Phase) -> dict[str, float]:
+    batch = run.replay.sample(run.cfg.agent.batch_size)
+    metrics = run.agent.train(batch, reward=phase.reward)
+    run.counters.updates += 1
+    return {f"{phase.name}/{key}": value for key, value in metrics.items()}
+
+
+def _media(run: Run, phase: Phase) -> None:
+    strip = run.agent.reconstruct(run.replay.sample(1))
+    write_strip(run.run_dir / "media" / f"{phase.name}_{run.counters.frame:08d}.png", strip)
+
+
+class _Clock:
+    """Frames and updates per second since the last log line."""
+
+    def __init__(self, frame: int):
+        self.time, self.frame, self.updates = time.perf_counter(), frame, 0
+
+    def perf(self, frame: int, updates: int) -> dict[str, float]:
+        now = time.perf_counter()
+        elapsed = max(now - self.time, 1e-9)
+        out = {"perf/fps": (frame - self.frame) / elapsed,
+               "perf/updates_per_second": (updates - self.updates) / elapsed}
+        self.time, self.frame, self.updates = now, frame, updates
+        return out
+
+
+# --------------------------------------------------------------------------- evaluation
+def run_episodes(agent: Any, env: Any, episodes: int, seed: int) -> list[float]:
+    """Returns of ``episodes`` episodes with the actor's mean action (``mode="eval"``)."""
+    returns = []
+    for index in range(episodes):
+        obs, _ = env.reset(seed=seed + index)
+        state, total, done, first = None, 0.0, False, True
+        while not done:
+            batch = {"image": obs["image"][None], "is_first": np.asarray([first])}
+            with torch.no_grad():
+                action, state = agent.act(batch, state, mode="eval")
+            obs, reward, terminated, truncated, _ = env.step(np.asarray(action[0], np.float32))
+            total, done, first = total + float(reward), terminated or truncated, False
+        returns.append(total)
+    return returns
+
+
+def score(returns: list[float], task: str, top_k: int = 0) -> dict[str, float]:
+    """Mean, std and normalised score (return / expert, REFERENCE.md §1) of episode returns."""
+    values = np.asarray(returns, np.float64)
+    out = {"return_mean": float(values.mean()), "return_std": float(values.std()),
+           "normalized_score": float(values.mean() / EXPERT_SCORES[task])}
+    if top_k > 0:
+        best = np.sort(values)[::-1][:top_k]
+        out[f"return_top{top_k}_mean"] = float(best.mean())
+        out[f"normalized_top{top_k}"] = float(best.mean() / EXPERT_SCORES[task])
+    return out
+
+
+def evaluation(run: Run, phase: Phase) -> dict[str, float]:
+    """Evaluate now; append a line to ``eval.jsonl`` and log it."""
+    cfg = run.cfg
+    returns = run_episodes(run.agent, run.eval_env, cfg.train.eval_episodes,
+                           seed=int(cfg.seed) * 1_000_003 + 500_000 + run.counters.frame)
+    result = {"frame": run.counters.frame, **score(returns, cfg.task, cfg.train.eval_top_k)}
+    with open(run.run_dir / "eval.jsonl", "a", encoding="utf-8") as handle:
+        handle.write(json.dumps(result) + "\n")
+    run.logger.write(run.counters.frame, {f"{phase.name}/eval/{k}": v for k, v in result.items()
+                                          if k != "frame"})
+    return result
+
+
+# ------------------------------------------------------------------ snapshots, checkpoints
+def _maybe_snapshot(run: Run, phase: Phase, frame: int) -> None:
+    for point in phase.snapshots:
+        if frame - run.action_repeat < point <= frame:
+            save_snapshot(run, point)
+
+
+def save_snapshot(run: Run, frame: int) -> Path:
+    """Write ``snapshots/snapshot_<frame>.pt`` unless it exists (snapshots are never rewritten)."""
+    path = run.run_dir / "snapshots" / f"snapshot_{frame}.pt"
+    if not path.exists():
+        weights = {k: v for k, v in run.agent.state_dict().items() if not k.startswith("optim.")}
+        checkpoint.save({"agent": weights, "frame": frame, **run.snapshot_data()}, path)
+    return path
+
+
+def save_checkpoint(run: Run) -> Path:
+    """Write a resumable checkpoint of the whole run (at an episode boundary)."""
+    data = {
+        "agent": run.agent.state_dict(),
+        "counters": run.counters.as_dict(),
+        "rng": {"numpy": run.rng.bit_generator.state, "torch": torch.get_rng_state(),
+                "replay": run.replay.rng.bit_generator.state},
+        "logger": {"position": run.logger.position},
+        "replay": {"episodes": run.replay.episodes},
+        **run.snapshot_data(),
+    }
+    return checkpoint.save_checkpoint(data, run.run_dir / "checkpoints", run.counters.frame)
+
+
+def restore(run: Run, data: dict) -> None:
+    """Load a checkpoint into ``run`` (agent, counters, RNGs, replay); the logger is built after."""
+    run.agent.load_state_dict(data["agent"])
+    run.counters = Counters(**data["counters"])
+    run.rng.bit_generator.state = data["rng"]["numpy"]
+    run.replay.rng.bit_generator.state = data["rng"]["replay"]
+    torch.set_rng_state(data["rng"]["torch"])
+    run.replay.truncate(int(data["replay"]["episodes"]))

@@ -1,0 +1,127 @@
+"""The one training loop, driven with a fake agent on toy_reach (fast, no torch model)."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from omegaconf import OmegaConf
+
+from seex.envs import make_env
+from seex.replay import Replay
+from seex.run import checkpoint, loop
+from seex.run.logger import Logger, read_metrics
+
+
+class FakeAgent:
+    """Records what the loop asks of an agent; acts with a constant action."""
+
+    def __init__(self):
+        self.trained, self.rewards, self.weight = 0, [], torch.zeros(3)
+
+    def act(self, obs, state, mode):
+        assert obs["image"].shape == (1, 64, 64, 3) and obs["image"].dtype == np.uint8
+        return np.full((1, 2), 0.5, np.float32), (state or 0) + 1
+
+    def train(self, batch, reward):
+        assert batch["image"].shape[:2] == (4, 8)
+        self.trained += 1
+        self.rewards.append(reward)
+        self.weight += 1
+        return {"wm/loss": float(self.trained)}
+
+    def reconstruct(self, batch):
+        image = batch["image"][0].numpy()
+        return {"obs": image, "recon": image}
+
+    def state_dict(self):
+        return {"behavior.actor.w": self.weight.clone(), "optim.actor": {"step": self.trained}}
+
+    def load_state_dict(self, state):
+        self.weight = state["behavior.actor.w"].clone()
+        self.trained = state["optim.actor"]["step"]
+
+
+def _run(tmp_path, **train):
+    cfg = OmegaConf.create({
+        "seed": 0, "task": "toy_reach", "agent": {"batch_size": 4, "batch_length": 8},
+        "train": {"seed_frames": 60, "train_every": 5, "log_every": 50, "checkpoint_every": 100,
+                  "eval_every": 100, "eval_episodes": 2, "eval_top_k": 0, "media_every": 150,
+                  "max_episode_frames": 0, **train}})
+    env = make_env("toy_reach", distractors="none", seed=0, episode_steps=40)
+    eval_env = make_env("toy_reach", distractors="none", seed=1, episode_steps=40)
+    return loop.Run(cfg=cfg, run_dir=tmp_path, agent=FakeAgent(), env=env, eval_env=eval_env,
+                    replay=Replay(tmp_path / "replay", length=8, seed=0),
+                    logger=Logger(tmp_path, tensorboard=False), action_repeat=1,
+                    rng=np.random.default_rng(0),
+                    snapshot_data=lambda: {"config": "{}", "kind": "pretrain"})
+
+
+def test_every_fires_once_per_crossed_multiple():
+    every = loop.Every(10)
+    assert [f for f in range(0, 45, 2) if every(f)] == [10, 20, 30, 40]
+    assert not any(loop.Every(0)(f) for f in range(100))
+    resumed = loop.Every(10, start=20)
+    assert not resumed(20) and resumed(30)
+
+
+def test_pretrain_phase_schedule(tmp_path):
+    run = _run(tmp_path)
+    phase = loop.Phase("pretrain", frames=200, reward="intrinsic", seed_policy="random",
+                       snapshots=[100])
+    loop.train(run, phase)
+    assert run.counters.frame == 200 and run.counters.episode == 5
+    assert run.replay.episodes == 5 and run.replay.steps == 5 * 41
+    # updates every 5 frames after the 60 seed frames, once an episode is stored (frame 40)
+    assert run.agent.trained == len(range(65, 201, 5)) == run.counters.updates
+    assert set(run.agent.rewards) == {"intrinsic"}
+    assert sorted(p.name for p in (tmp_path / "snapshots").iterdir()) == [
+        "snapshot_100.pt", "snapshot_200.pt"]
+    snap = checkpoint.load(tmp_path / "snapshots" / "snapshot_100.pt")
+    assert "optim.actor" not in snap["agent"] and snap["kind"] == "pretrain"
+    # a checkpoint is written at the first episode end after each 100 frames, but not at the
+    # end of the run (its snapshot and result files mark it finished)
+    assert [p.name for p in checkpoint.checkpoints(tmp_path / "checkpoints")] == ["ckpt_120.pt"]
+    run.logger.close()
+    lines = read_metrics(tmp_path)
+    frames = [line["frame"] for line in lines if "perf/fps" in line]
+    assert frames == [50, 100, 150, 200]
+    returns = [line["episode/return"] for line in lines if "episode/return" in line]
+    assert len(returns) == 5 and all(r >= 0 for r in returns)
+    assert list((tmp_path / "media").glob("pretrain_*.png"))
+
+
+def test_finetune_phase_evaluates_and_uses_the_agent_from_the_start(tmp_path):
+    run = _run(tmp_path)
+    phase = loop.Phase("finetune", frames=200, reward="extrinsic", seed_policy="agent",
+                       evaluate=True)
+    calls = []
+    original = run.agent.act
+    run.agent.act = lambda obs, state, mode: calls.append(mode) or original(obs, state, mode)
+    loop.train(run, phase)
+    assert "eval" in calls and calls[0] == "train"  # no random seed phase in fine-tuning
+    evaluations = [json.loads(x) for x in (tmp_path / "eval.jsonl").read_text().splitlines()]
+    assert [e["frame"] for e in evaluations] == [100, 200]
+    for e in evaluations:
+        assert e["normalized_score"] == pytest.approx(e["return_mean"] / loop.EXPERT_SCORES[
+            "toy_reach"])
+
+
+def test_checkpoint_restore_continues_counters_and_rng(tmp_path):
+    run = _run(tmp_path)
+    phase = loop.Phase("pretrain", frames=130, reward="intrinsic", seed_policy="random")
+    loop.train(run, phase)
+    data = checkpoint.latest_checkpoint(tmp_path / "checkpoints")
+    assert data["counters"]["frame"] == 120 and data["replay"]["episodes"] == 3
+    fresh = _run(tmp_path / "again")
+    fresh.replay = Replay(tmp_path / "replay", length=8)
+    loop.restore(fresh, data)
+    assert fresh.counters.frame == 120 and fresh.replay.episodes == 3
+    assert torch.equal(fresh.agent.weight, data["agent"]["behavior.actor.w"])
+
+
+def test_score_normalises_by_the_expert_and_reports_top_k():
+    out = loop.score([10.0, 30.0, 20.0], "walker_walk", top_k=2)
+    assert out["return_mean"] == 20.0
+    assert out["normalized_score"] == pytest.approx(20.0 / 971.0)
+    assert out["return_top2_mean"] == 25.0

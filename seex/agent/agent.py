@@ -1,0 +1,258 @@
+"""The agent: world model + behaviour + intrinsic reward, composed (one class for all methods).
+
+``name`` picks the parts: ``seex`` = separated world model + disagreement on ``s⁺``;
+``plan2explore`` = one-branch world model + disagreement on the full latent; ``dreamer`` =
+one-branch world model and no intrinsic reward. Baselines register in ``seex.intrinsic``.
+
+Rewards. ``train(batch, reward="intrinsic")`` trains the world model without its reward head
+(the batch's reward is never read), trains the intrinsic heads on replay, and trains the
+actor-critic on the intrinsic reward of imagined transitions. ``reward="extrinsic"`` trains the
+reward head on ``batch["reward"]`` (its gradients reach the world model) and the actor-critic
+on the predicted reward. ``dreamer`` with ``reward="intrinsic"`` has nothing to optimise in
+imagination: only its world model is trained and the actor stays as it is; it is meant to be
+pre-trained on random actions (or with ``reward="extrinsic"``) and fine-tuned.
+
+Precision. ``bf16`` runs the forward passes under ``torch.autocast`` (CPU or GPU; losses and
+distributions in fp32); ``fp16`` (GPU only) adds a gradient scaler; ``fp32`` disables autocast.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from typing import Any
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from seex.agent.config import AgentConfig
+from seex.behavior import ActorCritic
+from seex.errors import SeexError
+from seex.nets.optim import Optimizer
+from seex.rssm import RSSM
+from seex.types import WorldModelOutput
+from seex.world_model import (
+    Batch,
+    DreamerWorldModel,
+    SeparatedWorldModel,
+    WorldModel,
+    prepare_batch,
+)
+from seex.world_model.data import from_image, to_image
+
+REWARDS = ("intrinsic", "extrinsic")
+
+
+def agent_names() -> tuple[str, ...]:
+    """Every valid ``AgentConfig.name``: ``dreamer`` and the registered intrinsic methods."""
+    from seex.intrinsic import INTRINSIC
+
+    return ("dreamer", *INTRINSIC)
+
+
+def make_agent(config: AgentConfig, action_dim: int, device: str | torch.device = "cpu"):
+    """Build the agent described by ``config`` for ``action_dim``-dimensional actions."""
+    if config.name not in agent_names():
+        raise SeexError(f"unknown agent {config.name!r}; valid: {list(agent_names())}")
+    if action_dim <= 0:
+        raise SeexError(f"action_dim must be positive, got {action_dim}")
+    return Agent(config, action_dim, torch.device(device))
+
+
+def build_world_model(config: AgentConfig, action_size: int) -> WorldModel:
+    """The separated world model for SeeX-like agents, the one-branch model otherwise."""
+    from seex.intrinsic import SEPARATED
+
+    if config.name in SEPARATED:
+        return SeparatedWorldModel(config.world_model, action_size, config.exo_rec_alpha(),
+                                   config.channels_last)
+    return DreamerWorldModel(config.world_model, action_size, config.channels_last)
+
+
+class Agent(nn.Module):
+    """World model + actor-critic + optional intrinsic reward (see the module docstring).
+
+    Args:
+        config: the resolved agent config.
+        action_size: ``A``.
+        device: where it lives and computes.
+    """
+
+    def __init__(self, config: AgentConfig, action_size: int, device: torch.device):
+        super().__init__()
+        from seex.intrinsic import INTRINSIC
+
+        if config.precision == "fp16" and device.type != "cuda":
+            raise SeexError("precision=fp16 needs a CUDA device; use bf16 or fp32 on CPU")
+        self.config, self.action_size, self.device = config, action_size, device
+        scaler = torch.amp.GradScaler("cuda") if config.precision == "fp16" else None
+        self.both = config.policy_input == "both"
+        self.world_model = build_world_model(config, action_size)
+        self.behavior = ActorCritic(config.behavior, config.optim,
+                                    self.world_model.policy_feat_size(self.both), action_size,
+                                    self.both, scaler)
+        intrinsic = INTRINSIC.get(config.name)
+        self.intrinsic = (intrinsic(config, self.world_model, action_size, scaler)
+                          if intrinsic is not None else None)
+        optim = config.optim
+        self.world_model_optimizer = Optimizer("wm", self.world_model.parameters(),
+                                               optim.world_model_lr, optim.eps, optim.clip,
+                                               optim.weight_decay, scaler)
+        self.register_buffer("updates", torch.zeros((), dtype=torch.long))
+        self.to(device)
+
+    # ------------------------------------------------------------------------- training
+    def autocast(self) -> contextlib.AbstractContextManager:
+        """The mixed-precision context of this agent's precision setting."""
+        if self.config.precision == "fp32":
+            return contextlib.nullcontext()
+        dtype = torch.bfloat16 if self.config.precision == "bf16" else torch.float16
+        return torch.autocast(self.device.type, dtype=dtype)
+
+    def prepare(self, batch: dict[str, Tensor]) -> Batch:
+        """Check and move a replay batch (``docs/interfaces.md``) to the device."""
+        return prepare_batch(batch, self.action_size, self.device)
+
+    def train(self, batch: dict[str, Tensor] | bool = True,
+              reward: str = "intrinsic") -> dict[str, float] | Agent:
+        """One update of every part on a replay batch; returns float metrics.
+
+        Args:
+            batch: ``image uint8 [B, T, 64, 64, 3]``, ``action [B, T, A]``, ``reward [B, T]``,
+                ``is_first [B, T]`` (CPU tensors). A bool keeps ``nn.Module.train(mode)``.
+            reward: ``"intrinsic"`` (pre-training) or ``"extrinsic"`` (fine-tuning).
+
+        Returns:
+            metrics such as ``wm/recon``, ``wm/endo/kl``, ``intrinsic/loss``, ``actor/loss``.
+        """
+        if isinstance(batch, bool):
+            return super().train(batch)
+        if reward not in REWARDS:
+            raise SeexError(f"reward={reward!r} is not valid; choose one of {list(REWARDS)}")
+        data = self.prepare(batch)
+        metrics, output = self.train_world_model(data, use_reward=reward == "extrinsic")
+        if reward == "intrinsic" and self.intrinsic is not None:
+            metrics |= self.train_intrinsic(data, output)
+        metrics |= self.train_behavior(output, reward)
+        self.updates += 1
+        return to_floats(metrics)
+
+    def train_world_model(self, data: Batch,
+                          use_reward: bool) -> tuple[dict[str, Tensor], WorldModelOutput]:
+        """One world-model step; returns its metrics (tensors) and the output."""
+        with self.autocast():
+            output = self.world_model.loss(data, use_reward, int(self.updates))
+        metrics = self.world_model_optimizer.step(output.total)
+        return metrics | {k: v.detach() for k, v in output.losses.items()} | output.metrics, output
+
+    def train_intrinsic(self, data: Batch, output: WorldModelOutput) -> dict[str, Tensor]:
+        """One step of the intrinsic-reward module on replay (stop-gradient inputs)."""
+        with self.autocast():
+            return self.intrinsic.update(data, output)
+
+    def train_behavior(self, output: WorldModelOutput, reward: str) -> dict[str, Tensor]:
+        """One actor-critic step in imagination from every posterior state of the batch."""
+        if reward == "intrinsic" and self.intrinsic is None:
+            return {}
+        branches = ("endo", "exo") if self.both else ("endo",)
+        start = {name: output.observed[name].post.detach().flatten() for name in branches}
+        if reward == "intrinsic":
+            label, frozen = self.intrinsic.reward, (self.intrinsic,)
+        else:
+            label, frozen = self.world_model.imagined_reward, ()
+        with self.autocast():
+            return self.behavior.update(self.world_model, start, label, frozen)
+
+    # ------------------------------------------------------------------------ acting
+    @torch.no_grad()
+    def act(self, obs: dict[str, Any], state: Any = None,
+            mode: str = "train") -> tuple[np.ndarray, dict[str, Any]]:
+        """Filter one observation per environment and choose actions.
+
+        Args:
+            obs: ``{"image": uint8 [N, 64, 64, 3], "is_first": bool [N]}``.
+            state: the previous return value's state, or ``None`` at the start.
+            mode: ``"train"`` samples the actor; ``"eval"`` takes its mean action.
+
+        Returns:
+            ``(action float32 [N, A], state)``.
+        """
+        if mode not in ("train", "eval"):
+            raise SeexError(f"mode={mode!r} is not valid; choose 'train' or 'eval'")
+        image = to_image(torch.as_tensor(np.asarray(obs["image"])).to(self.device))
+        is_first = torch.as_tensor(np.asarray(obs["is_first"]), device=self.device).bool()
+        if state is None:
+            state = self.initial_state(image.shape[0])
+        keep = (~is_first).float()[:, None]
+        action = state["action"] * keep
+        latent = {}
+        with self.autocast():
+            for name in ("endo", "exo") if self.both else ("endo",):
+                branch = self.world_model.branch(name)
+                prev = RSSM.reset(state[name], is_first)
+                prior = branch.rssm.img_step(prev, action if branch.rssm.action_size else None)
+                latent[name] = branch.rssm.obs_step(prior, branch.encoder(image))
+            feat = torch.cat([latent[name].feat() for name in latent], -1)
+            action = self.behavior.act(feat, sample=mode == "train").float()
+        return action.cpu().numpy().astype(np.float32), {**latent, "action": action}
+
+    def initial_state(self, size: int) -> dict[str, Any]:
+        """The recurrent state before the first observation of ``size`` environments."""
+        state: dict[str, Any] = {"endo": self.world_model.endo.rssm.initial(size, self.device),
+                                 "action": torch.zeros(size, self.action_size,
+                                                       device=self.device)}
+        if self.both:
+            state["exo"] = self.world_model.branch("exo").rssm.initial(size, self.device)
+        return state
+
+    # ---------------------------------------------------------------------- inspection
+    @torch.no_grad()
+    def reconstruct(self, batch: dict[str, Tensor]) -> dict[str, np.ndarray]:
+        """Decoded strips of the first sequence of a batch, ``uint8 [T, 64, 64, 3]`` each:
+        ``obs``, ``recon`` and, for SeeX, ``endo``, ``exo`` and ``mask``."""
+        first = {key: value[:1] for key, value in batch.items()}
+        data = self.prepare(first)
+        with self.autocast():
+            images = self.world_model.reconstruct(data)
+        strips = {"obs": from_image(data.image[0])}
+        for name, image in images.items():
+            image = image.float() - 0.5 if name == "mask" else image
+            strips[name] = from_image(image[0])
+        return {name: strip.cpu().numpy() for name, strip in strips.items()}
+
+    # --------------------------------------------------------------------- checkpoints
+    def optimizers(self) -> dict[str, Optimizer]:
+        """Every optimiser by name (``world_model``, ``actor``, ``critic``, ``intrinsic``)."""
+        found = {"world_model": self.world_model_optimizer, **self.behavior.optimizers()}
+        if self.intrinsic is not None:
+            found |= self.intrinsic.optimizers()
+        return found
+
+    def state_dict(self, *args, **kwargs) -> dict[str, Any]:
+        """Module tensors by prefix (``world_model.endo.encoder...``) and ``optim.<name>``."""
+        state = super().state_dict(*args, **kwargs)
+        if args or kwargs.get("prefix"):
+            return state  # called by a parent module: plain module semantics
+        for name, optimizer in self.optimizers().items():
+            state[f"optim.{name}"] = optimizer.state_dict()
+        return state
+
+    def load_state_dict(self, state: dict[str, Any], strict: bool = True, **kwargs):
+        """Load :meth:`state_dict` output; ``optim.*`` entries restore the optimisers."""
+        modules = {k: v for k, v in state.items() if not k.startswith("optim.")}
+        result = super().load_state_dict(modules, strict=strict, **kwargs)
+        for name, optimizer in self.optimizers().items():
+            if f"optim.{name}" in state:
+                optimizer.load_state_dict(state[f"optim.{name}"])
+            elif strict:
+                raise KeyError(f"state dict has no optim.{name}")
+        return result
+
+
+def to_floats(metrics: dict[str, Tensor]) -> dict[str, float]:
+    """Detached scalar tensors → floats with a single device synchronisation."""
+    if not metrics:
+        return {}
+    values = torch.stack([value.detach().float().reshape(()) for value in metrics.values()])
+    return dict(zip(metrics, values.cpu().tolist(), strict=True))
+

@@ -1,0 +1,147 @@
+"""The actor-critic trained in imagination (DreamerV2, ``actor_grad: dynamics``).
+
+From every posterior state of the batch (gradient-stopped), imagine ``H`` steps with the actor
+in the endogenous latent space; label transitions with a reward (intrinsic or the reward head);
+compute λ-returns bootstrapped by a slow target critic; then
+
+* actor:  ``L = -mean_h γ^h [ R_h + η H(π(·|s_h)) ]``: the returns are differentiated through
+  the imagined dynamics into the actions (world-model parameters frozen);
+* critic: ``L = mean_h γ^h ½ (v(sg(s_h)) - sg(R_h))²``; its target copy is refreshed every
+  ``target_every`` updates.
+
+The actor and critic read ``s⁺`` only; ``policy_input="both"`` feeds ``[s⁺, s⁻]`` with ``s⁻``
+imagined by the exogenous branch's own action-free prior (the paper's both-branch ablation).
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+import torch
+from torch import Tensor, nn
+
+from seex.behavior.returns import discount_weights, lambda_returns
+from seex.nets import MLP
+from seex.nets.distributions import TanhNormal
+from seex.nets.optim import Optimizer, frozen
+from seex.types import Imagined, State
+
+if TYPE_CHECKING:
+    from seex.agent.config import BehaviorConfig, OptimConfig
+    from seex.world_model.base import WorldModel
+
+_STD_OFFSET = 0.5413  # softplus⁻¹(1): the actor's std starts near 1 + min_std
+
+
+class Actor(nn.Module):
+    """``π(a | feat)``: an MLP giving the mean and std of a tanh-squashed Normal.
+
+    Args:
+        inputs: feature size.
+        action_size: ``A``.
+        layers: hidden layers.
+        units: hidden width.
+        min_std: lower bound of the pre-tanh std.
+    """
+
+    def __init__(self, inputs: int, action_size: int, layers: int, units: int, min_std: float):
+        super().__init__()
+        self.net = MLP(inputs, 2 * action_size, layers, units)
+        self.min_std = min_std
+
+    def forward(self, feat: Tensor) -> TanhNormal:
+        """The action distribution for features ``[..., F]`` (event ``[..., A]``)."""
+        mean, std = self.net(feat).float().chunk(2, -1)
+        mean = 5.0 * torch.tanh(mean / 5.0)
+        std = nn.functional.softplus(std + _STD_OFFSET) + self.min_std
+        return TanhNormal(mean, std)
+
+
+class ActorCritic(nn.Module):
+    """Actor, critic and slow target critic, with their optimisers.
+
+    Args:
+        config: horizon, returns, sizes.
+        optim: learning rates and Adam settings.
+        feat_size: size of the features they read (``F⁺``, or ``F⁺ + F⁻`` for both).
+        action_size: ``A``.
+        both: read ``[s⁺, s⁻]`` instead of ``s⁺``.
+        scaler: fp16 grad scaler or ``None``.
+    """
+
+    def __init__(self, config: BehaviorConfig, optim: OptimConfig, feat_size: int,
+                 action_size: int, both: bool = False, scaler=None):
+        super().__init__()
+        self.config, self.both = config, both
+        self.actor = Actor(feat_size, action_size, config.actor_layers, config.actor_units,
+                           config.actor_min_std)
+        self.critic = MLP(feat_size, 1, config.critic_layers, config.critic_units)
+        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        self.register_buffer("updates", torch.zeros((), dtype=torch.long))
+        settings = {"eps": optim.eps, "clip": optim.clip, "weight_decay": optim.weight_decay,
+                    "scaler": scaler}
+        self.actor_optimizer = Optimizer("actor", self.actor.parameters(), optim.actor_lr,
+                                         **settings)
+        self.critic_optimizer = Optimizer("critic", self.critic.parameters(), optim.critic_lr,
+                                          **settings)
+
+    def optimizers(self) -> dict[str, Optimizer]:
+        """``{"actor": ..., "critic": ...}`` for checkpoints."""
+        return {"actor": self.actor_optimizer, "critic": self.critic_optimizer}
+
+    def update(self, world_model: WorldModel, start: dict[str, State],
+               reward: Callable[[Imagined], Tensor],
+               frozen_modules: tuple[nn.Module, ...] = ()) -> dict[str, Tensor]:
+        """One actor and one critic step on trajectories imagined from ``start``.
+
+        Args:
+            world_model: provides imagination (its parameters receive no gradient).
+            start: ``{"endo": State [N]}`` (and ``"exo"`` for both), gradient-stopped.
+            reward: labels imagined transitions ``[N, H]`` (gradients flow through it to the
+                states; its own parameters should be listed in ``frozen_modules``).
+            frozen_modules: further modules whose parameters must not get gradients.
+
+        Returns:
+            detached scalar metrics under ``behavior/``, ``actor/``, ``critic/``.
+        """
+        if int(self.updates) % self.config.target_every == 0:
+            self.critic_target.load_state_dict(self.critic.state_dict())
+        self.updates += 1
+        with frozen(world_model, *frozen_modules):
+            imagined, log_prob = self._imagine(world_model, start)
+            feat = imagined.policy_feat()
+            rewards = reward(imagined).float()
+            value = self.critic_target(feat).squeeze(-1).float()
+            returns = lambda_returns(rewards, value, self.config.discount,
+                                     self.config.return_lambda)
+        weight = discount_weights(self.config.horizon, self.config.discount, feat.device)
+        entropy = -log_prob
+        actor_loss = -(weight * (returns + self.config.actor_entropy * entropy)).mean()
+        metrics = self.actor_optimizer.step(actor_loss)
+        predicted = self.critic(feat[:, :-1].detach()).squeeze(-1).float()
+        critic_loss = (weight * 0.5 * (predicted - returns.detach()).square()).mean()
+        metrics |= self.critic_optimizer.step(critic_loss)
+        metrics |= {"behavior/reward": rewards.mean().detach(),
+                    "behavior/return": returns.mean().detach(),
+                    "behavior/entropy": entropy.mean().detach(),
+                    "behavior/value": predicted.mean().detach()}
+        return metrics
+
+    def _imagine(self, world_model: WorldModel,
+                 start: dict[str, State]) -> tuple[Imagined, Tensor]:
+        log_probs: list[Tensor] = []
+
+        def policy(feat: Tensor) -> Tensor:
+            action, log_prob = self.actor(feat).rsample()
+            log_probs.append(log_prob)
+            return action
+
+        imagined = world_model.imagine(start, self.config.horizon, policy, self.both)
+        return imagined, torch.stack(log_probs, 1)
+
+    def act(self, feat: Tensor, sample: bool) -> Tensor:
+        """An action ``[N, A]`` for features ``[N, F]``: a sample, or the mean (``tanh(μ)``)."""
+        distribution = self.actor(feat)
+        return distribution.rsample()[0] if sample else distribution.mode()

@@ -1,0 +1,3 @@
+# @package _global_
+# paper: URLB-pixels sizes and SeeX Table 2 — the dataclass defaults (seex/agent/config.py).
+agent: {}

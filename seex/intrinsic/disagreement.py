@@ -1,0 +1,101 @@
+"""Ensemble disagreement on the next embedding: SeeX (§4.2) and Plan2Explore.
+
+``K`` heads ``q_k(ĥ_{t+1} | s_t, a_t) = N(μ_k(s_t, a_t), 1)`` are trained on replay to predict
+the next encoder embedding ``h_{t+1} = E(o_{t+1})`` from the current latent feature and the
+action taken in it, with gradients stopped on both inputs and targets (the world model is not
+changed by this training). The intrinsic reward of an imagined transition is the variance of
+the ``K`` predicted means, averaged over the embedding dims::
+
+    r_t = mean_e Var_k( μ_k(s_t, a_t)[e] )          (population variance, 1/K)
+
+optionally divided by a running mean of its magnitude (momentum 0.95, as in the reference).
+
+* SeeX: ``s_t`` is the endogenous feature ``s⁺_t`` and the target is ``h⁺_{t+1} = E⁺(o_{t+1})``.
+* Plan2Explore: the same module on the one-branch world model, whose only branch is stored as
+  ``endo``: input the full latent ``z_t``, target the embedding ``E(o_{t+1})``.
+
+Action convention of replay batches: ``action[:, t]`` is ``a_{t-1}``, so the action taken in
+state ``t`` is ``action[:, t + 1]``; pairs that cross an episode start (``is_first[:, t+1]``)
+are left out.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import torch
+from torch import Tensor, nn
+
+from seex.behavior.returns import StreamNorm
+from seex.nets import EnsembleMLP
+from seex.nets.optim import Optimizer
+from seex.types import Imagined, WorldModelOutput, check_shape
+
+if TYPE_CHECKING:
+    from seex.agent.config import AgentConfig
+    from seex.world_model.base import WorldModel
+    from seex.world_model.data import Batch
+
+
+def disagreement(predictions: Tensor) -> Tensor:
+    """Variance across heads averaged over dims: ``[K, ..., E]`` → ``[...]``."""
+    return predictions.float().var(0, unbiased=False).mean(-1)
+
+
+class Disagreement(nn.Module):
+    """``K`` vectorised heads predicting the next (endogenous) embedding.
+
+    Args:
+        config: the agent config (reads ``intrinsic`` and ``optim``).
+        world_model: gives the feature and embedding sizes of its ``endo`` branch.
+        action_size: ``A``.
+        scaler: fp16 grad scaler or ``None``.
+    """
+
+    def __init__(self, config: AgentConfig, world_model: WorldModel, action_size: int,
+                 scaler=None):
+        super().__init__()
+        settings = config.intrinsic
+        self.feat_size = world_model.endo.feat_size
+        self.action_size = action_size
+        self.embed_size = world_model.endo.encoder.outputs
+        self.heads = EnsembleMLP(settings.heads, self.feat_size + action_size, self.embed_size,
+                                 settings.layers, settings.units)
+        self.norm = StreamNorm(settings.momentum) if settings.normalize else None
+        self.scale = settings.scale
+        optim = config.optim
+        self.optimizer = Optimizer("intrinsic", self.heads.parameters(), optim.intrinsic_lr,
+                                   optim.eps, optim.clip, optim.weight_decay, scaler)
+
+    def optimizers(self) -> dict[str, Optimizer]:
+        """``{"intrinsic": ...}`` for checkpoints."""
+        return {"intrinsic": self.optimizer}
+
+    def predict(self, feat: Tensor, action: Tensor) -> Tensor:
+        """Predicted next embeddings ``[K, ..., E]`` from ``[..., F]`` and ``[..., A]``."""
+        check_shape("intrinsic feat", feat, (*feat.shape[:-1], self.feat_size))
+        check_shape("intrinsic action", action, (*feat.shape[:-1], self.action_size))
+        return self.heads(torch.cat([feat, action.to(feat.dtype)], -1))
+
+    def loss(self, data: Batch, output: WorldModelOutput) -> Tensor:
+        """Sum over heads of each head's mean squared error on the valid pairs of the batch."""
+        endo = output.observed["endo"]
+        feat = endo.post.feat()[:, :-1].detach()
+        target = endo.embed[:, 1:].detach().float()
+        predictions = self.predict(feat, data.action[:, 1:])
+        valid = (~data.is_first[:, 1:]).float()
+        error = (predictions.float() - target).square().mean(-1)
+        return ((error * valid).sum((1, 2)) / valid.sum().clamp(min=1.0)).sum()
+
+    def update(self, data: Batch, output: WorldModelOutput) -> dict[str, Tensor]:
+        """One optimiser step of the heads on replay (no gradient reaches the world model)."""
+        return self.optimizer.step(self.loss(data, output))
+
+    def reward(self, imagined: Imagined) -> Tensor:
+        """Intrinsic reward of each imagined transition ``[N, H]`` (differentiable in the
+        states and actions, for the actor's dynamics gradients)."""
+        predictions = self.predict(imagined.endo.feat()[:, :-1], imagined.action)
+        reward = disagreement(predictions)
+        if self.norm is not None:
+            reward = self.norm(reward)
+        return self.scale * reward

@@ -1,0 +1,99 @@
+"""Distributions as small functions and classes: categorical latents, the actor, likelihoods.
+
+* :func:`categorical_logits` mixes 1 % (``unimix``) of a uniform distribution into categorical
+  logits (DreamerV3's trick; off by default as in DreamerV2 / URLB-pixels).
+* :func:`sample_one_hot` draws one-hot samples with straight-through gradients:
+  ``sample + probs - stop_grad(probs)``.
+* :func:`categorical_kl` is KL(p ‖ q) between two sets of ``S`` independent categoricals.
+* :class:`TanhNormal` is the actor's distribution: a Normal squashed by ``tanh``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import Tensor, nn
+
+
+def categorical_logits(logits: Tensor, unimix: float) -> Tensor:
+    """Logits of ``(1 - unimix) * softmax(logits) + unimix / C`` (unchanged when unimix = 0).
+
+    Args:
+        logits: ``[..., S, C]``.
+        unimix: weight of the uniform distribution in [0, 1).
+    """
+    if unimix <= 0.0:
+        return logits
+    probs = logits.softmax(-1)
+    probs = (1.0 - unimix) * probs + unimix / logits.shape[-1]
+    return probs.log()
+
+
+def sample_one_hot(logits: Tensor) -> Tensor:
+    """One-hot sample ``[..., S, C]`` with straight-through gradients to the probabilities.
+
+    Sampling uses the Gumbel-max trick (one argmax, cheaper than ``torch.multinomial``).
+    """
+    probs = logits.float().softmax(-1)
+    uniform = torch.rand_like(probs).clamp_(1e-20, 1.0)
+    index = (probs.log() - (-uniform.log()).log()).argmax(-1)
+    sample = nn.functional.one_hot(index, probs.shape[-1]).to(probs.dtype)
+    return sample + probs - probs.detach()
+
+
+def mode_one_hot(logits: Tensor) -> Tensor:
+    """The most likely class of each variable, one-hot ``[..., S, C]`` (no gradient)."""
+    index = logits.argmax(-1)
+    return nn.functional.one_hot(index, logits.shape[-1]).to(logits.dtype)
+
+
+def categorical_kl(p_logits: Tensor, q_logits: Tensor) -> Tensor:
+    """KL(p ‖ q) summed over the ``S`` variables: ``[..., S, C]`` × 2 → ``[...]``."""
+    p_log = p_logits.float().log_softmax(-1)
+    q_log = q_logits.float().log_softmax(-1)
+    return (p_log.exp() * (p_log - q_log)).sum((-2, -1))
+
+
+def categorical_entropy(logits: Tensor) -> Tensor:
+    """Entropy summed over the ``S`` variables: ``[..., S, C]`` → ``[...]``."""
+    log_p = logits.float().log_softmax(-1)
+    return -(log_p.exp() * log_p).sum((-2, -1))
+
+
+def gaussian_nll(target: Tensor, mean: Tensor, dims: int) -> Tensor:
+    """Negative log-likelihood of a unit-variance Normal, without its constant.
+
+    ``0.5 * sum((target - mean) ** 2)`` over the last ``dims`` dims: ``[..., *event]`` →
+    ``[...]``. (The dropped constant ``0.5 * log(2π)`` per entry has no gradient.)
+    """
+    error = (target.float() - mean.float()).square()
+    return 0.5 * error.flatten(-dims).sum(-1)
+
+
+class TanhNormal:
+    """A Normal over pre-squash actions ``u`` mapped to ``a = tanh(u)`` in (-1, 1).
+
+    Args:
+        mean: ``[..., A]`` mean of ``u``.
+        std: ``[..., A]`` standard deviation of ``u`` (positive).
+    """
+
+    def __init__(self, mean: Tensor, std: Tensor):
+        self.mean, self.std = mean, std
+
+    def rsample(self) -> tuple[Tensor, Tensor]:
+        """A reparameterised sample ``a`` and its log-density ``log π(a)`` ``([..., A], [...])``.
+
+        The log-density includes the tanh Jacobian,
+        ``log(1 - tanh(u)^2) = 2 * (log 2 - u - softplus(-2u))`` (numerically stable).
+        """
+        u = self.mean + self.std * torch.randn_like(self.mean)
+        normal = -0.5 * ((u - self.mean) / self.std).square() - self.std.log()
+        normal = normal - 0.5 * math.log(2 * math.pi)
+        jacobian = 2.0 * (math.log(2.0) - u - nn.functional.softplus(-2.0 * u))
+        return torch.tanh(u), (normal - jacobian).sum(-1)
+
+    def mode(self) -> Tensor:
+        """The squashed mean ``tanh(mean)`` ``[..., A]`` (the evaluation action)."""
+        return torch.tanh(self.mean)

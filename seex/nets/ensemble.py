@@ -1,0 +1,70 @@
+"""Vectorised ensembles: ``K`` independent layers evaluated in one batched matmul.
+
+The weights of all heads live in one ``[K, in, out]`` tensor, so an ensemble of ``K`` MLPs costs
+one ``torch.baddbmm`` per layer, never a Python loop over heads.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import Tensor, nn
+
+
+class EnsembleLinear(nn.Module):
+    """``K`` independent affine maps ``[K, M, in]`` → ``[K, M, out]``.
+
+    Each head is initialised like ``nn.Linear`` (uniform in ±1/sqrt(in)), independently.
+
+    Args:
+        heads: ensemble size ``K``.
+        inputs: input size.
+        outputs: output size.
+    """
+
+    def __init__(self, heads: int, inputs: int, outputs: int):
+        super().__init__()
+        bound = 1.0 / math.sqrt(inputs)
+        self.weight = nn.Parameter(torch.empty(heads, inputs, outputs).uniform_(-bound, bound))
+        self.bias = nn.Parameter(torch.empty(heads, 1, outputs).uniform_(-bound, bound))
+        self.heads, self.inputs, self.outputs = heads, inputs, outputs
+
+    def forward(self, x: Tensor) -> Tensor:
+        """Apply head ``k`` to ``x[k]``: ``[K, M, in]`` → ``[K, M, out]``."""
+        if x.dim() != 3 or x.shape[0] != self.heads or x.shape[2] != self.inputs:
+            raise ValueError(f"ensemble input: expected ({self.heads}, M, {self.inputs}), "
+                             f"got {tuple(x.shape)}")
+        return torch.baddbmm(self.bias, x, self.weight)
+
+
+class EnsembleMLP(nn.Module):
+    """``K`` MLPs (hidden layers with ELU) evaluated together on the same input.
+
+    Args:
+        heads: ensemble size ``K``.
+        inputs: input size.
+        outputs: output size.
+        layers: hidden layers per head.
+        units: hidden width.
+    """
+
+    def __init__(self, heads: int, inputs: int, outputs: int, layers: int, units: int):
+        super().__init__()
+        widths = [inputs] + [units] * layers + [outputs]
+        self.layers = nn.ModuleList(
+            EnsembleLinear(heads, a, b) for a, b in zip(widths[:-1], widths[1:], strict=True))
+        self.heads, self.inputs, self.outputs = heads, inputs, outputs
+
+    def forward(self, x: Tensor) -> Tensor:
+        """Evaluate every head on ``x``: ``[..., in]`` → ``[K, ..., out]``."""
+        if x.shape[-1] != self.inputs:
+            raise ValueError(f"ensemble input: expected [..., {self.inputs}], "
+                             f"got {tuple(x.shape)}")
+        lead = x.shape[:-1]
+        h = x.reshape(1, -1, self.inputs).expand(self.heads, -1, -1)
+        for i, layer in enumerate(self.layers):
+            h = layer(h)
+            if i < len(self.layers) - 1:
+                h = nn.functional.elu(h)
+        return h.reshape(self.heads, *lead, self.outputs)

@@ -1,0 +1,73 @@
+"""Optimiser wrapper (Adam + gradient clipping + optional fp16 scaler) and parameter freezing."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import torch
+from torch import Tensor, nn
+
+
+class Optimizer:
+    """Adam with weight decay and global-norm clipping for one group of parameters.
+
+    Args:
+        name: metric namespace (e.g. ``"wm"``, ``"actor"``).
+        parameters: what it optimises.
+        lr: learning rate.
+        eps: Adam epsilon.
+        clip: maximum global gradient norm.
+        weight_decay: Adam's (L2) weight decay, as in the PyTorch URLB-pixels reference.
+        scaler: a ``torch.amp.GradScaler`` for fp16 training, else ``None``.
+    """
+
+    def __init__(self, name: str, parameters: Iterable[nn.Parameter], lr: float, eps: float,
+                 clip: float, weight_decay: float, scaler: Any = None):
+        self.name = name
+        self.parameters = [p for p in parameters if p.requires_grad]
+        self.adam = torch.optim.Adam(self.parameters, lr=lr, eps=eps, weight_decay=weight_decay)
+        self.clip, self.scaler = clip, scaler
+
+    def step(self, loss: Tensor) -> dict[str, Tensor]:
+        """Backpropagate ``loss``, clip, step; returns detached ``loss`` and ``grad_norm``."""
+        self.adam.zero_grad(set_to_none=True)
+        if self.scaler is None:
+            loss.backward()
+            norm = nn.utils.clip_grad_norm_(self.parameters, self.clip, foreach=True)
+            self.adam.step()
+        else:
+            self.scaler.scale(loss).backward()
+            self.scaler.unscale_(self.adam)
+            norm = nn.utils.clip_grad_norm_(self.parameters, self.clip, foreach=True)
+            self.scaler.step(self.adam)
+            self.scaler.update()
+        return {f"{self.name}/loss": loss.detach(), f"{self.name}/grad_norm": norm.detach()}
+
+    def state_dict(self) -> dict[str, Any]:
+        """Adam's state (and the scaler's, if any)."""
+        state = {"adam": self.adam.state_dict()}
+        if self.scaler is not None:
+            state["scaler"] = self.scaler.state_dict()
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict`."""
+        self.adam.load_state_dict(state["adam"])
+        if self.scaler is not None and "scaler" in state:
+            self.scaler.load_state_dict(state["scaler"])
+
+
+@contextmanager
+def frozen(*modules: nn.Module) -> Iterator[None]:
+    """Temporarily stop gradients into the parameters of ``modules`` (they still pass
+    gradients through to their inputs): behaviour learning leaves the world model alone."""
+    parameters = [p for m in modules for p in m.parameters() if p.requires_grad]
+    for p in parameters:
+        p.requires_grad_(False)
+    try:
+        yield
+    finally:
+        for p in parameters:
+            p.requires_grad_(True)

@@ -1,0 +1,128 @@
+"""What both world models share: the reward head, the loss assembly and imagination.
+
+A world model is a set of named branches (``"endo"`` for the one-branch Dreamer; ``"endo"`` and
+``"exo"`` for SeeX) plus a reward head on the endogenous features (``q(r_t | s⁺_t)``, eq. 9).
+Subclasses say how images are reconstructed (:meth:`WorldModel.image_losses`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+import torch
+from torch import Tensor, nn
+
+from seex.nets import MLP
+from seex.nets.distributions import gaussian_nll
+from seex.types import Imagined, Observed, State, WorldModelOutput, check_shape
+
+if TYPE_CHECKING:
+    from seex.agent.config import WorldModelConfig
+    from seex.world_model.branch import Branch
+    from seex.world_model.data import Batch
+
+
+class WorldModel(nn.Module):
+    """Base of :class:`DreamerWorldModel` and :class:`SeparatedWorldModel`.
+
+    Subclasses set ``self.endo`` (and ``self.exo``) and implement :meth:`image_losses` and
+    :meth:`reconstruct`.
+
+    Args:
+        config: world-model sizes and loss weights.
+        endo: the (endogenous or only) branch.
+    """
+
+    branches: tuple[str, ...] = ("endo",)
+
+    def __init__(self, config: WorldModelConfig, endo: Branch):
+        super().__init__()
+        self.config = config
+        self.endo = endo
+        self.reward = MLP(endo.feat_size, 1, config.reward_layers, config.reward_units)
+
+    def branch(self, name: str) -> Branch:
+        """The branch called ``name`` (``"endo"`` or ``"exo"``)."""
+        return getattr(self, name)
+
+    def observe(self, data: Batch) -> dict[str, Observed]:
+        """Run every branch over the batch: ``{name: Observed [B, T]}``."""
+        return {name: self.branch(name).observe(data) for name in self.branches}
+
+    def image_losses(self, data: Batch, observed: dict[str, Observed],
+                     update: int) -> tuple[dict[str, Tensor], dict[str, float],
+                                           dict[str, Tensor]]:
+        """Image terms: ``(losses, scales, metrics)``; implemented by subclasses."""
+        raise NotImplementedError
+
+    def loss(self, data: Batch, use_reward: bool, update: int = 0) -> WorldModelOutput:
+        """All loss terms of the world model on a batch.
+
+        Args:
+            data: the prepared batch ``[B, T, ...]``.
+            use_reward: learn ``data.reward`` with the reward head (``wm/reward``); when false
+                the reward is never read.
+            update: index of this update (drives the Exo-Rec schedule).
+        """
+        observed = self.observe(data)
+        losses, scales, metrics = self.image_losses(data, observed, update)
+        kl_scales = {"endo": self.config.endo_kl_scale, "exo": self.config.exo_kl_scale}
+        for name in self.branches:
+            losses[f"wm/{name}/kl"], metrics[f"wm/{name}/kl_value"] = (
+                self.branch(name).kl(observed[name]))
+            scales[f"wm/{name}/kl"] = kl_scales[name]
+        if use_reward:
+            predicted = self.reward(observed["endo"].post.feat()).squeeze(-1)
+            losses["wm/reward"] = 0.5 * (predicted.float() - data.reward).square().mean()
+            scales["wm/reward"] = self.config.reward_scale
+        if set(losses) != set(scales):
+            raise RuntimeError(f"loss keys {sorted(losses)} differ from scales {sorted(scales)}")
+        total = sum(scales[key] * value for key, value in losses.items())
+        return WorldModelOutput(observed, losses, scales, total, metrics)
+
+    @staticmethod
+    def nll(image: Tensor, mean: Tensor) -> Tensor:
+        """Mean over ``[B, T]`` of ``-ln N(image; mean, 1)`` (without its constant)."""
+        return gaussian_nll(image, mean, 3).mean()
+
+    def imagine(self, start: dict[str, State], horizon: int,
+                policy: Callable[[Tensor], Tensor], both: bool = False) -> Imagined:
+        """Imagine ``horizon`` steps from every start state in the endogenous latent space.
+
+        Args:
+            start: ``{"endo": State [N]}`` (and ``"exo"`` when ``both``), gradient-stopped.
+            horizon: ``H``.
+            policy: maps policy features ``[N, F]`` to actions ``[N, A]`` (with gradients).
+            both: also imagine ``s⁻`` with its own action-free prior and give the policy
+                ``[s⁺, s⁻]`` (the both-branch ablation).
+
+        Returns:
+            :class:`Imagined` with states ``[N, H + 1]`` and actions ``[N, H, A]``.
+        """
+        exo = self.branch("exo").rssm.imagine(start["exo"], horizon)[0] if both else None
+        step = iter(range(horizon))
+
+        def act(state: State) -> Tensor:
+            feat = state.feat()
+            if exo is not None:
+                feat = torch.cat([feat, exo.map(lambda x: x[:, next(step)]).feat()], -1)
+            return policy(feat.detach())
+
+        endo, action = self.endo.rssm.imagine(start["endo"], horizon, act)
+        return Imagined(endo=endo, action=action, exo=exo)
+
+    def imagined_reward(self, imagined: Imagined) -> Tensor:
+        """Extrinsic reward of each imagined transition, ``r̂(s⁺_{h+1})``: ``[N, H]``."""
+        reward = self.reward(imagined.endo.feat()[:, 1:]).squeeze(-1).float()
+        check_shape("imagined reward", reward, tuple(imagined.action.shape[:2]))
+        return reward
+
+    def policy_feat_size(self, both: bool) -> int:
+        """Size of the features the actor and critic read."""
+        size = self.endo.feat_size
+        return size + self.branch("exo").feat_size if both else size
+
+    def reconstruct(self, data: Batch) -> dict[str, Tensor]:
+        """Images ``[B, T, 3, 64, 64]`` decoded from the posteriors; by subclasses."""
+        raise NotImplementedError

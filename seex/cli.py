@@ -23,6 +23,7 @@ commands:
   finetune                    fine-tune a snapshot on a task with its reward (Hydra; -m for sweeps)
   eval                        evaluate any snapshot under any distractor set
   analyze separation          score the learned mask against the ground-truth agent mask
+  sweep run | status          run a methods x tasks x seeds grid / show its runs' state
   demo                        the main job end to end at a CPU-friendly size
 
 `seex <command> --help` lists every option of a command with its help text.
@@ -60,6 +61,12 @@ def _analyze(argv: list[str]) -> None:
     analyze(argv)
 
 
+def _sweep(argv: list[str]) -> None:
+    from seex.run.sweep import sweep
+
+    sweep(argv)
+
+
 def _demo(argv: list[str]) -> None:
     from seex.run.demo import demo
 
@@ -73,6 +80,7 @@ COMMANDS: dict[str, Callable[[list[str]], None]] = {
     "finetune": _hydra("finetune"),
     "eval": _hydra("eval"),
     "analyze": _analyze,
+    "sweep": _sweep,
     "demo": _demo,
 }
 
@@ -88,10 +96,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"seex: error: unknown command '{command}'. Valid commands: "
               f"{', '.join(COMMANDS)}", file=sys.stderr)
         return 2
+    from seex.envs.errors import EnvConfigError, GLBackendError
+
     debug = any(a.lower() in ("debug=true", "debug=1") for a in rest)
     try:
         COMMANDS[command](rest)
-    except SeexError as error:
+    except (SeexError, EnvConfigError, GLBackendError) as error:
         if debug:
             raise
         print(f"seex {command}: error: {error}", file=sys.stderr)

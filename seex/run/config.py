@@ -85,6 +85,7 @@ class FinetuneConfig(CommonConfig):
     """``seex finetune``: fine-tune a pre-training snapshot on a task with its reward."""
 
     snapshot: str = opt("???", "path to a pre-training snapshot (run_dir/snapshots/*.pt)")
+    seed: int = opt(-1, "random seed (-1: the pre-training run's seed)")
     task: str = opt("???", "task to fine-tune on; `seex tasks` lists them")
     distractors: str = opt("", "video distractors (empty: those of the pre-training run)")
     frames: int = opt(100_000, "fine-tuning frames")

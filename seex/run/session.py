@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from seex.errors import SeexError
+from seex.run.sweep import mark_finished, mark_running
 
 #: Keys that may differ when a run directory is re-used (they do not change the run).
 VOLATILE = ("debug", "device", "logger.progress")
@@ -58,8 +59,14 @@ def finetune(cfg) -> dict[str, Any]:
     if source.get("kind") != "pretrain":
         raise SeexError(f"{cfg.snapshot} is a {source.get('kind')} snapshot; fine-tune a "
                         "pre-training snapshot (run_dir/snapshots/ of `seex pretrain`)")
-    cfg = _finetune_config(cfg, source)
     _check_common(cfg)
+    from seex.envs import domain_of
+
+    if domain_of(cfg.task) != domain_of(source.task):
+        raise SeexError(f"{cfg.snapshot} was pre-trained on {source.task} (domain "
+                        f"{domain_of(source.task)}); fine-tune it on a task of that domain, not "
+                        f"{cfg.task}")
+    cfg = _finetune_config(cfg, source)
     phase = Phase("finetune", int(cfg.frames), reward="extrinsic", seed_policy="agent",
                   evaluate=True)
     return _execute(cfg, phase, Path(cfg.run_dir), kind="finetune")
@@ -128,11 +135,22 @@ def _execute(cfg, phase, run_dir: Path, kind: str) -> dict[str, Any]:
         run.replay.truncate(0)
         (run_dir / "eval.jsonl").unlink(missing_ok=True)
     run.logger = _logger(cfg, run_dir, data, resolved)
-    with _progress(cfg, phase, run) as bar:
-        run.progress = bar
-        train(run, phase)
-    run.logger.close()
-    return _finish(cfg, run, kind)
+    mark_running(run_dir)
+    try:
+        with _progress(cfg, phase, run) as bar:
+            run.progress = bar
+            train(run, phase)
+        result = _finish(cfg, run, kind)
+    except Exception as error:
+        mark_finished(run_dir, error)  # sweep status reports it as failed, with this line
+        raise
+    except BaseException:  # interrupted (Ctrl-C, SLURM signal): resumable, not failed
+        mark_finished(run_dir)
+        raise
+    finally:
+        run.logger.close()
+    mark_finished(run_dir)
+    return result
 
 
 def _prepare(run_dir: Path, resolved: dict, kind: str) -> str:
@@ -219,6 +237,8 @@ def _finetune_config(cfg, source):
     OmegaConf.set_struct(cfg, False)
     cfg.distractors = cfg.distractors or source.distractors
     cfg.pretrain_frames = int(source.frame)
+    if cfg.seed < 0:
+        cfg.seed = int(source.seed)
     cfg.pretrain_task = source.task
     if not cfg.run_dir:
         cfg.run_dir = str(Path(cfg.snapshot).resolve().parent.parent / "finetune" /

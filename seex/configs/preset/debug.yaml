@@ -21,3 +21,12 @@ agent:
     critic_units: 16
   intrinsic:
     units: 16
+preset_name: debug
+train:
+  seed_frames: 200
+  train_every: 10
+  log_every: 100
+  checkpoint_every: 400
+  eval_every: 300
+  eval_episodes: 2
+  media_every: 500

@@ -22,3 +22,12 @@ agent:
     units: 256
   optim:
     world_model_lr: 1.0e-3
+preset_name: small
+train:
+  seed_frames: 2000
+  train_every: 20
+  log_every: 1000
+  checkpoint_every: 10000
+  eval_every: 10000
+  eval_episodes: 5
+  media_every: 5000

@@ -1,0 +1,204 @@
+"""The command line, end to end through the real ``seex`` entry point (debug preset).
+
+Pre-train → snapshot → fine-tune → eval on toy_reach and on a DMC task, a SIGKILL-and-resume
+run, corrupted checkpoints, and every bad input: one line, exit 2, nothing created.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from seex.cli import main
+from seex.envs import EXPERT_SCORES
+from seex.run.logger import read_metrics
+
+TOY = ["task=toy_reach", "distractors=driving", "preset=debug", "logger.progress=false"]
+
+
+def seex(*args: str) -> int:
+    return main(list(args))
+
+
+def _lines(path: Path) -> list[dict]:
+    return [json.loads(x) for x in path.read_text().splitlines()]
+
+
+@pytest.fixture(scope="module")
+def toy_pretrain(tmp_path_factory) -> Path:
+    run_dir = tmp_path_factory.mktemp("cli") / "pt"
+    assert seex("pretrain", "agent=seex", *TOY, "frames=1200", "snapshots=[600]",
+                f"run_dir={run_dir}") == 0
+    return run_dir
+
+
+def test_pretrain_writes_every_file(toy_pretrain):
+    run_dir = toy_pretrain
+    assert sorted(p.name for p in (run_dir / "snapshots").iterdir()) == [
+        "snapshot_1200.pt", "snapshot_600.pt"]
+    for name in ("config.yaml", "metrics.jsonl", "done.json"):
+        assert (run_dir / name).is_file(), name
+    assert list((run_dir / "tb").iterdir()) and list((run_dir / "replay").glob("*.npz"))
+    metrics = read_metrics(run_dir)
+    keys = set().union(*metrics)
+    assert {"pretrain/wm/endo/kl", "pretrain/wm/exo/kl", "episode/return", "perf/fps"} <= keys
+    assert not any(k.startswith("pretrain/wm/reward") for k in keys)  # reward never learned
+    done = json.loads((run_dir / "done.json").read_text())
+    assert done["frames"] == 1200 and done["updates"] > 0
+
+
+def test_rerunning_a_finished_run_does_nothing(toy_pretrain, capsys):
+    before = (toy_pretrain / "snapshots" / "snapshot_600.pt").stat().st_mtime_ns
+    assert seex("pretrain", "agent=seex", *TOY, "frames=1200", "snapshots=[600]",
+                f"run_dir={toy_pretrain}") == 0
+    assert "already holds a finished run" in capsys.readouterr().out
+    assert (toy_pretrain / "snapshots" / "snapshot_600.pt").stat().st_mtime_ns == before
+
+
+def test_finetune_and_eval(toy_pretrain, tmp_path):
+    snapshot = toy_pretrain / "snapshots" / "snapshot_600.pt"
+    run_dir = tmp_path / "ft"
+    assert seex("finetune", f"snapshot={snapshot}", "task=toy_reach", "frames=600",
+                "train.eval_every=300", "train.eval_episodes=2", "logger.progress=false",
+                f"run_dir={run_dir}") == 0
+    evaluations = _lines(run_dir / "eval.jsonl")
+    assert [e["frame"] for e in evaluations] == [300, 600]
+    result = json.loads((run_dir / "result.json").read_text())
+    for key in ("agent", "task", "distractors", "seed", "pretrain_frames", "finetune_frames",
+                "return_mean", "normalized_score"):
+        assert key in result, key
+    assert result["pretrain_frames"] == 600 and result["finetune_frames"] == 600
+    assert result["distractors"] == "driving"  # inherited from the pre-training run
+    assert result["normalized_score"] == pytest.approx(result["return_mean"]
+                                                       / EXPERT_SCORES["toy_reach"])
+    keys = set().union(*read_metrics(run_dir))
+    assert "finetune/wm/reward" in keys and "finetune/behavior/actor_loss" in keys
+    out = tmp_path / "eval.json"
+    assert seex("eval", f"snapshot={run_dir / 'snapshots' / 'snapshot_600.pt'}",
+                "distractors=random", "episodes=2", f"out={out}") == 0
+    evaluated = json.loads(out.read_text())
+    assert evaluated["distractors"] == "random" and len(evaluated["returns"]) == 2
+
+
+def test_dmc_pretrain_finetune_eval(tmp_path):
+    pt, ft = tmp_path / "pt", tmp_path / "ft"
+    common = ["preset=debug", "render=fast", "logger.progress=false", "logger.tensorboard=false"]
+    assert seex("pretrain", "agent=seex", "task=walker_stand", "distractors=driving",
+                "frames=400", "train.seed_frames=200", "train.max_episode_frames=200",
+                f"run_dir={pt}", *common) == 0
+    assert seex("finetune", f"snapshot={pt / 'snapshots' / 'snapshot_400.pt'}",
+                "task=walker_walk", "frames=200", "train.seed_frames=100",
+                "train.max_episode_frames=200", "train.eval_episodes=1",
+                f"run_dir={ft}", *common) == 0
+    result = json.loads((ft / "result.json").read_text())
+    assert result["task"] == "walker_walk" and result["pretrain_frames"] == 400
+    assert result["normalized_score"] == pytest.approx(result["return_mean"] / 971.0)
+
+
+def test_dreamer_pretrains_with_random_actions(tmp_path):
+    assert seex("pretrain", "agent=dreamer", *TOY, "frames=600", f"run_dir={tmp_path / 'd'}") == 0
+    keys = set().union(*read_metrics(tmp_path / "d"))
+    assert "pretrain/wm/endo/kl" in keys and "pretrain/wm/exo/kl" not in keys
+
+
+def test_sigkill_then_resume(tmp_path):
+    run_dir = tmp_path / "killed"
+    args = [sys.executable, "-m", "seex.cli", "pretrain", "agent=seex", *TOY, "frames=2400",
+            "snapshots=[400]", "train.checkpoint_every=400", f"run_dir={run_dir}"]
+    process = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 300
+    while time.time() < deadline and not list((run_dir / "checkpoints").glob("ckpt_*.pt")):
+        time.sleep(0.2)
+    time.sleep(1.0)
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    assert list((run_dir / "checkpoints").glob("ckpt_*.pt")), "no checkpoint before the kill"
+    assert not (run_dir / "done.json").exists()
+    snapshot = run_dir / "snapshots" / "snapshot_400.pt"
+    stamp = snapshot.stat().st_mtime_ns
+    assert subprocess.run(args, capture_output=True).returncode == 0
+    assert snapshot.stat().st_mtime_ns == stamp  # not rewritten
+    done = json.loads((run_dir / "done.json").read_text())
+    assert done["frames"] == 2400
+    frames = [m["frame"] for m in read_metrics(run_dir) if "perf/fps" in m]
+    assert frames == sorted(set(frames)) and frames[-1] == 2400  # no duplicates, none missing
+    period = frames[1] - frames[0]
+    assert all(b - a == period for a, b in zip(frames, frames[1:], strict=False))
+
+
+def test_corrupted_checkpoint_falls_back_then_fails_clearly(toy_pretrain, tmp_path, capsys):
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    assert seex("eval", f"snapshot={bad}", "episodes=1") == 2
+    err = capsys.readouterr().err.strip()
+    assert "bad.pt" in err and "corrupted" in err and len(err.splitlines()) == 1
+
+
+BAD_INPUTS = [
+    (["pretrain", "agent=nope"], "agent"),
+    (["pretrain", "task=walker_moonwalk"], "walker_moonwalk"),
+    (["pretrain", "task=toy_reach", "distractors=kinetics_typo"], "kinetics_typo"),
+    (["pretrain", "preset=huge"], "huge"),
+    (["pretrain", "agent.world_model.detr=3"], "deter"),
+    (["pretrain", "frames=0"], "frames"),
+    (["pretrain", "frames=abc"], "frames"),
+    (["pretrain", "task=toy_reach", "distractors=/no/such/folder"], "/no/such/folder"),
+    (["finetune", "snapshot=/no/such.pt", "task=walker_walk"], "/no/such.pt"),
+    (["eval", "snapshot=/no/such.pt"], "/no/such.pt"),
+    (["analyze", "separation", "snapshot=/no/such.pt"], "/no/such.pt"),
+    (["analyze", "everything"], "separation"),
+    (["env-preview", "task=nope"], "nope"),
+]
+
+
+@pytest.mark.parametrize(("argv", "named"), BAD_INPUTS, ids=[" ".join(a) for a, _ in BAD_INPUTS])
+def test_bad_input_is_one_line_and_creates_nothing(argv, named, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    run_dir = tmp_path / "run"
+    assert seex(*argv, *([f"run_dir={run_dir}"] if argv[0] == "pretrain" else [])) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and named in err, err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_run_dir_that_is_a_file(tmp_path, capsys):
+    target = tmp_path / "file"
+    target.write_text("keep me")
+    assert seex("pretrain", *TOY, "frames=100", f"run_dir={target}") == 2
+    assert "is a file" in capsys.readouterr().err and target.read_text() == "keep me"
+
+
+def test_run_dir_of_another_config_is_refused(toy_pretrain, capsys):
+    before = (toy_pretrain / "config.yaml").read_text()
+    assert seex("pretrain", "agent=seex", *TOY, "frames=1300", "snapshots=[600]",
+                f"run_dir={toy_pretrain}") == 2
+    assert "frames" in capsys.readouterr().err
+    assert (toy_pretrain / "config.yaml").read_text() == before
+
+
+def test_finetune_of_an_incompatible_snapshot(toy_pretrain, tmp_path, capsys):
+    snapshot = toy_pretrain / "snapshots" / "snapshot_600.pt"
+    ft = tmp_path / "ft"
+    assert seex("finetune", f"snapshot={snapshot}", "task=toy_reach", "frames=300",
+                "train.eval_episodes=1", "logger.progress=false", f"run_dir={ft}") == 0
+    again = tmp_path / "ft2"
+    assert seex("finetune", f"snapshot={ft / 'snapshots' / 'snapshot_300.pt'}",
+                "task=toy_reach", f"run_dir={again}") == 2
+    assert "pre-training snapshot" in capsys.readouterr().err and not again.exists()
+    wrong = tmp_path / "ft3"
+    assert seex("finetune", f"snapshot={snapshot}", "task=walker_walk", f"run_dir={wrong}") == 2
+    assert "toy" in capsys.readouterr().err and not wrong.exists()
+
+
+def test_help_lists_every_option_with_text(capsys):
+    assert seex("pretrain", "--help") == 0
+    text = capsys.readouterr().out
+    for key in ("task", "frames", "agent.world_model.deter", "train.seed_frames", "preset=<name>"):
+        assert key in text

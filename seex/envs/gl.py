@@ -2,8 +2,9 @@
 
 When ``MUJOCO_GL`` is unset or empty, :func:`ensure_gl_backend` tries EGL, then OSMesa, each in
 a throw-away subprocess (a backend that crashes or hangs cannot poison this process), and sets
-``MUJOCO_GL`` and ``PYOPENGL_PLATFORM`` before dm_control is imported. A user's ``MUJOCO_GL``
-wins and is not probed. Child processes inherit the choice through the environment.
+``MUJOCO_GL`` and ``PYOPENGL_PLATFORM`` (for dm_control and child processes). A user's
+``MUJOCO_GL`` wins and is not probed. seex's renderer takes its GL context class from
+:func:`gl_context_class`, so it works even if MuJoCo was imported before the choice.
 """
 
 import os
@@ -46,10 +47,13 @@ def probe(backend: str) -> tuple[bool, str]:
     return works, "" if works or not lines else lines[-1]
 
 
-def _set(backend: str) -> str:
+def _set(backend: str, force_platform: bool) -> str:
     os.environ["MUJOCO_GL"] = backend
     if backend in CANDIDATES:
-        os.environ.setdefault("PYOPENGL_PLATFORM", backend)
+        if force_platform:
+            os.environ["PYOPENGL_PLATFORM"] = backend
+        else:
+            os.environ.setdefault("PYOPENGL_PLATFORM", backend)
     return backend
 
 
@@ -64,13 +68,13 @@ def ensure_gl_backend() -> str:
         return _chosen
     user = os.environ.get("MUJOCO_GL", "").strip()
     if user:
-        _chosen = _set(user)
+        _chosen = _set(user.lower(), force_platform=False)
         return _chosen
     failures = []
     for backend in CANDIDATES:
         works, diagnostic = probe(backend)
         if works:
-            _chosen = _set(backend)
+            _chosen = _set(backend, force_platform=True)
             return _chosen
         failures.append(f"{backend}: {diagnostic or 'failed'}")
     packages = " ".join(DEBIAN_PACKAGES[b] for b in CANDIDATES)
@@ -83,3 +87,20 @@ def ensure_gl_backend() -> str:
 def gl_backend() -> str:
     """The OpenGL backend MuJoCo renders with here (``egl``, ``osmesa`` or the user's value)."""
     return ensure_gl_backend()
+
+
+def gl_context_class():
+    """The ``GLContext`` class of the chosen backend, imported from MuJoCo's own modules.
+
+    Picking the class here (rather than through ``mujoco.Renderer``, which fixes its backend
+    when ``mujoco`` is first imported) keeps rendering headless even when MuJoCo or
+    dm_control was imported before the backend was chosen.
+    """
+    backend = ensure_gl_backend()
+    if backend == "egl":
+        from mujoco.egl import GLContext
+    elif backend == "osmesa":
+        from mujoco.osmesa import GLContext
+    else:
+        from mujoco.glfw import GLContext
+    return GLContext

@@ -53,6 +53,9 @@ def category_tables(model, background_geoms: tuple[str, ...]) -> dict[int, np.nd
 class SceneRenderer:
     """Renders one camera of a model at 64×64: RGB and the category map.
 
+    Owns its GL context (from :func:`seex.envs.gl.gl_context_class`), MuJoCo render context,
+    scene and camera; one scene update feeds both the RGB and the segmentation pass.
+
     Args:
         model: ``mujoco.MjModel`` (modified: ``vis.quality.offsamples`` in fast mode).
         camera: camera id or name.
@@ -63,13 +66,23 @@ class SceneRenderer:
     def __init__(self, model, camera, background_geoms=(), quality: str = "paper"):
         import mujoco
 
-        self._mujoco = mujoco
+        from seex.envs.gl import gl_context_class
+
+        self._mj, self._model = mujoco, model
         if quality == "fast":
             model.vis.quality.offsamples = 0
-        self._renderer = mujoco.Renderer(model, SIZE, SIZE)
+        self._gl = gl_context_class()(SIZE, SIZE)
+        self._gl.make_current()
+        self._context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
+        self.scene = mujoco.MjvScene(model, maxgeom=2000)
         if quality == "fast":
-            self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
-        self._camera = model.camera(camera).id if isinstance(camera, str) else int(camera)
+            self.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
+        self._option = mujoco.MjvOption()
+        self._camera = mujoco.MjvCamera()
+        self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self._camera.fixedcamid = model.camera(camera).id if isinstance(camera, str) else camera
+        self._rect = mujoco.MjrRect(0, 0, SIZE, SIZE)
         self._tables = category_tables(model, background_geoms)
 
     def render(self, data) -> tuple[np.ndarray, np.ndarray]:
@@ -82,28 +95,72 @@ class SceneRenderer:
             ``(rgb, category)``: uint8 (64, 64, 3) and uint8 (64, 64) with values in
             {SKY, BACKGROUND, AGENT, STATIC}.
         """
-        renderer = self._renderer
-        renderer.update_scene(data, camera=self._camera)
-        rgb = renderer.render()
-        renderer.enable_segmentation_rendering()
-        try:
-            segmentation = renderer.render()
-        finally:
-            renderer.disable_segmentation_rendering()
-        return rgb, self.categorise(segmentation)
+        self._update(data)
+        rgb = self._read(segment=False)
+        segments = self._read(segment=True)
+        ids, types = self._scene_objects()
+        lut = np.concatenate([[SKY], self.classify(ids, types)]).astype(np.uint8)
+        return rgb, lut[segments]
 
-    def categorise(self, segmentation: np.ndarray) -> np.ndarray:
-        """int32 (H, W, 2) (object id, object type) → uint8 (H, W) categories."""
-        ids, types = segmentation[..., 0], segmentation[..., 1]
-        category = np.full(ids.shape, STATIC, np.uint8)
+    def segmentation(self, data) -> np.ndarray:
+        """Object (id, type) per pixel: int32 (64, 64, 2), (-1, -1) where nothing is drawn."""
+        self._update(data)
+        segments = self._read(segment=True)
+        ids, types = self._scene_objects()
+        return np.stack([np.concatenate([[-1], ids]), np.concatenate([[-1], types])], -1)[segments]
+
+    def classify(self, ids: np.ndarray, types: np.ndarray) -> np.ndarray:
+        """Categories of objects given by (id, type), int arrays of one shape → uint8."""
+        category = np.full(np.shape(ids), STATIC, np.uint8)
         category[types == -1] = SKY
         for kind, table in self._tables.items():
-            where = types == kind
+            where = (types == kind) & (ids >= 0) & (ids < len(table))
             category[where] = table[ids[where]]
         return category
 
+    def _update(self, data) -> None:
+        mj = self._mj
+        self._gl.make_current()
+        mj.mjv_updateScene(self._model, data, self._option, None, self._camera,
+                           mj.mjtCatBit.mjCAT_ALL, self.scene)
+
+    def _read(self, segment: bool) -> np.ndarray:
+        """Draw the updated scene: RGB uint8 (64, 64, 3), or int (64, 64) segment index
+        (0: nothing drawn, k: the scene's geom with segid k - 1), top row first."""
+        mj, flags = self._mj, self.scene.flags
+        pixels = np.empty((SIZE, SIZE, 3), np.uint8)
+        saved = flags.copy()
+        if segment:
+            flags[mj.mjtRndFlag.mjRND_SEGMENT] = flags[mj.mjtRndFlag.mjRND_IDCOLOR] = True
+        try:
+            mj.mjr_render(self._rect, self.scene, self._context)
+            mj.mjr_readPixels(pixels, None, self._rect, self._context)
+        finally:
+            np.copyto(flags, saved)
+        pixels = pixels[::-1]
+        if not segment:
+            return np.ascontiguousarray(pixels)
+        return pixels.astype(np.int32) @ np.array([1, 1 << 8, 1 << 16], np.int32)
+
+    def _scene_objects(self) -> tuple[np.ndarray, np.ndarray]:
+        """(object id, object type) of the scene's geoms by segid: two int32 (ngeom,)."""
+        count = self.scene.ngeom
+        ids, types = np.full(count, -2, np.int32), np.full(count, -2, np.int32)
+        for geom in self.scene.geoms[:count]:
+            if 0 <= geom.segid < count:
+                ids[geom.segid], types[geom.segid] = geom.objid, geom.objtype
+        return ids, types
+
     def close(self) -> None:
-        """Free the GL context."""
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        """Free the MuJoCo render context and the GL context."""
+        if self._gl is not None:
+            self._gl.make_current()
+            self._context.free()
+            self._gl.free()
+            self._gl = None
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 -- interpreter shutdown: GL libraries may be gone
+            pass

@@ -21,8 +21,9 @@ User sources: a path to a video file or a folder searched recursively for videos
 ``JPEGImages/480p/<seq>/*.jpg``); Kinetics ``<split>/<label>/*.mp4`` trees work as they are
 (point at ``<split>/driving_car`` for one class). Prefix the path with ``gray:`` to convert it
 to grayscale like the paper's driving-car set. Frames are centre-cropped to a square, resized
-to 64×64 once and cached under ``$SEEX_CACHE_DIR/videos`` (default ``~/.cache/seex/videos``),
-keyed by the files' paths, sizes and modification times, so a changed folder is re-read.
+to 64×64 once (at most MAX_FRAMES_PER_CLIP frames per clip, MAX_FRAMES in all) and cached
+under ``$SEEX_CACHE_DIR/videos`` (default ``~/.cache/seex/videos``), keyed by the files'
+paths, sizes and modification times, so a changed folder is re-read.
 """
 
 import hashlib
@@ -44,6 +45,7 @@ VIDEO_EXTENSIONS = (".mp4", ".avi", ".mkv", ".webm", ".mov")
 IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png")
 CACHE_VERSION = 1
 MAX_FRAMES_PER_CLIP = 600
+MAX_FRAMES = 60_000  # a user source keeps at most this many frames (≈ 740 MB at 64×64×3)
 GRAY_PREFIX = "gray:"
 
 
@@ -293,15 +295,27 @@ def folder_source(path, grayscale: bool = False) -> VideoSource:
             f"video folder {str(root)!r} is empty: no videos ({'/'.join(VIDEO_EXTENSIONS)}) "
             f"and no image sequences ({'/'.join(IMAGE_EXTENSIONS)}) under it")
     files = videos + [f for images in sequences.values() for f in images]
-    key = _cache_key("folder", files, {"grayscale": grayscale, "max": MAX_FRAMES_PER_CLIP})
+    options = {"grayscale": grayscale, "per_clip": MAX_FRAMES_PER_CLIP, "total": MAX_FRAMES}
+    key = _cache_key("folder", files, options)
 
     def build() -> np.ndarray:
-        clips = [decode_video(v)[0] for v in videos]
-        clips += [read_image_sequence(folder, images) for folder, images in sequences.items()]
-        frames = np.concatenate(clips)
+        frames = np.concatenate(list(_read_clips(videos, sequences)))
         return to_grayscale(frames) if grayscale else frames
 
     return VideoSource(("gray:" if grayscale else "") + str(root), _cached(key, build))
+
+
+def _read_clips(videos: list[Path], sequences: dict[Path, list[Path]]):
+    """Yield the clips of a user source in order until MAX_FRAMES frames have been read."""
+    total = 0
+    readers = [lambda v=v: decode_video(v)[0] for v in videos]
+    readers += [lambda f=f, i=i: read_image_sequence(f, i) for f, i in sequences.items()]
+    for read in readers:
+        clip = read()[: MAX_FRAMES - total]
+        total += len(clip)
+        yield clip
+        if total >= MAX_FRAMES:
+            return
 
 
 # --- built-in banks ----------------------------------------------------------------------------
@@ -345,6 +359,7 @@ def builtin_source(bank: str) -> VideoSource:
         raise UnknownDistractorsError(_unknown_message(bank))
     if bank not in _BANKS:
         files = [packaged_video_dir() / name for name, _, _ in PACKAGED[bank]]
-        key = _cache_key(bank, files, {"procedural": procedural.VERSION})
+        options = {"procedural": procedural.VERSION, "clips": PACKAGED[bank]}
+        key = _cache_key(bank, files, options)
         _BANKS[bank] = VideoSource(bank, _cached(key, lambda: _build_bank(bank)))
     return _BANKS[bank]

@@ -284,3 +284,11 @@ def test_dilate_grows_by_one_pixel():
     mask = np.zeros((5, 5), bool)
     mask[2, 2] = True
     assert dilate(mask).sum() == 5 and dilate(mask)[1, 2] and not dilate(mask)[1, 1]
+
+
+def test_passes_gymnasium_env_checker():
+    from gymnasium.utils.env_checker import check_env
+
+    env = make_env("quadruped_run", distractors="random", seed=0, render="fast")
+    check_env(env, skip_render_check=True)
+    env.close()

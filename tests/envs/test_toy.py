@@ -139,3 +139,9 @@ def test_random_goal_mode_moves_goal():
     env = make_env("toy_reach", distractors="none", seed=0, goal="random")
     goals = {tuple(env.reset(seed=s)[1]["state"][2:]) for s in range(5)}
     assert len(goals) == 5
+
+
+def test_passes_gymnasium_env_checker():
+    from gymnasium.utils.env_checker import check_env
+
+    check_env(make_env("toy_reach", distractors="random", seed=0), skip_render_check=True)

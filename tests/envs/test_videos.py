@@ -181,3 +181,11 @@ def test_unlistable_subfolder_raises(tmp_path, cache, monkeypatch):
 def test_unknown_name_is_not_taken_for_a_path():
     with pytest.raises(UnknownDistractorsError, match="valid: none, driving, random"):
         make_source("kinetics")
+
+
+def test_total_frame_cap(tmp_path, cache, monkeypatch):
+    monkeypatch.setattr(videos, "MAX_FRAMES", 5)
+    write_jpegs(tmp_path / "a", 3)
+    write_jpegs(tmp_path / "b", 3)
+    write_jpegs(tmp_path / "c", 3)
+    assert len(make_source(str(tmp_path))) == 5

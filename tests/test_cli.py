@@ -34,7 +34,7 @@ def _lines(path: Path) -> list[dict]:
 @pytest.fixture(scope="module")
 def toy_pretrain(tmp_path_factory) -> Path:
     run_dir = tmp_path_factory.mktemp("cli") / "pt"
-    assert seex("pretrain", "agent=seex", *TOY, "frames=1200", "snapshots=[600]",
+    assert seex("pretrain", "agent=seex", *TOY, "frames=800", "snapshots=[400]",
                 f"run_dir={run_dir}") == 0
     return run_dir
 
@@ -42,7 +42,7 @@ def toy_pretrain(tmp_path_factory) -> Path:
 def test_pretrain_writes_every_file(toy_pretrain):
     run_dir = toy_pretrain
     assert sorted(p.name for p in (run_dir / "snapshots").iterdir()) == [
-        "snapshot_1200.pt", "snapshot_600.pt"]
+        "snapshot_400.pt", "snapshot_800.pt"]
     for name in ("config.yaml", "metrics.jsonl", "done.json"):
         assert (run_dir / name).is_file(), name
     assert list((run_dir / "tb").iterdir()) and list((run_dir / "replay").glob("*.npz"))
@@ -51,19 +51,19 @@ def test_pretrain_writes_every_file(toy_pretrain):
     assert {"pretrain/wm/endo/kl", "pretrain/wm/exo/kl", "episode/return", "perf/fps"} <= keys
     assert not any(k.startswith("pretrain/wm/reward") for k in keys)  # reward never learned
     done = json.loads((run_dir / "done.json").read_text())
-    assert done["frames"] == 1200 and done["updates"] > 0
+    assert done["frames"] == 800 and done["updates"] > 0
 
 
 def test_rerunning_a_finished_run_does_nothing(toy_pretrain, capsys):
-    before = (toy_pretrain / "snapshots" / "snapshot_600.pt").stat().st_mtime_ns
-    assert seex("pretrain", "agent=seex", *TOY, "frames=1200", "snapshots=[600]",
+    before = (toy_pretrain / "snapshots" / "snapshot_400.pt").stat().st_mtime_ns
+    assert seex("pretrain", "agent=seex", *TOY, "frames=800", "snapshots=[400]",
                 f"run_dir={toy_pretrain}") == 0
     assert "already holds a finished run" in capsys.readouterr().out
-    assert (toy_pretrain / "snapshots" / "snapshot_600.pt").stat().st_mtime_ns == before
+    assert (toy_pretrain / "snapshots" / "snapshot_400.pt").stat().st_mtime_ns == before
 
 
 def test_finetune_and_eval(toy_pretrain, tmp_path):
-    snapshot = toy_pretrain / "snapshots" / "snapshot_600.pt"
+    snapshot = toy_pretrain / "snapshots" / "snapshot_400.pt"
     run_dir = tmp_path / "ft"
     assert seex("finetune", f"snapshot={snapshot}", "task=toy_reach", "frames=600",
                 "train.eval_every=300", "train.eval_episodes=2", "logger.progress=false",
@@ -74,14 +74,14 @@ def test_finetune_and_eval(toy_pretrain, tmp_path):
     for key in ("agent", "task", "distractors", "seed", "pretrain_frames", "finetune_frames",
                 "return_mean", "normalized_score"):
         assert key in result, key
-    assert result["pretrain_frames"] == 600 and result["finetune_frames"] == 600
+    assert result["pretrain_frames"] == 400 and result["finetune_frames"] == 600
     assert result["distractors"] == "driving"  # inherited from the pre-training run
     assert result["normalized_score"] == pytest.approx(result["return_mean"]
                                                        / EXPERT_SCORES["toy_reach"])
     keys = set().union(*read_metrics(run_dir))
     assert "finetune/wm/reward" in keys and "finetune/behavior/actor_loss" in keys
     out = tmp_path / "eval.json"
-    assert seex("eval", f"snapshot={run_dir / 'snapshots' / 'snapshot_600.pt'}",
+    assert seex("eval", f"snapshot={run_dir / 'snapshots' / 'snapshot_400.pt'}",
                 "distractors=random", "episodes=2", f"out={out}") == 0
     evaluated = json.loads(out.read_text())
     assert evaluated["distractors"] == "random" and len(evaluated["returns"]) == 2
@@ -177,14 +177,14 @@ def test_run_dir_that_is_a_file(tmp_path, capsys):
 
 def test_run_dir_of_another_config_is_refused(toy_pretrain, capsys):
     before = (toy_pretrain / "config.yaml").read_text()
-    assert seex("pretrain", "agent=seex", *TOY, "frames=1300", "snapshots=[600]",
+    assert seex("pretrain", "agent=seex", *TOY, "frames=900", "snapshots=[400]",
                 f"run_dir={toy_pretrain}") == 2
     assert "frames" in capsys.readouterr().err
     assert (toy_pretrain / "config.yaml").read_text() == before
 
 
 def test_finetune_of_an_incompatible_snapshot(toy_pretrain, tmp_path, capsys):
-    snapshot = toy_pretrain / "snapshots" / "snapshot_600.pt"
+    snapshot = toy_pretrain / "snapshots" / "snapshot_400.pt"
     ft = tmp_path / "ft"
     assert seex("finetune", f"snapshot={snapshot}", "task=toy_reach", "frames=300",
                 "train.eval_episodes=1", "logger.progress=false", f"run_dir={ft}") == 0

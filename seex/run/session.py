@@ -101,6 +101,23 @@ def evaluate(cfg) -> dict[str, Any]:
 
 # ------------------------------------------------------------------------- the execution
 def _execute(cfg, phase, run_dir: Path, kind: str) -> dict[str, Any]:
+    """Run a phase in ``run_dir``, keeping the marks ``seex sweep status`` reads up to date."""
+    try:
+        result = _execute_run(cfg, phase, run_dir, kind)
+    except Exception as error:
+        if (run_dir / "config.yaml").is_file():  # a seex run: status reports it as failed
+            mark_finished(run_dir, error)
+        raise
+    except BaseException:  # interrupted (Ctrl-C, SLURM signal): resumable, not failed
+        if (run_dir / "running.json").is_file():
+            mark_finished(run_dir)
+        raise
+    if (run_dir / "running.json").is_file():
+        mark_finished(run_dir)
+    return result
+
+
+def _execute_run(cfg, phase, run_dir: Path, kind: str) -> dict[str, Any]:
     from omegaconf import OmegaConf
 
     from seex.run import checkpoint
@@ -140,17 +157,9 @@ def _execute(cfg, phase, run_dir: Path, kind: str) -> dict[str, Any]:
         with _progress(cfg, phase, run) as bar:
             run.progress = bar
             train(run, phase)
-        result = _finish(cfg, run, kind)
-    except Exception as error:
-        mark_finished(run_dir, error)  # sweep status reports it as failed, with this line
-        raise
-    except BaseException:  # interrupted (Ctrl-C, SLURM signal): resumable, not failed
-        mark_finished(run_dir)
-        raise
+        return _finish(cfg, run, kind)
     finally:
         run.logger.close()
-    mark_finished(run_dir)
-    return result
 
 
 def _prepare(run_dir: Path, resolved: dict, kind: str) -> str:

@@ -2,11 +2,12 @@
 
 Measures walker_walk, quadruped_walk and jaco_reach_top_left with ``distractors="none"`` and
 ``"driving"`` under both render qualities, plus toy_reach, in one process. The two distractor
-settings of a task are timed in interleaved rounds (same machine load for both), and the
-compositing cost is reported as ``none_steps_per_s / driving_steps_per_s - 1`` (target
-≤ 15 %). Writes ``bench/results/envs.json``.
+settings of a task step in lockstep (same seed, same actions, one step of each in turn), so a
+busy shared machine slows both alike; the compositing cost is reported as
+``none_steps_per_s / driving_steps_per_s - 1`` (target ≤ 15 %), next to the time of the
+compositing operation alone. Writes ``bench/results/envs.json``.
 
-Usage: ``.venv/bin/python bench/envs.py [--steps 40] [--rounds 3]``
+Usage: ``.venv/bin/python bench/envs.py [--steps 100]``
 """
 
 import argparse
@@ -20,6 +21,7 @@ import numpy as np
 
 from seex.envs import make_env
 from seex.envs.gl import gl_backend
+from seex.envs.render import BACKGROUND, SKY
 
 TASKS = ("walker_walk", "quadruped_walk", "jaco_reach_top_left")
 DISTRACTORS = ("none", "driving")
@@ -27,59 +29,73 @@ RENDERS = ("paper", "fast")
 RESULTS = Path(__file__).parent / "results" / "envs.json"
 
 
-def time_steps(env, steps: int, rng: np.random.Generator) -> float:
-    """Seconds for ``steps`` agent steps with uniform random actions (resets excluded)."""
-    shape = env.action_space.shape
-    elapsed = 0.0
-    for _ in range(steps):
-        action = rng.uniform(-1, 1, shape).astype(np.float32)
-        start = time.perf_counter()
-        _, _, terminated, truncated, _ = env.step(action)
-        elapsed += time.perf_counter() - start
-        if terminated or truncated:
-            env.reset()
+def timed_step(env, action) -> float:
+    """Seconds of one ``env.step`` (resetting, untimed, at the end of an episode)."""
+    start = time.perf_counter()
+    _, _, terminated, truncated, _ = env.step(action)
+    elapsed = time.perf_counter() - start
+    if terminated or truncated:
+        env.reset()
     return elapsed
 
 
-def measure_pair(task: str, render: str, steps: int, rounds: int) -> dict[str, float]:
-    """Steps/s of ``none`` and ``driving`` for one task and render, interleaved rounds."""
+def measure_pair(task: str, render: str, steps: int) -> dict[str, float]:
+    """Steps/s of ``none`` and ``driving`` for one task and render, stepped in lockstep."""
     envs = {d: make_env(task, distractors=d, seed=0, render=render) for d in DISTRACTORS}
     seconds = dict.fromkeys(DISTRACTORS, 0.0)
     rng = np.random.default_rng(0)
     for env in envs.values():
         env.reset(seed=0)
-        time_steps(env, 3, rng)  # warm-up
-    for _ in range(rounds):
+    shape = envs["none"].action_space.shape
+    for step in range(steps + 3):  # the first 3 steps warm up
+        action = rng.uniform(-1, 1, shape).astype(np.float32)
         for name, env in envs.items():
-            seconds[name] += time_steps(env, steps, rng)
+            elapsed = timed_step(env, action)
+            seconds[name] += elapsed if step >= 3 else 0.0
+    composite = composite_seconds(envs["driving"])
     for env in envs.values():
         env.close()
-    return {name: steps * rounds / seconds[name] for name in DISTRACTORS}
+    speed = {name: steps / seconds[name] for name in DISTRACTORS}
+    return {**speed, "composite_ms": composite * 1e3}
+
+
+def composite_seconds(env, repeats: int = 200) -> float:
+    """Seconds of the compositing operation alone (frame lookup + masked replace)."""
+    rgb, category = env.render(), env.segmentation
+    start = time.perf_counter()
+    for step in range(repeats):
+        background = env._stream.frame(step)
+        replace = (category == SKY) | (category == BACKGROUND)
+        np.where(replace[..., None], background, rgb)
+    return (time.perf_counter() - start) / repeats
 
 
 def measure_toy(steps: int = 3000) -> float:
+    """Agent steps/s of toy_reach with the driving background."""
     env = make_env("toy_reach", distractors="driving", seed=0)
     env.reset(seed=0)
-    return steps / time_steps(env, steps, np.random.default_rng(0))
+    actions = np.random.default_rng(0).uniform(-1, 1, (steps, 2)).astype(np.float32)
+    return steps / sum(timed_step(env, action) for action in actions)
 
 
 def table(rows: list[dict]) -> str:
-    lines = [f"{'task':<22}{'render':<8}{'none sps':>10}{'driving sps':>13}{'cost':>8}"]
+    lines = [f"{'task':<22}{'render':<8}{'none sps':>10}{'driving sps':>13}{'cost':>8}"
+             f"{'composite ms':>14}"]
     for row in rows:
         lines.append(f"{row['task']:<22}{row['render']:<8}{row['none']:>10.1f}"
-                     f"{row['driving']:>13.1f}{row['composite_cost']:>+8.1%}")
+                     f"{row['driving']:>13.1f}{row['composite_cost']:>+8.1%}"
+                     f"{row['composite_ms']:>14.3f}")
     return "\n".join(lines)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=40, help="agent steps per round")
-    parser.add_argument("--rounds", type=int, default=3, help="interleaved rounds per pair")
+    parser.add_argument("--steps", type=int, default=100, help="timed agent steps per env")
     args = parser.parse_args()
     rows = []
     for task in TASKS:
         for render in RENDERS:
-            speed = measure_pair(task, render, args.steps, args.rounds)
+            speed = measure_pair(task, render, args.steps)
             rows.append({"task": task, "render": render, **speed,
                          "composite_cost": speed["none"] / speed["driving"] - 1})
     by_key = {(r["task"], r["render"]): r for r in rows}
@@ -93,7 +109,7 @@ def main() -> None:
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     RESULTS.write_text(json.dumps({
         "gl_backend": gl_backend(), "machine": platform.platform(), "cpus": os.cpu_count(),
-        "steps_per_round": args.steps, "rounds": args.rounds, "rows": rows,
+        "steps": args.steps, "rows": rows,
         "fast_over_paper": speedups, "toy_reach_steps_per_s": toy}, indent=2) + "\n")
     print(f"wrote {RESULTS}")
 

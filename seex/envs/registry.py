@@ -31,7 +31,7 @@ EXPERT_SCORES = {
     "jaco_reach_top_right": 223.0,
     "jaco_reach_bottom_left": 193.0,
     "jaco_reach_bottom_right": 203.0,
-    "toy_reach": 98.8,
+    "toy_reach": 98.9,
 }
 
 #: The task each domain's reward-free pre-training runs in (URLB's "primal" tasks).

@@ -19,6 +19,8 @@ from seex.envs.errors import (
     UnknownTaskError,
     VideoSourceError,
 )
+from seex.envs.gl import gl_backend
+from seex.envs.preview import preview_strip, write_preview
 from seex.envs.registry import EXPERT_SCORES, PRIMAL_TASKS, TASKS, check_task, domain_of
 
 RENDER_MODES = ("paper", "fast")
@@ -35,7 +37,10 @@ __all__ = [
     "UnknownTaskError",
     "VideoSourceError",
     "domain_of",
+    "gl_backend",
     "make_env",
+    "preview_strip",
+    "write_preview",
 ]
 
 

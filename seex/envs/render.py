@@ -99,15 +99,8 @@ class SceneRenderer:
         rgb = self._read(segment=False)
         segments = self._read(segment=True)
         ids, types = self._scene_objects()
-        lut = np.concatenate([[SKY], self.classify(ids, types)]).astype(np.uint8)
-        return rgb, lut[segments]
-
-    def segmentation(self, data) -> np.ndarray:
-        """Object (id, type) per pixel: int32 (64, 64, 2), (-1, -1) where nothing is drawn."""
-        self._update(data)
-        segments = self._read(segment=True)
-        ids, types = self._scene_objects()
-        return np.stack([np.concatenate([[-1], ids]), np.concatenate([[-1], types])], -1)[segments]
+        lut = np.concatenate([[SKY], self.classify(ids, types), [STATIC]]).astype(np.uint8)
+        return rgb, lut[np.minimum(segments, len(lut) - 1)]  # unknown colour → STATIC
 
     def classify(self, ids: np.ndarray, types: np.ndarray) -> np.ndarray:
         """Categories of objects given by (id, type), int arrays of one shape → uint8."""

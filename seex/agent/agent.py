@@ -113,14 +113,15 @@ class Agent(nn.Module):
         """Check and move a replay batch (``docs/interfaces.md``) to the device."""
         return prepare_batch(batch, self.action_size, self.device)
 
-    def train(self, batch: dict[str, Tensor] | bool = True,
-              reward: str = "intrinsic") -> dict[str, float] | Agent:
+    def train(self, batch: dict[str, Tensor] | bool = True, reward: str = "intrinsic",
+              world_model_only: bool = False) -> dict[str, float] | Agent:
         """One update of every part on a replay batch; returns float metrics.
 
         Args:
             batch: ``image uint8 [B, T, 64, 64, 3]``, ``action [B, T, A]``, ``reward [B, T]``,
                 ``is_first [B, T]`` (CPU tensors). A bool keeps ``nn.Module.train(mode)``.
             reward: ``"intrinsic"`` (pre-training) or ``"extrinsic"`` (fine-tuning).
+            world_model_only: update only the world model (e.g. on a fixed data set).
 
         Returns:
             metrics such as ``wm/recon``, ``wm/endo/kl``, ``intrinsic/loss``, ``actor/loss``.
@@ -131,9 +132,10 @@ class Agent(nn.Module):
             raise SeexError(f"reward={reward!r} is not valid; choose one of {list(REWARDS)}")
         data = self.prepare(batch)
         metrics, output = self.train_world_model(data, use_reward=reward == "extrinsic")
-        if reward == "intrinsic" and self.intrinsic is not None:
-            metrics |= self.train_intrinsic(data, output)
-        metrics |= self.train_behavior(output, reward)
+        if not world_model_only:
+            if reward == "intrinsic" and self.intrinsic is not None:
+                metrics |= self.train_intrinsic(data, output)
+            metrics |= self.train_behavior(output, reward)
         self.updates += 1
         return to_floats(metrics)
 

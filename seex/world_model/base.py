@@ -106,7 +106,8 @@ class WorldModel(nn.Module):
         def act(state: State) -> Tensor:
             feat = state.feat()
             if exo is not None:
-                feat = torch.cat([feat, exo.map(lambda x: x[:, next(step)]).feat()], -1)
+                h = next(step)
+                feat = torch.cat([feat, exo.map(lambda x: x[:, h]).feat()], -1)
             return policy(feat.detach())
 
         endo, action = self.endo.rssm.imagine(start["endo"], horizon, act)

@@ -1,7 +1,7 @@
 # @package _global_
 # small: CPU-friendly sizes (see the README's separation and speed figures).
 agent:
-  precision: fp32
+  precision: bf16
   batch_size: 8
   batch_length: 32
   world_model:

@@ -1,0 +1,93 @@
+"""Does SeeX's mask pick the agent? Mask IoU vs updates on ``toy_reach`` (a benchmark, not a test).
+
+Collects a fixed data set of random-policy episodes from ``toy_reach`` (agent + look-alike
+object + video background), trains only SeeX's world model on uniformly sampled chunks, and
+every ``--eval-every`` updates scores the learned mask on fresh episodes
+(``seex.analysis.separation``). ``--zero-actions`` is the control: the same run with the
+actions hidden from the model (all zeros), which must not separate the agent.
+
+    python bench/separation.py --preset small --minutes 30
+    python bench/separation.py --preset small --updates 1500 --zero-actions
+    python bench/separation.py --updates 800 world_model.exo_rec_scale=3  # any agent override
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import torch
+
+from seex.agent import load_agent_config, make_agent
+from seex.analysis.separation import (
+    EpisodeSet,
+    collect_episodes,
+    fit_world_model,
+    separation_scores,
+)
+from seex.envs import make_env
+
+
+def parse() -> argparse.Namespace:
+    """Command-line options."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--preset", default="small", help="agent preset (debug|small|paper)")
+    parser.add_argument("--task", default="toy_reach", help="environment task")
+    parser.add_argument("--distractors", default="driving", help="background source")
+    parser.add_argument("--minutes", type=float, default=0.0, help="wall-clock budget (0 = none)")
+    parser.add_argument("--updates", type=int, default=2000, help="maximum updates")
+    parser.add_argument("--episodes", type=int, default=40, help="training episodes collected")
+    parser.add_argument("--eval-every", type=int, default=100, help="updates between scores")
+    parser.add_argument("--eval-episodes", type=int, default=3, help="fresh episodes per score")
+    parser.add_argument("--zero-actions", action="store_true", help="control: hide actions")
+    parser.add_argument("--seed", type=int, default=0, help="seed of data, model and sampling")
+    parser.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+    parser.add_argument("--device", default="cpu", help="torch device")
+    parser.add_argument("--out", default="", help="JSON file for the curve (default: none)")
+    parser.add_argument("overrides", nargs="*", help="agent config overrides key=value")
+    return parser.parse_args()
+
+
+def main() -> None:
+    """Train, score periodically, print the curve."""
+    args = parse()
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(args.seed)
+    config = load_agent_config(args.preset, "seex", "toy", args.overrides)
+    env = make_env(args.task, distractors=args.distractors, seed=args.seed)
+    data = EpisodeSet(collect_episodes(env, args.episodes, args.seed), seed=args.seed)
+    agent = make_agent(config, env.action_space.shape[0], args.device)
+    start, curve = time.perf_counter(), []
+    label = "zero-action control" if args.zero_actions else "actions"
+    print(f"# {args.task}/{args.distractors} preset={args.preset} {label} {args.overrides}")
+    print(f"{'updates':>7} {'min':>6} {'iou':>6} {'soft':>6} {'distr':>6} {'m_area':>6} "
+          f"{'a_area':>6} {'recon':>8}")
+
+    class Budget(Exception):
+        pass
+
+    def report(update: int, metrics: dict[str, float]) -> None:
+        scores = separation_scores(agent, env, args.eval_episodes, seed=10_000 + args.seed,
+                                   policy="random", zero_actions=args.zero_actions)
+        minutes = (time.perf_counter() - start) / 60
+        curve.append({"updates": update, "minutes": minutes, **scores,
+                      "recon": metrics["wm/recon"], "exo_rec": metrics["wm/exo_rec"]})
+        print(f"{update:7d} {minutes:6.2f} {scores['mask_iou']:6.3f} {scores['soft_iou']:6.3f} "
+              f"{scores.get('distractor_iou', float('nan')):6.3f} {scores['mask_area']:6.3f} "
+              f"{scores['agent_area']:6.3f} {metrics['wm/recon']:8.2f}", flush=True)
+        if args.minutes and minutes >= args.minutes:
+            raise Budget
+
+    try:
+        fit_world_model(agent, data, args.updates, args.zero_actions, report, args.eval_every)
+    except Budget:
+        pass
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(json.dumps({"args": vars(args), "curve": curve}, indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""Analyses of trained agents (separation of the learned mask; later uncertainty, OOD, ...)."""

@@ -1,0 +1,200 @@
+"""How well SeeX's learned mask separates the agent from everything else.
+
+:func:`separation_scores` rolls the world model's posterior over fresh episodes and compares
+the final mask ``m`` with the environment's ground-truth masks, which exist only for
+evaluation (nothing in training reads them):
+
+* ``mask_iou``: IoU of ``mean_c(m) > 0.5`` (the 3 mask channels averaged, then thresholded)
+  with ``info["agent_mask"]``;
+* ``soft_iou``: threshold-free ``Σ min(m̄, g) / Σ max(m̄, g)`` with ``m̄ = mean_c(m)`` and the
+  binary ground truth ``g`` (equals the IoU when ``m̄`` is binary);
+* ``agent_area``: mean fraction of agent pixels (the IoU an all-ones mask would score);
+* ``mask_area``: mean fraction of pixels with ``m̄ > 0.5``;
+* ``distractor_iou``: IoU of the binary mask with ``info["distractor_mask"]`` (the look-alike
+  object of ``toy_reach``), when the environment provides one.
+
+Intersections and unions are pooled over every frame of every episode (so frames where the
+agent is small weigh less, and no frame is undefined).
+
+For benchmarks and learning tests, :func:`collect_episodes`, :class:`EpisodeSet` and
+:func:`fit_world_model` train only the world model on a small fixed data set of episodes with
+uniformly sampled chunks — a fitting loop, not an RL loop (that lives in ``seex.run``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import torch
+
+from seex.world_model.data import Batch
+
+TRAIN_KEYS = ("image", "action", "reward", "is_first", "is_terminal")
+TRUTH_KEYS = ("agent_mask", "distractor_mask")
+
+
+def collect_episodes(env: Any, episodes: int, seed: int, agent: Any = None,
+                     mode: str = "train") -> list[dict[str, np.ndarray]]:
+    """Run whole episodes and return them as arrays with a leading time axis ``[L + 1, ...]``.
+
+    Step ``t`` holds ``o_t``, ``a_{t-1}`` (zeros at the first step), ``r_t``, the flags, and
+    the ground-truth masks of ``o_t`` (for scoring only).
+
+    Args:
+        env: a ``seex.envs`` environment.
+        episodes: how many.
+        seed: seeds the first reset and the random policy.
+        agent: act with ``agent.act`` (``mode``); ``None`` = uniform random actions.
+        mode: ``"train"`` (sampled actions) or ``"eval"`` (mean actions) for the agent.
+    """
+    rng = np.random.default_rng(seed)
+    space = env.action_space
+    found = []
+    for index in range(episodes):
+        obs, info = env.reset(seed=seed + index)
+        steps = [_step(obs, info, np.zeros(space.shape, np.float32), 0.0, True, False)]
+        state, done = None, False
+        while not done:
+            if agent is None:
+                action = rng.uniform(space.low, space.high).astype(np.float32)
+            else:
+                batch = {"image": obs["image"][None], "is_first": np.array([len(steps) == 1])}
+                action, state = agent.act(batch, state, mode=mode)
+                action = action[0]
+            obs, reward, terminated, truncated, info = env.step(action)
+            done = terminated or truncated
+            steps.append(_step(obs, info, action, reward, False, terminated))
+        found.append({key: np.stack([s[key] for s in steps]) for key in steps[0]})
+    return found
+
+
+def _step(obs: dict, info: dict, action: np.ndarray, reward: float, first: bool,
+          terminal: bool) -> dict[str, np.ndarray]:
+    step = {"image": obs["image"], "action": np.asarray(action, np.float32),
+            "reward": np.float32(reward), "is_first": np.bool_(first),
+            "is_terminal": np.bool_(terminal)}
+    for key in TRUTH_KEYS:
+        if key in info:
+            step[key] = np.asarray(info[key], bool)
+    return step
+
+
+class EpisodeSet:
+    """A fixed set of episodes with uniform sampling of ``[B, T]`` chunks (training keys only).
+
+    Args:
+        episodes: output of :func:`collect_episodes`.
+        seed: seed of the sampler.
+    """
+
+    def __init__(self, episodes: list[dict[str, np.ndarray]], seed: int = 0):
+        self.episodes = [{k: e[k] for k in TRAIN_KEYS} for e in episodes]
+        self.rng = np.random.default_rng(seed)
+
+    def sample(self, batch: int, length: int) -> dict[str, torch.Tensor]:
+        """``batch`` chunks of ``length`` steps: CPU tensors ``[B, T, ...]`` (replay format).
+
+        Each chunk starts a fresh latent state (``is_first[:, 0] = True``, zero action).
+        """
+        lengths = np.array([len(e["image"]) for e in self.episodes])
+        chunks = lengths - length + 1
+        if (chunks <= 0).all():
+            raise ValueError(f"no episode has {length} steps (lengths {sorted(set(lengths))})")
+        chunks = np.maximum(chunks, 0)
+        which = self.rng.choice(len(chunks), size=batch, p=chunks / chunks.sum())
+        starts = (self.rng.random(batch) * chunks[which]).astype(int)
+        out = {key: torch.from_numpy(np.stack([self.episodes[e][key][s:s + length]
+                                               for e, s in zip(which, starts, strict=True)]))
+               for key in TRAIN_KEYS}
+        out["is_first"][:, 0] = True
+        out["action"][:, 0] = 0.0
+        return out
+
+
+def fit_world_model(agent: Any, data: EpisodeSet, updates: int, zero_actions: bool = False,
+                    callback: Callable[[int, dict[str, float]], None] | None = None,
+                    every: int = 100) -> None:
+    """Train only the agent's world model for ``updates`` steps on ``data``.
+
+    Args:
+        agent: a SeeX (or any) agent from ``make_agent``.
+        data: the episodes.
+        updates: number of updates.
+        zero_actions: the control experiment: the model is shown all-zero actions, so only
+            what the actions do is hidden from it.
+        callback: called as ``callback(update, metrics)`` every ``every`` updates and at the end.
+        every: callback period.
+    """
+    config = agent.config
+    for update in range(1, updates + 1):
+        batch = data.sample(config.batch_size, config.batch_length)
+        if zero_actions:
+            batch["action"].zero_()
+        metrics = agent.train(batch, reward="intrinsic", world_model_only=True)
+        if callback is not None and (update % every == 0 or update == updates):
+            callback(update, metrics)
+
+
+def episode_batch(episode: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
+    """One episode as a ``[1, L + 1, ...]`` batch of the training keys."""
+    return {key: torch.from_numpy(episode[key][None]) for key in TRAIN_KEYS}
+
+
+@torch.no_grad()
+def episode_masks(agent: Any, episode: dict[str, np.ndarray],
+                  zero_actions: bool = False) -> np.ndarray:
+    """The world model's final mask, channel-averaged, over one episode ``[L + 1, 64, 64]``."""
+    batch = episode_batch(episode)
+    if zero_actions:
+        batch["action"].zero_()
+    data: Batch = agent.prepare(batch)
+    world_model = agent.world_model
+    with agent.autocast():
+        parts = world_model.decode_parts(world_model.observe(data))
+    return parts["mask"][0].float().mean(1).cpu().numpy()
+
+
+def score_masks(mask: np.ndarray, truth: dict[str, np.ndarray]) -> dict[str, float]:
+    """Scores of soft masks ``[N, 64, 64]`` in [0, 1] against ground truths ``[N, 64, 64]``."""
+    binary = mask > 0.5
+    agent = truth["agent_mask"]
+    scores = {"mask_iou": _iou(binary, agent),
+              "soft_iou": float(np.minimum(mask, agent).sum() / max(np.maximum(mask, agent).sum(),
+                                                                    1e-8)),
+              "agent_area": float(agent.mean()), "mask_area": float(binary.mean())}
+    if "distractor_mask" in truth:
+        scores["distractor_iou"] = _iou(binary, truth["distractor_mask"])
+    return scores
+
+
+def _iou(a: np.ndarray, b: np.ndarray) -> float:
+    union = np.logical_or(a, b).sum()
+    return float(np.logical_and(a, b).sum() / union) if union else 0.0
+
+
+def separation_scores(agent: Any, env: Any, episodes: int, seed: int,
+                      policy: str = "agent", zero_actions: bool = False) -> dict[str, float]:
+    """Roll the world model over fresh episodes and score its mask (module docstring).
+
+    Args:
+        agent: a SeeX agent (separated world model).
+        env: an environment whose ``info`` has ``agent_mask`` (and maybe ``distractor_mask``).
+        episodes: number of fresh episodes.
+        seed: seed of their resets (and of the random policy).
+        policy: ``"agent"`` (the agent's exploration policy, sampled) or ``"random"``.
+        zero_actions: show the model zero actions (the control of ``bench/separation.py``).
+
+    Returns:
+        ``{"mask_iou", "soft_iou", "agent_area", "mask_area"[, "distractor_iou"]}``.
+    """
+    if policy not in ("agent", "random"):
+        raise ValueError(f"policy must be 'agent' or 'random', got {policy!r}")
+    if not hasattr(agent.world_model, "mixer"):
+        raise ValueError("separation needs the separated world model (agent name 'seex')")
+    rollouts = collect_episodes(env, episodes, seed, agent if policy == "agent" else None)
+    masks = np.concatenate([episode_masks(agent, e, zero_actions) for e in rollouts])
+    keys = [k for k in TRUTH_KEYS if k in rollouts[0]]
+    truth = {k: np.concatenate([e[k] for e in rollouts]) for k in keys}
+    return score_masks(masks, truth)

@@ -1,0 +1,144 @@
+"""λ-returns (golden), what the actor and critic read, and that behaviour leaves the WM alone."""
+
+import pytest
+import torch
+
+from seex.agent import load_agent_config, make_agent
+from seex.behavior import StreamNorm, discount_weights, lambda_returns
+from seex.world_model import prepare_batch
+from tests.test_world_model import ACTIONS, fake_batch
+
+torch.set_num_threads(1)
+
+
+def test_lambda_returns_golden():
+    reward = torch.tensor([[1.0, 2.0]])
+    value = torch.tensor([[0.5, 1.0, 3.0]])
+    returns = lambda_returns(reward, value, discount=0.9, lam=0.5)
+    # R_1 = 2 + 0.9 (0.5·3 + 0.5·3) = 4.7 ; R_0 = 1 + 0.9 (0.5·1 + 0.5·4.7) = 3.565
+    torch.testing.assert_close(returns, torch.tensor([[3.565, 4.7]]))
+
+
+def test_lambda_returns_limits_are_td0_and_monte_carlo():
+    reward, value = torch.rand(3, 4), torch.rand(3, 5)
+    td0 = lambda_returns(reward, value, 0.99, 0.0)
+    torch.testing.assert_close(td0, reward + 0.99 * value[:, 1:])
+    monte_carlo = lambda_returns(reward, value, 0.99, 1.0)
+    expected = sum(0.99**k * reward[:, k] for k in range(4)) + 0.99**4 * value[:, -1]
+    torch.testing.assert_close(monte_carlo[:, 0], expected)
+
+
+def test_lambda_returns_rejects_misshaped_values():
+    with pytest.raises(ValueError, match=r"expected shape \(3, 5\), got \(3, 4\)"):
+        lambda_returns(torch.rand(3, 4), torch.rand(3, 4), 0.99, 0.95)
+
+
+def test_discount_weights_and_stream_norm_golden():
+    torch.testing.assert_close(discount_weights(3, 0.5, "cpu"), torch.tensor([1.0, 0.5, 0.25]))
+    norm = StreamNorm(momentum=0.95)
+    out = norm(torch.tensor([2.0, -2.0]))
+    torch.testing.assert_close(norm.magnitude, torch.tensor(1.05))  # 0.95·1 + 0.05·2
+    torch.testing.assert_close(out, torch.tensor([2.0, -2.0]) / 1.05)
+
+
+def agent(name="seex", *overrides):
+    torch.manual_seed(0)
+    return make_agent(load_agent_config("debug", name, "toy", overrides), ACTIONS)
+
+
+def starts(model, batch, both=False):
+    output = model.world_model.loss(model.prepare(batch), use_reward=False)
+    names = ("endo", "exo") if both else ("endo",)
+    return {n: output.observed[n].post.detach().flatten() for n in names}, output
+
+
+def test_actor_and_critic_read_only_the_endogenous_state():
+    model = agent()
+    size = model.world_model.endo.feat_size
+    assert model.behavior.actor.net.inputs == size and model.behavior.critic.inputs == size
+    both = agent("seex", "policy_input=both")
+    total = size + both.world_model.exo.feat_size
+    assert both.behavior.actor.net.inputs == total and both.behavior.critic.inputs == total
+
+
+def test_exo_start_does_not_change_the_endo_only_imagination():
+    model = agent()
+    start, _ = starts(model, fake_batch())
+    policy = model.behavior.actor
+    torch.manual_seed(5)
+    first = model.world_model.imagine(start, 3, lambda f: policy(f).mode())
+    noisy = dict(start, exo=start["endo"].map(torch.randn_like))
+    torch.manual_seed(5)
+    second = model.world_model.imagine(noisy, 3, lambda f: policy(f).mode())
+    torch.testing.assert_close(first.policy_feat(), second.policy_feat())
+    assert first.exo is None
+
+
+def test_both_branch_imagination_feeds_the_action_free_exo_prior():
+    model = agent("seex", "policy_input=both")
+    start, _ = starts(model, fake_batch(), both=True)
+    imagined = model.world_model.imagine(start, 3, lambda f: model.behavior.actor(f).mode(),
+                                         both=True)
+    n = start["endo"].deter.shape[0]
+    assert imagined.exo.deter.shape == (n, 4, model.world_model.exo.rssm.deter)
+    assert imagined.policy_feat().shape == (n, 4, model.behavior.actor.net.inputs)
+
+
+@pytest.mark.parametrize("reward", ["intrinsic", "extrinsic"])
+def test_behaviour_training_leaves_world_model_parameters_unchanged(reward):
+    model = agent()
+    _, output = starts(model, fake_batch())
+    before = {k: v.clone() for k, v in model.world_model.state_dict().items()}
+    intrinsic = {k: v.clone() for k, v in model.intrinsic.heads.state_dict().items()}
+    actor = [p.clone() for p in model.behavior.actor.parameters()]
+    model.train_behavior(output, reward)
+    for key, value in model.world_model.state_dict().items():
+        torch.testing.assert_close(value, before[key], msg=f"{key} changed")
+    assert all(p.grad is None for p in model.world_model.parameters())
+    for key, value in model.intrinsic.heads.state_dict().items():
+        torch.testing.assert_close(value, intrinsic[key])
+    assert any(not torch.equal(a, b) for a, b in zip(actor, model.behavior.actor.parameters()))
+
+
+def test_actor_gradient_flows_through_the_dynamics():
+    model = agent()
+    start, _ = starts(model, fake_batch())
+    actor = model.behavior.actor
+    # a reward that depends only on the imagined states: the actor can only influence it
+    # through the actions fed to the (frozen) dynamics
+    imagined = model.world_model.imagine(start, 3, lambda f: actor(f).rsample()[0])
+    imagined.endo.deter[:, 1:].sum().backward()
+    assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in actor.parameters())
+
+
+def test_critic_target_is_copied_every_target_every_updates():
+    model = agent("seex", "behavior.target_every=2")
+    behavior = model.behavior
+    batch = fake_batch()
+    copies = []
+    for _ in range(4):
+        _, output = starts(model, batch)
+        critic = [p.clone() for p in behavior.critic.parameters()]
+        model.train_behavior(output, "intrinsic")
+        copies.append(all(torch.equal(t, c) for t, c in zip(
+            behavior.critic_target.parameters(), critic)))
+    assert copies == [True, False, True, False]
+
+
+def test_extrinsic_behaviour_reads_the_reward_head_and_intrinsic_the_ensemble():
+    model = agent()
+    start, _ = starts(model, fake_batch())
+    imagined = model.world_model.imagine(start, 3, lambda f: model.behavior.actor(f).mode())
+    extrinsic = model.world_model.imagined_reward(imagined)
+    intrinsic = model.intrinsic.reward(imagined)
+    assert extrinsic.shape == intrinsic.shape == imagined.action.shape[:2]
+    assert (intrinsic >= 0).all()
+
+
+def test_prepared_batch_is_unchanged_by_behaviour():
+    data = prepare_batch(fake_batch(), ACTIONS, torch.device("cpu"))
+    image = data.image.clone()
+    model = agent()
+    output = model.world_model.loss(data, use_reward=False)
+    model.train_behavior(output, "intrinsic")
+    torch.testing.assert_close(data.image, image)

@@ -1,0 +1,128 @@
+"""Shapes over leading batch dims, vectorised-ensemble equivalence, distributions."""
+
+import math
+
+import pytest
+import torch
+
+from seex.nets import MLP, ConvDecoder, ConvEncoder, EnsembleLinear, EnsembleMLP
+from seex.nets.distributions import (
+    TanhNormal,
+    categorical_kl,
+    categorical_logits,
+    gaussian_nll,
+    sample_one_hot,
+)
+
+torch.set_num_threads(1)
+
+
+@pytest.mark.parametrize("lead", [(), (3,), (2, 5)])
+def test_mlp_keeps_leading_dims(lead):
+    net = MLP(7, 4, layers=2, units=8, norm=True)
+    assert net(torch.randn(*lead, 7)).shape == (*lead, 4)
+
+
+def test_mlp_rejects_wrong_input_size_with_both_shapes():
+    with pytest.raises(ValueError, match=r"expected \[\.\.\., 7\], got \(2, 6\)"):
+        MLP(7, 4, 1, 8)(torch.randn(2, 6))
+
+
+@pytest.mark.parametrize("lead", [(2,), (2, 3)])
+def test_encoder_embedding_size_and_leading_dims(lead):
+    encoder = ConvEncoder(depth=4)
+    assert encoder(torch.randn(*lead, 3, 64, 64)).shape == (*lead, 128)
+
+
+def test_paper_encoder_gives_1536_and_decoder_layers_are_paper_shaped():
+    assert ConvEncoder(depth=48).outputs == 1536
+    decoder = ConvDecoder(1224, depth=48, outputs=6)
+    kernels = [m.kernel_size[0] for m in decoder.net if isinstance(m, torch.nn.ConvTranspose2d)]
+    assert kernels == [5, 5, 6, 6]
+    assert decoder.linear.out_features == 1536
+    assert not isinstance(decoder.net[-1], torch.nn.ELU)  # no activation after the last layer
+
+
+@pytest.mark.parametrize("outputs", [3, 6])
+def test_decoder_shapes(outputs):
+    decoder = ConvDecoder(10, depth=4, outputs=outputs)
+    assert decoder(torch.randn(2, 3, 10)).shape == (2, 3, outputs, 64, 64)
+
+
+def test_encoder_rejects_wrong_image_shape():
+    with pytest.raises(ValueError, match=r"expected \[\.\.\., 3, 64, 64\], got \(2, 64, 64, 3\)"):
+        ConvEncoder(4)(torch.randn(2, 64, 64, 3))
+
+
+def test_channels_last_gives_the_same_numbers():
+    torch.manual_seed(0)
+    plain = ConvEncoder(4)
+    fast = ConvEncoder(4, channels_last=True)
+    fast.load_state_dict(plain.state_dict())
+    x = torch.randn(2, 3, 64, 64)
+    torch.testing.assert_close(plain(x), fast(x), rtol=1e-4, atol=1e-5)
+
+
+def test_ensemble_linear_equals_a_loop_over_heads():
+    layer = EnsembleLinear(heads=3, inputs=4, outputs=2)
+    x = torch.randn(3, 5, 4)
+    out = layer(x)
+    for k in range(3):
+        torch.testing.assert_close(out[k], x[k] @ layer.weight[k] + layer.bias[k])
+
+
+def test_ensemble_mlp_shape_and_heads_differ():
+    net = EnsembleMLP(heads=5, inputs=6, outputs=3, layers=1, units=8)
+    out = net(torch.randn(2, 4, 6))
+    assert out.shape == (5, 2, 4, 3)
+    assert not torch.allclose(out[0], out[1])
+
+
+def test_ensemble_mlp_head_equals_its_own_mlp():
+    net = EnsembleMLP(heads=2, inputs=3, outputs=2, layers=1, units=4)
+    x = torch.randn(7, 3)
+    first, second = net.layers
+    expected = torch.nn.functional.elu(x @ first.weight[1] + first.bias[1])
+    expected = expected @ second.weight[1] + second.bias[1]
+    torch.testing.assert_close(net(x)[1], expected)
+
+
+def test_one_hot_sample_is_one_hot_with_straight_through_gradient():
+    logits = torch.randn(4, 3, 5, requires_grad=True)
+    sample = sample_one_hot(logits)
+    assert torch.allclose(sample.detach().sum(-1), torch.ones(4, 3))
+    torch.testing.assert_close(sample.detach(), sample.detach().round())  # values 0 or 1
+    (sample * torch.arange(5.0)).sum().backward()
+    assert logits.grad is not None and logits.grad.abs().sum() > 0
+
+
+def test_unimix_mixes_one_percent_uniform():
+    logits = torch.tensor([[[100.0, 0.0, 0.0, 0.0]]])
+    probs = categorical_logits(logits, 0.01).softmax(-1)
+    torch.testing.assert_close(probs, torch.tensor([[[0.9925, 0.0025, 0.0025, 0.0025]]]))
+    assert categorical_logits(logits, 0.0) is logits
+
+
+def test_categorical_kl_golden():
+    p = torch.tensor([[0.5, 0.5]]).log()
+    q = torch.tensor([[0.9, 0.1]]).log()
+    expected = 0.5 * math.log(0.5 / 0.9) + 0.5 * math.log(0.5 / 0.1)
+    assert categorical_kl(p, q).item() == pytest.approx(expected, rel=1e-6)
+
+
+def test_gaussian_nll_golden():
+    target = torch.zeros(2, 3, 4)
+    mean = torch.ones(2, 3, 4)
+    torch.testing.assert_close(gaussian_nll(target, mean, 2), torch.full((2,), 6.0))
+
+
+def test_tanh_normal_log_prob_matches_torch_transformed_distribution():
+    torch.manual_seed(0)
+    mean, std = torch.randn(6, 2), torch.rand(6, 2) + 0.1
+    action, log_prob = TanhNormal(mean, std).rsample()
+    reference = torch.distributions.TransformedDistribution(
+        torch.distributions.Normal(mean, std), [torch.distributions.TanhTransform()])
+    torch.testing.assert_close(log_prob, reference.log_prob(action).sum(-1), rtol=1e-3,
+                               atol=1e-3)
+    assert (action.abs() < 1).all()
+    torch.testing.assert_close(TanhNormal(mean, std).mode(), torch.tanh(mean))

@@ -1,0 +1,159 @@
+"""World-model invariants: mixing formula, mask range, action-free exo prior, loss keys."""
+
+import pytest
+import torch
+
+from seex.agent import load_agent_config
+from seex.agent.agent import build_world_model
+from seex.world_model import MaskMixer, prepare_batch
+from seex.world_model.separated import exo_rec_schedule
+
+torch.set_num_threads(1)
+ACTIONS = 2
+
+
+def fake_batch(batch=2, length=6, seed=0):
+    generator = torch.Generator().manual_seed(seed)
+    is_first = torch.zeros(batch, length, dtype=torch.bool)
+    is_first[:, 0] = True
+    return {"image": torch.randint(0, 256, (batch, length, 64, 64, 3), dtype=torch.uint8,
+                                   generator=generator),
+            "action": torch.rand(batch, length, ACTIONS, generator=generator) * 2 - 1,
+            "reward": torch.rand(batch, length, generator=generator),
+            "is_first": is_first, "is_terminal": torch.zeros(batch, length, dtype=torch.bool)}
+
+
+def world_model(name="seex", *overrides):
+    torch.manual_seed(0)
+    return build_world_model(load_agent_config("debug", name, "toy", overrides), ACTIONS)
+
+
+class Guarded(dict):
+    """A batch that fails the test if a forbidden key is read."""
+
+    def __init__(self, *args, forbidden=(), **kwargs):
+        super().__init__(*args, **kwargs)
+        self.forbidden = set(forbidden)
+
+    def __getitem__(self, key):
+        assert key not in self.forbidden, f"training read batch[{key!r}]"
+        return super().__getitem__(key)
+
+    def get(self, key, default=None):
+        assert key not in self.forbidden, f"training read batch[{key!r}]"
+        return super().get(key, default)
+
+
+def test_prepare_batch_converts_images_and_checks_shapes():
+    data = prepare_batch(fake_batch(), ACTIONS, torch.device("cpu"))
+    assert data.image.shape == (2, 6, 3, 64, 64)
+    assert data.image.min() >= -0.5 and data.image.max() <= 0.5
+    bad = fake_batch()
+    bad["action"] = torch.zeros(2, 6, 3)
+    with pytest.raises(ValueError, match=r"batch\['action'\]: expected shape \(2, 6, 2\), "
+                                         r"got \(2, 6, 3\)"):
+        prepare_batch(bad, ACTIONS, torch.device("cpu"))
+
+
+def test_branch_shapes_over_batch_and_time():
+    model = world_model()
+    data = prepare_batch(fake_batch(), ACTIONS, torch.device("cpu"))
+    observed = model.observe(data)
+    assert set(observed) == {"endo", "exo"}
+    for name, branch in (("endo", model.endo), ("exo", model.exo)):
+        assert observed[name].embed.shape == (2, 6, branch.encoder.outputs)
+        assert observed[name].post.feat().shape == (2, 6, branch.feat_size)
+        image, mask = branch.decode(observed[name].post.feat())
+        assert image.shape == (2, 6, 3, 64, 64) and mask.shape == (2, 6, 3, 64, 64)
+
+
+def test_endo_and_exo_are_two_builds_of_one_branch_without_shared_parameters():
+    model = world_model()
+    assert type(model.endo) is type(model.exo)
+    assert model.endo.rssm.action_size == ACTIONS and model.exo.rssm.action_size == 0
+    endo = {p.data_ptr() for p in model.endo.parameters()}
+    assert not endo & {p.data_ptr() for p in model.exo.parameters()}
+
+
+def test_mask_is_in_unit_interval_and_mixing_formula_holds():
+    model = world_model()
+    data = prepare_batch(fake_batch(), ACTIONS, torch.device("cpu"))
+    with torch.no_grad():
+        for p in model.mixer.parameters():
+            p.mul_(50.0)  # push the mask towards its bounds
+        parts = model.decode_parts(model.observe(data))
+    mask = parts["mask"]
+    assert mask.shape == (2, 6, 3, 64, 64)
+    assert mask.min() >= 0.0 and mask.max() <= 1.0
+    torch.testing.assert_close(parts["recon"], mask * parts["endo"] + (1 - mask) * parts["exo"])
+
+
+@pytest.mark.parametrize("squash", ["sigmoid", "softmax"])
+def test_mixer_squashes_into_unit_interval(squash):
+    mixer = MaskMixer(squash)
+    mask = mixer(20 * torch.randn(4, 3, 64, 64), 20 * torch.randn(4, 3, 64, 64))
+    assert mask.shape == (4, 3, 64, 64) and 0.0 <= mask.min() and mask.max() <= 1.0
+
+
+def test_softmax_mixer_equals_a_sigmoid_of_the_logit_difference():
+    mixer = MaskMixer("softmax")
+    endo, exo = torch.randn(2, 3, 64, 64), torch.randn(2, 3, 64, 64)
+    logits = mixer.conv(torch.cat([endo, exo], 1))
+    torch.testing.assert_close(mixer(endo, exo), torch.sigmoid(logits[:, :3] - logits[:, 3:]))
+
+
+def test_changing_actions_cannot_change_the_exo_prior():
+    model = world_model()
+    batch = fake_batch()
+    other = dict(batch, action=-batch["action"])
+    outputs = []
+    for b in (batch, other):
+        torch.manual_seed(3)
+        outputs.append(model.observe(prepare_batch(b, ACTIONS, torch.device("cpu"))))
+    torch.testing.assert_close(outputs[0]["exo"].prior.logits, outputs[1]["exo"].prior.logits)
+    torch.testing.assert_close(outputs[0]["exo"].post.deter, outputs[1]["exo"].post.deter)
+    assert not torch.allclose(outputs[0]["endo"].prior.logits, outputs[1]["endo"].prior.logits)
+
+
+@pytest.mark.parametrize("name", ["seex", "dreamer"])
+@pytest.mark.parametrize("use_reward", [False, True])
+def test_every_loss_is_finite_and_has_a_scale(name, use_reward):
+    model = world_model(name)
+    data = prepare_batch(fake_batch(), ACTIONS, torch.device("cpu"))
+    output = model.loss(data, use_reward=use_reward)
+    expected = {"wm/recon", "wm/endo/kl"} | ({"wm/reward"} if use_reward else set())
+    if name == "seex":
+        expected |= {"wm/exo_rec", "wm/exo/kl"}
+    assert set(output.losses) == set(output.scales) == expected
+    assert all(torch.isfinite(v) for v in output.losses.values())
+    total = sum(output.scales[k] * v for k, v in output.losses.items())
+    torch.testing.assert_close(output.total, total)
+
+
+def test_exo_rec_weight_is_the_domain_alpha_unless_set():
+    assert world_model().alpha == 1.0
+    walker = build_world_model(load_agent_config("debug", "seex", "walker"), ACTIONS)
+    assert walker.alpha == 3.0
+    assert world_model("seex", "world_model.exo_rec_scale=0.5").alpha == 0.5
+
+
+def test_exo_rec_schedule_delay_then_ramp():
+    values = [exo_rec_schedule(3.0, u, delay=2, ramp=3) for u in range(7)]
+    assert values == [0.0, 0.0, 1.0, 2.0, 3.0, 3.0, 3.0]
+    assert exo_rec_schedule(3.0, 0, delay=0, ramp=0) == 3.0
+
+
+def test_training_never_reads_ground_truth_masks_nor_reward_without_reward_head():
+    model = world_model()
+    batch = Guarded(fake_batch(), agent_mask=None, distractor_mask=None,
+                    forbidden={"agent_mask", "distractor_mask"})
+    model.loss(prepare_batch(batch, ACTIONS, torch.device("cpu")), use_reward=True)
+    data = prepare_batch(fake_batch(), ACTIONS, torch.device("cpu"))
+    data.reward = torch.full_like(data.reward, float("nan"))  # never read without the head
+    output = model.loss(data, use_reward=False)
+    assert torch.isfinite(output.total)
+
+
+def test_reward_head_reads_the_endogenous_features():
+    model = world_model()
+    assert model.reward.inputs == model.endo.feat_size

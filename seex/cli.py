@@ -96,12 +96,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"seex: error: unknown command '{command}'. Valid commands: "
               f"{', '.join(COMMANDS)}", file=sys.stderr)
         return 2
-    from seex.envs.errors import EnvConfigError, GLBackendError
-
     debug = any(a.lower() in ("debug=true", "debug=1") for a in rest)
     try:
         COMMANDS[command](rest)
-    except (SeexError, EnvConfigError, GLBackendError) as error:
+    except SeexError as error:
         if debug:
             raise
         print(f"seex {command}: error: {error}", file=sys.stderr)
@@ -109,6 +107,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"seex {command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `seex tasks | head`: the reader left; not an error of ours
+        sys.stderr.close()
+        return 0
     return 0
 
 

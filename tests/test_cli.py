@@ -79,7 +79,7 @@ def test_finetune_and_eval(toy_pretrain, tmp_path):
     assert result["normalized_score"] == pytest.approx(result["return_mean"]
                                                        / EXPERT_SCORES["toy_reach"])
     keys = set().union(*read_metrics(run_dir))
-    assert "finetune/wm/reward" in keys and "finetune/behavior/actor_loss" in keys
+    assert "finetune/wm/reward" in keys and "finetune/actor/loss" in keys
     out = tmp_path / "eval.json"
     assert seex("eval", f"snapshot={run_dir / 'snapshots' / 'snapshot_400.pt'}",
                 "distractors=random", "episodes=2", f"out={out}") == 0

@@ -5,8 +5,10 @@ wrong shape) is an :class:`EnvConfigError`, a :class:`ValueError` whose message 
 problem and the valid choices, so the CLI can catch one class and print one line.
 """
 
+from seex.errors import SeexError
 
-class EnvConfigError(ValueError):
+
+class EnvConfigError(SeexError, ValueError):
     """Bad input to the environment layer (task, distractors, videos, actions)."""
 
 
@@ -26,5 +28,5 @@ class ActionError(EnvConfigError):
     """An action has the wrong shape, is not finite, or lies outside the action bounds."""
 
 
-class GLBackendError(RuntimeError):
+class GLBackendError(SeexError, RuntimeError):
     """No headless OpenGL backend (EGL or OSMesa) works on this machine."""

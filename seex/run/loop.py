@@ -197,7 +197,10 @@ def _act(run: Run, phase: Phase, episode: _Episode, seeding: bool) -> np.ndarray
 
 def _update(run: Run, phase: Phase) -> dict[str, float]:
     batch = run.replay.sample(run.cfg.agent.batch_size)
-    metrics = run.agent.train(batch, reward=phase.reward)
+    if phase.reward == "none":  # random exploration: only the world model learns
+        metrics = run.agent.train(batch, reward="intrinsic", world_model_only=True)
+    else:
+        metrics = run.agent.train(batch, reward=phase.reward)
     run.counters.updates += 1
     return {f"{phase.name}/{key}": value for key, value in metrics.items()}
 

@@ -97,7 +97,8 @@ def test_behaviour_training_leaves_world_model_parameters_unchanged(reward):
     assert all(p.grad is None for p in model.world_model.parameters())
     for key, value in model.intrinsic.heads.state_dict().items():
         torch.testing.assert_close(value, intrinsic[key])
-    assert any(not torch.equal(a, b) for a, b in zip(actor, model.behavior.actor.parameters()))
+    assert any(not torch.equal(a, b) for a, b in zip(actor, model.behavior.actor.parameters(),
+                                                             strict=True))
 
 
 def test_actor_gradient_flows_through_the_dynamics():
@@ -121,7 +122,7 @@ def test_critic_target_is_copied_every_target_every_updates():
         critic = [p.clone() for p in behavior.critic.parameters()]
         model.train_behavior(output, "intrinsic")
         copies.append(all(torch.equal(t, c) for t, c in zip(
-            behavior.critic_target.parameters(), critic)))
+            behavior.critic_target.parameters(), critic, strict=True)))
     assert copies == [True, False, True, False]
 
 

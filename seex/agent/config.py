@@ -193,7 +193,8 @@ def _merge(base: Any, layer: Any) -> Any:
         section = key.rsplit(".", 1)[0] if "." in key else ""
         where = f" of {section}" if section in SECTIONS and section else ""
         valid = ", ".join(valid_keys(section))
-        raise SeexError(f"agent config: bad key or value {key!r} ({error.msg}); "
+        reason = str(error.msg).splitlines()[0]
+        raise SeexError(f"agent config: bad key or value {key!r} ({reason}); "
                         f"valid keys{where}: {valid}") from None
 
 

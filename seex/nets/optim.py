@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from typing import Any
@@ -53,8 +54,9 @@ class Optimizer:
         return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore :meth:`state_dict`."""
-        self.adam.load_state_dict(state["adam"])
+        """Restore :meth:`state_dict` (deep-copied: Adam would otherwise share the moment
+        tensors with the optimiser the state came from)."""
+        self.adam.load_state_dict(copy.deepcopy(state["adam"]))
         if self.scaler is not None and "scaler" in state:
             self.scaler.load_state_dict(state["scaler"])
 

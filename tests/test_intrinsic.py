@@ -1,0 +1,127 @@
+"""Disagreement reward (golden), its action convention, and that it never trains the WM."""
+
+import pytest
+import torch
+
+from seex.agent import load_agent_config, make_agent
+from seex.intrinsic import INTRINSIC, SEPARATED, Disagreement, disagreement
+from seex.types import Imagined
+from tests.test_world_model import ACTIONS, fake_batch
+
+torch.set_num_threads(1)
+
+
+def agent(name="seex", *overrides):
+    torch.manual_seed(0)
+    return make_agent(load_agent_config("debug", name, "toy", overrides), ACTIONS)
+
+
+def test_disagreement_golden():
+    predictions = torch.tensor([[[0.0, 2.0]], [[2.0, 2.0]]])  # K = 2 heads, N = 1, E = 2
+    # dim 0: values 0 and 2 → population variance 1; dim 1: no spread → mean 0.5
+    torch.testing.assert_close(disagreement(predictions), torch.tensor([0.5]))
+
+
+def test_disagreement_of_five_heads_golden():
+    predictions = torch.arange(5.0).reshape(5, 1, 1, 1).expand(5, 1, 1, 3)
+    torch.testing.assert_close(disagreement(predictions), torch.tensor([[2.0]]))  # var(0..4)
+
+
+def test_registry_names_plan2explore_and_seex_with_their_world_models():
+    assert INTRINSIC["seex"] is Disagreement and INTRINSIC["plan2explore"] is Disagreement
+    assert SEPARATED == ("seex",)
+    seex, p2e = agent("seex"), agent("plan2explore")
+    assert hasattr(seex.world_model, "exo") and not hasattr(p2e.world_model, "exo")
+    # SeeX: input s+ ⊕ a, target h+ = E+(o); Plan2Explore: the full latent and its embedding
+    for model in (seex, p2e):
+        heads = model.intrinsic.heads
+        assert heads.inputs == model.world_model.endo.feat_size + ACTIONS
+        assert heads.outputs == model.world_model.endo.encoder.outputs
+        assert heads.heads == 5
+
+
+def test_reward_on_fixed_inputs_golden_through_the_module():
+    model = agent("seex", "intrinsic.normalize=false")
+    module = model.intrinsic
+    with torch.no_grad():
+        for layer in module.heads.layers:
+            layer.weight.zero_()
+            layer.bias.zero_()
+        last = module.heads.layers[-1]
+        last.bias[:, 0, 0] = torch.arange(5.0)  # head k predicts k in dim 0, 0 elsewhere
+    n, horizon = 3, 2
+    endo = model.world_model.endo.rssm.initial(n, "cpu").map(
+        lambda x: x[:, None].expand(n, horizon + 1, *x.shape[1:]))
+    reward = module.reward(Imagined(endo=endo, action=torch.zeros(n, horizon, ACTIONS)))
+    expected = 2.0 / module.embed_size  # var(0..4) = 2 in one of E dims
+    torch.testing.assert_close(reward, torch.full((n, horizon), expected))
+
+
+def test_reward_normalisation_divides_by_running_magnitude():
+    model = agent("seex")
+    module = model.intrinsic
+    n = 4
+    endo = model.world_model.endo.rssm.initial(n, "cpu").map(
+        lambda x: torch.randn(n, 3, *x.shape[1:]))
+    imagined = Imagined(endo=endo, action=torch.zeros(n, 2, ACTIONS))
+    raw = disagreement(module.predict(endo.feat()[:, :-1], imagined.action)).detach()
+    normalised = module.reward(imagined).detach()
+    magnitude = 0.95 + 0.05 * raw.abs().mean()
+    torch.testing.assert_close(normalised, raw / magnitude)
+
+
+def test_heads_learn_pairs_s_t_and_the_action_taken_at_t_to_predict_h_t_plus_1():
+    model = agent("seex")
+    batch = fake_batch(length=5)
+    batch["is_first"][0, 3] = True  # an episode starts inside the first sequence
+    data = model.prepare(batch)
+    output = model.world_model.loss(data, use_reward=False)
+    seen = {}
+    original = model.intrinsic.predict
+
+    def spy(feat, action):
+        seen["feat"], seen["action"] = feat, action
+        return original(feat, action)
+
+    model.intrinsic.predict = spy
+    loss = model.intrinsic.loss(data, output)
+    endo = output.observed["endo"]
+    torch.testing.assert_close(seen["feat"], endo.post.feat()[:, :-1])
+    torch.testing.assert_close(seen["action"], data.action[:, 1:])  # action[t+1] = a_t
+    assert not seen["feat"].requires_grad
+    # the reported loss ignores the pair that crosses the episode start (t = 2 → 3 in row 0)
+    predictions = original(seen["feat"], seen["action"]).float()
+    error = (predictions - endo.embed[:, 1:].detach()).square().mean(-1)
+    valid = torch.ones(2, 4)
+    valid[0, 2] = 0
+    expected = ((error * valid).sum((1, 2)) / valid.sum()).sum()
+    torch.testing.assert_close(loss, expected)
+
+
+def test_intrinsic_training_puts_no_gradient_into_the_world_model():
+    model = agent("seex")
+    data = model.prepare(fake_batch())
+    output = model.world_model.loss(data, use_reward=False)
+    before = {k: v.clone() for k, v in model.world_model.state_dict().items()}
+    heads = [p.clone() for p in model.intrinsic.heads.parameters()]
+    model.train_intrinsic(data, output)
+    assert all(p.grad is None for p in model.world_model.parameters())
+    for key, value in model.world_model.state_dict().items():
+        torch.testing.assert_close(value, before[key])
+    assert all(not torch.equal(a, b) for a, b in zip(heads, model.intrinsic.heads.parameters(),
+                                                     strict=True))
+
+
+def test_intrinsic_loss_decreases_on_a_fixed_batch():
+    model = agent("seex")
+    data = model.prepare(fake_batch())
+    with torch.no_grad():
+        output = model.world_model.loss(data, use_reward=False)
+    losses = [model.train_intrinsic(data, output)["intrinsic/loss"].item() for _ in range(30)]
+    assert losses[-1] < 0.8 * losses[0]
+
+
+def test_predict_checks_shapes():
+    model = agent("seex")
+    with pytest.raises(ValueError, match="intrinsic action: expected shape"):
+        model.intrinsic.predict(torch.zeros(3, model.intrinsic.feat_size), torch.zeros(3, 5))

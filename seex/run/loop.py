@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -124,14 +125,17 @@ def train(run: Run, phase: Phase) -> None:
     pending_checkpoint, until = False, Until(phase.frames)
     metrics: dict[str, float] = {}
     episode = _Episode(run, run.episode_seed(c.episode))
-    clock = _Clock(c.frame)
+    clock = _Clock(c.frame, c.updates)
     while until(c.frame):
         seeding = c.frame < cfg.seed_frames
-        action = _act(run, phase, episode, seeding)
-        done = episode.step(action)
+        with clock.timing("act"):
+            action = _act(run, phase, episode, seeding)
+        with clock.timing("env"):
+            done = episode.step(action)
         c.frame += run.action_repeat
         if update(c.frame) and not seeding and run.replay.can_sample():
-            metrics = _update(run, phase)
+            with clock.timing("update"):
+                metrics = _update(run, phase)
         if log(c.frame):
             run.logger.write(c.frame, {**metrics, **clock.perf(c.frame, c.updates)})
         if phase.evaluate and evaluate(c.frame):
@@ -211,17 +215,28 @@ def _media(run: Run, phase: Phase) -> None:
 
 
 class _Clock:
-    """Frames and updates per second since the last log line."""
+    """Frames and updates per second since the last log line, and where the time went."""
 
-    def __init__(self, frame: int):
-        self.time, self.frame, self.updates = time.perf_counter(), frame, 0
+    PARTS = ("act", "env", "update")
+
+    def __init__(self, frame: int, updates: int):
+        self.time, self.frame, self.updates = time.perf_counter(), frame, updates
+        self.spent = dict.fromkeys(self.PARTS, 0.0)
+
+    @contextmanager
+    def timing(self, part: str):
+        start = time.perf_counter()
+        yield
+        self.spent[part] += time.perf_counter() - start
 
     def perf(self, frame: int, updates: int) -> dict[str, float]:
         now = time.perf_counter()
         elapsed = max(now - self.time, 1e-9)
         out = {"perf/fps": (frame - self.frame) / elapsed,
-               "perf/updates_per_second": (updates - self.updates) / elapsed}
+               "perf/updates_per_second": (updates - self.updates) / elapsed,
+               **{f"perf/{part}_share": spent / elapsed for part, spent in self.spent.items()}}
         self.time, self.frame, self.updates = now, frame, updates
+        self.spent = dict.fromkeys(self.PARTS, 0.0)
         return out
 
 

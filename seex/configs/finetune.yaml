@@ -2,6 +2,7 @@
 defaults:
   - finetune_schema
   - preset: paper
+  - ablation: null
   - _self_
   - override hydra/job_logging: none
   - override hydra/hydra_logging: none

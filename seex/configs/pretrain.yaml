@@ -3,6 +3,7 @@ defaults:
   - pretrain_schema
   - agent: seex
   - preset: paper
+  - ablation: null
   - _self_
   - override hydra/job_logging: none
   - override hydra/hydra_logging: none

@@ -10,6 +10,7 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+from seex.analysis.commands import ANALYSIS_COMMANDS
 from seex.errors import SeexError
 from seex.run.config import opt
 
@@ -97,7 +98,8 @@ def _backend(task: str) -> str:
     return gl_backend()
 
 
-ANALYSES = {"separation": SeparationConfig}
+ANALYSES = {"separation": SeparationConfig,
+            **{name: schema for name, (schema, _) in ANALYSIS_COMMANDS.items()}}
 
 
 def analyze(argv: list[str]) -> None:
@@ -111,7 +113,7 @@ def analyze(argv: list[str]) -> None:
         print(_help(ANALYSES[name], f"analyze {name}"))
         return
     cfg = parse(ANALYSES[name], rest, f"analyze {name}")
-    result = separation(cfg)
+    result = separation(cfg) if name == "separation" else ANALYSIS_COMMANDS[name][1](cfg)
     print(json.dumps(result, indent=1))
 
 

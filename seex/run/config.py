@@ -51,6 +51,24 @@ class LoggerConfig:
 
 
 @dataclass
+class AugmentConfig:
+    """Random-shift augmentation of the world model's images (paper §5.6, Fig. 6a).
+
+    Each sampled sequence gets one shift of up to ``pad`` pixels (replicate padding, DrQ style)
+    shared by all its frames: a per-frame shift would show the dynamics motion that is not
+    there. The shifted images are both the encoders' input and the reconstruction target.
+    The paper applies the augmentation "four times per image"; we read that as four
+    independently shifted copies of every sequence (``copies=4``: the batch grows 4×). The
+    default, ``copies=1``, shifts each sequence once. Evaluation and acting never see shifts.
+    """
+
+    pretrain: bool = opt(False, "shift images in pre-training updates (pDA)")
+    finetune: bool = opt(False, "shift images in fine-tuning updates (fDA)")
+    pad: int = opt(4, "maximum shift in pixels (replicate padding)")
+    copies: int = opt(1, "independently shifted copies of each sampled sequence (paper: 4)")
+
+
+@dataclass
 class CommonConfig:
     """Options every training command has."""
 
@@ -58,8 +76,10 @@ class CommonConfig:
     device: str = opt("auto", "torch device: auto | cpu | cuda | cuda:N")
     render: str = opt("paper", "MuJoCo render quality: paper (shadows, anti-aliasing) | fast")
     preset_name: str = opt("paper", "name of the preset in use (set by preset=..., recorded)")
+    ablation_name: str = opt("none", "name of the ablation in use (set by ablation=..., recorded)")
     debug: bool = opt(False, "show full tracebacks instead of one-line errors")
     train: TrainConfig = opt(TrainConfig(), "training schedule")
+    augment: AugmentConfig = opt(AugmentConfig(), "random-shift data augmentation")
     logger: LoggerConfig = opt(LoggerConfig(), "logging outputs")
 
 
@@ -76,7 +96,7 @@ class PretrainConfig(CommonConfig):
     reward: str = opt("intrinsic", "what behaviour maximises: intrinsic | extrinsic | none "
                                    "(none = random actions throughout)")
     run_dir: str = opt("runs/pretrain/${agent.name}/${task}/${distractors}/"
-                       "${preset_name}-f${frames}-s${seed}", "run directory")
+                       "${preset_name}-${ablation_name}-f${frames}-s${seed}", "run directory")
     agent: AgentConfig = opt(AgentConfig(), "the agent: world model, behaviour, intrinsic reward")
 
 

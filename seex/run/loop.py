@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from seex.augment import augment_batch
 from seex.envs import EXPERT_SCORES
 from seex.run import checkpoint
 from seex.run.media import write_strip
@@ -108,6 +109,7 @@ class Run:
     snapshot_data: Callable[[], dict]
     progress: Callable[[Counters, dict], None] = lambda counters, info: None
     counters: Counters = field(default_factory=Counters)
+    shift_generator: torch.Generator = field(default_factory=torch.Generator)
 
     def episode_seed(self, index: int) -> int:
         """Seed of training episode ``index``: deterministic, so a resumed run sees the same."""
@@ -201,6 +203,9 @@ def _act(run: Run, phase: Phase, episode: _Episode, seeding: bool) -> np.ndarray
 
 def _update(run: Run, phase: Phase) -> dict[str, float]:
     batch = run.replay.sample(run.cfg.agent.batch_size)
+    augment = run.cfg.get("augment")
+    if augment is not None and augment.get(phase.name, False):
+        batch = augment_batch(batch, augment.pad, augment.copies, run.shift_generator)
     if phase.reward == "none":  # random exploration: only the world model learns
         metrics = run.agent.train(batch, reward="intrinsic", world_model_only=True)
     else:
@@ -304,7 +309,8 @@ def save_checkpoint(run: Run) -> Path:
         "agent": run.agent.state_dict(),
         "counters": run.counters.as_dict(),
         "rng": {"numpy": run.rng.bit_generator.state, "torch": torch.get_rng_state(),
-                "replay": run.replay.rng.bit_generator.state},
+                "replay": run.replay.rng.bit_generator.state,
+                "shift": run.shift_generator.get_state()},
         "logger": {"position": run.logger.position},
         "replay": {"episodes": run.replay.episodes},
         **run.snapshot_data(),
@@ -319,4 +325,5 @@ def restore(run: Run, data: dict) -> None:
     run.rng.bit_generator.state = data["rng"]["numpy"]
     run.replay.rng.bit_generator.state = data["rng"]["replay"]
     torch.set_rng_state(data["rng"]["torch"])
+    run.shift_generator.set_state(data["rng"]["shift"])
     run.replay.truncate(int(data["replay"]["episodes"]))

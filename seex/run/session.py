@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 
 from seex.errors import SeexError
 from seex.run.sweep import mark_finished, mark_running
@@ -142,6 +143,7 @@ def _execute_run(cfg, phase, run_dir: Path, kind: str) -> dict[str, Any]:
               replay=Replay(run_dir / "replay", length=cfg.agent.batch_length, seed=cfg.seed),
               logger=None, action_repeat=_action_repeat(env),
               rng=np.random.default_rng(int(cfg.seed)),
+              shift_generator=torch.Generator().manual_seed(int(cfg.seed)),
               snapshot_data=lambda: {"config": OmegaConf.to_yaml(resolved), "kind": kind})
     data = checkpoint.latest_checkpoint(run_dir / "checkpoints")
     if data is not None:
@@ -245,6 +247,10 @@ def _finetune_config(cfg, source):
     cfg = OmegaConf.merge(cfg, {"agent": merged})
     OmegaConf.set_struct(cfg, False)
     cfg.distractors = cfg.distractors or source.distractors
+    # the pre-training run's fDA switch and ablation carry over (Fig. 6a's fDA runs)
+    cfg.augment.finetune = bool(cfg.augment.finetune or source.augment.finetune)
+    if cfg.ablation_name == "none":
+        cfg.ablation_name = source.ablation_name
     cfg.pretrain_frames = int(source.frame)
     if cfg.seed < 0:
         cfg.seed = int(source.seed)

@@ -3,7 +3,8 @@
 ``seex sweep run grid=<name> [root=DIR] [launcher=basic|joblib|submitit_local|submitit_slurm]
 [key=value ...]`` expands a grid (``seex/configs/grid/<name>.yaml``) into two Hydra multiruns:
 
-1. pre-training: agents × seeds on the domain's primal task, ``run_dir=<root>/pretrain/<agent>/s<seed>``;
+1. pre-training: agents × ablations × seeds on the domain's primal task,
+   ``run_dir=<root>/pretrain/<agent>/<ablation>/s<seed>``;
 2. fine-tuning: every snapshot of stage 1 at the grid's ``finetune_from`` frames × the domain's
    tasks, ``run_dir=<pre-training run>/finetune/<task>-f<frames>-s<seed>``.
 
@@ -44,6 +45,8 @@ class GridConfig:
 
     domain: str = opt("walker", "domain: its primal task is pre-trained, its tasks fine-tuned")
     agents: list[str] = opt(["seex"], "agents to pre-train")
+    ablations: list[str] = opt(["none"], "ablation presets (seex/configs/ablation/); none = "
+                                         "the full method")
     seeds: list[int] = opt([0, 1, 2], "seeds (each pre-training seed is fine-tuned with it)")
     distractors: str = opt("driving", "distractor set of both stages")
     preset: str = opt("paper", "preset of both stages")
@@ -125,11 +128,13 @@ def stage_commands(grid: GridConfig, cfg: SweepRunConfig, root: Path) -> tuple[l
 
     launch = _launcher_overrides(cfg, root)
     pretrain = ["pretrain", "-m", f"agent={','.join(grid.agents)}",
+                f"ablation={','.join(grid.ablations)}",
                 f"seed={','.join(map(str, grid.seeds))}", f"task={PRIMAL_TASKS[grid.domain]}",
                 f"distractors={grid.distractors}", f"preset={grid.preset}",
                 f"frames={grid.pretrain_frames}",
                 f"snapshots=[{','.join(map(str, grid.snapshots))}]",
-                f"run_dir={root}/pretrain/${{agent.name}}/s${{seed}}", *grid.extra, *launch]
+                f"run_dir={root}/pretrain/${{agent.name}}/${{ablation_name}}/s${{seed}}",
+                *grid.extra, *launch]
     snapshots = [str(s) for s in expected_snapshots(grid, root) if s.exists()]
     finetune = ["finetune", "-m", f"snapshot={','.join(snapshots)}",
                 f"task={','.join(grid_tasks(grid))}", f"frames={grid.finetune_frames}",
@@ -138,13 +143,32 @@ def stage_commands(grid: GridConfig, cfg: SweepRunConfig, root: Path) -> tuple[l
 
 
 def expected_snapshots(grid: GridConfig, root: Path) -> list[Path]:
-    return [root / "pretrain" / agent / f"s{seed}" / "snapshots" / f"snapshot_{frames}.pt"
-            for agent in grid.agents for seed in grid.seeds for frames in grid.finetune_from]
+    return [run / "snapshots" / f"snapshot_{frames}.pt"
+            for run in _pretrain_runs(grid, root) for frames in grid.finetune_from]
+
+
+def _pretrain_runs(grid: GridConfig, root: Path) -> list[Path]:
+    """Pre-training run directories; an ablation that swaps the agent files under its name."""
+    runs = []
+    for agent in grid.agents:
+        for ablation in grid.ablations:
+            name = _ablation_agent(ablation) or agent
+            runs += [root / "pretrain" / name / ablation / f"s{seed}" for seed in grid.seeds]
+    return list(dict.fromkeys(runs))
+
+
+def _ablation_agent(ablation: str) -> str | None:
+    from omegaconf import OmegaConf
+
+    path = Path(__file__).resolve().parent.parent / "configs" / "ablation" / f"{ablation}.yaml"
+    if not path.is_file():
+        raise SeexError(f"unknown ablation {ablation!r} in the grid")
+    return OmegaConf.select(OmegaConf.load(path), "agent.name")
 
 
 def expected_runs(grid: GridConfig, root: Path) -> list[Path]:
     """Every run directory the grid produces."""
-    runs = [root / "pretrain" / a / f"s{s}" for a in grid.agents for s in grid.seeds]
+    runs = _pretrain_runs(grid, root)
     for snapshot in expected_snapshots(grid, root):
         seed = snapshot.parent.parent.name[1:]
         frames = snapshot.stem.split("_")[1]

@@ -11,7 +11,7 @@ GRID = ["grid=debug_toy", "seeds=[0,1]", "agents=[seex,dreamer]"]
 
 
 def _results(root):
-    return sorted(root.glob("pretrain/*/s*/finetune/*/result.json"))
+    return sorted(root.glob("pretrain/*/*/s*/finetune/*/result.json"))
 
 
 @pytest.mark.slow
@@ -34,7 +34,7 @@ def test_grid_runs_pretrain_then_finetune_and_reruns_skip(launcher, tmp_path, ca
 def test_a_failing_job_is_reported_and_does_not_stop_the_others(tmp_path):
     root = tmp_path / "sweep"
     # seed 1's fine-tuning asks for a video folder that does not exist: that job alone fails
-    bad = root / "pretrain" / "seex" / "s1"
+    bad = root / "pretrain" / "seex" / "none" / "s1"
     bad.mkdir(parents=True)
     (bad / "config.yaml").write_text("frames: 1\n")  # another config: the run is refused
     main(["sweep", "run", *GRID, f"root={root}", "launcher=joblib"])

@@ -1,0 +1,102 @@
+"""Every ablation preset changes what it claims and nothing else, and runs end to end."""
+
+import pytest
+import torch
+from omegaconf import OmegaConf
+
+from seex.agent import make_agent
+from seex.agent.config import AgentConfig
+from seex.envs import make_env
+from seex.run.hydra_app import CONFIG_DIR, compose
+from seex.run.session import _differences
+
+#: ablation → the exact config keys it changes (besides its recorded name)
+CLAIMS = {
+    "none": {},
+    "no_separation": {"agent.name": "plan2explore"},
+    "no_exo_rec": {"agent.world_model.exo_rec_scale": 0.0},
+    "heads_2": {"agent.intrinsic.heads": 2},
+    "heads_10": {"agent.intrinsic.heads": 10},
+    "both_branch": {"agent.policy_input": "both"},
+    "alpha_0.5": {"agent.world_model.exo_rec_scale": 0.5},
+    "alpha_1": {"agent.world_model.exo_rec_scale": 1.0},
+    "alpha_2": {"agent.world_model.exo_rec_scale": 2.0},
+    "alpha_3": {"agent.world_model.exo_rec_scale": 3.0},
+    "alpha_5": {"agent.world_model.exo_rec_scale": 5.0},
+    "pda": {"augment.pretrain": True},
+    "fda": {"augment.finetune": True},
+    "pda_fda": {"augment.pretrain": True, "augment.finetune": True},
+}
+
+
+def _resolved(*overrides):
+    return OmegaConf.to_container(compose("pretrain", ["preset=debug", *overrides]),
+                                  resolve=True)
+
+
+def test_every_ablation_file_is_claimed():
+    assert sorted(p.stem for p in (CONFIG_DIR / "ablation").glob("*.yaml")) == sorted(CLAIMS)
+
+
+@pytest.mark.parametrize("name", sorted(CLAIMS))
+def test_ablation_changes_exactly_its_keys(name):
+    base, changed = _resolved(), _resolved(f"ablation={name}")
+    keys = set(_differences(base, changed)) - {"ablation_name", "run_dir"}
+    assert keys == set(CLAIMS[name])
+    for key, value in CLAIMS[name].items():
+        assert OmegaConf.select(OmegaConf.create(changed), key) == value
+    assert changed["ablation_name"] == name and f"-{name}-" in changed["run_dir"]
+
+
+def _agent(name):
+    cfg = compose("pretrain", ["preset=debug", "task=toy_reach", f"ablation={name}"])
+    cfg.agent.domain = "toy"
+    config = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(AgentConfig), cfg.agent))
+    return make_agent(config, action_dim=2, device="cpu")
+
+
+def _batch(agent, seed=0):
+    generator = torch.Generator().manual_seed(seed)
+    cfg = agent.config
+    shape = (cfg.batch_size, cfg.batch_length)
+    return {"image": torch.randint(0, 256, (*shape, 64, 64, 3), dtype=torch.uint8,
+                                   generator=generator),
+            "action": torch.rand(*shape, 2, generator=generator) * 2 - 1,
+            "reward": torch.rand(*shape, generator=generator),
+            "is_first": torch.zeros(shape, dtype=torch.bool),
+            "is_terminal": torch.zeros(shape, dtype=torch.bool)}
+
+
+def test_no_exo_rec_removes_the_term_and_alpha_scales_it():
+    metrics = _agent("no_exo_rec").train(_batch(_agent("no_exo_rec")), reward="intrinsic")
+    assert "wm/exo_rec" not in metrics
+    assert "wm/exo_rec" in _agent("alpha_2").train(_batch(_agent("alpha_2")), reward="intrinsic")
+
+
+def test_heads_change_the_ensemble_leading_dimension():
+    sizes = {name: {p.shape[0] for p in _agent(name).intrinsic.heads.parameters()}
+             for name in ("heads_2", "heads_10")}
+    assert sizes == {"heads_2": {2}, "heads_10": {10}}
+
+
+def test_both_branch_widens_the_actor_input():
+    endo, both = _agent("alpha_1"), _agent("both_branch")
+    first = lambda agent: next(agent.behavior.actor.parameters()).shape[-1]  # noqa: E731
+    assert first(both) == first(endo) + both.world_model.exo.feat_size
+
+
+def test_no_separation_is_one_branch():
+    agent = _agent("no_separation")
+    assert not hasattr(agent.world_model, "exo") or agent.world_model.branches == ("endo",)
+
+
+@pytest.mark.parametrize("name", sorted(CLAIMS))
+def test_every_ablation_runs_debug_updates(name):
+    agent = _agent(name)
+    for seed in range(2):
+        metrics = agent.train(_batch(agent, seed), reward="intrinsic")
+        assert all(torch.isfinite(torch.tensor(v)) for v in metrics.values())
+    env = make_env("toy_reach", distractors="none", seed=0)
+    obs, _ = env.reset(seed=0)
+    action, _ = agent.act({"image": obs["image"][None], "is_first": [True]}, None, mode="eval")
+    assert action.shape == (1, 2)

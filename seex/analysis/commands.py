@@ -1,0 +1,251 @@
+"""The analysis commands: ``seex analyze uncertainty | ood | coverage`` and ``seex report``.
+
+Each command is a dataclass of ``key=value`` options (parsed strictly by
+:func:`seex.run.commands.parse`: an unknown key or a wrong type is one error line) and a function
+that runs it and returns a JSON-ready dict. This module stays light: torch, environments and
+matplotlib are imported inside the functions. :data:`ANALYSIS_COMMANDS` is what
+``seex/run/commands.py`` registers next to ``separation``.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from seex.errors import SeexError
+from seex.run.config import opt
+
+
+@dataclass
+class UncertaintyConfig:
+    """``seex analyze uncertainty``: Table 1 — U(s+), U(s-) (SeeX) and U(z) (Plan2Explore) on
+    collected states, mean ± std over states, per snapshot."""
+
+    snapshots: list[str] = opt([], "snapshots (.pt) to compare, e.g. [seex.pt,p2e.pt]")
+    policy: str = opt("random", "who collects the states: random | agent (each snapshot's own "
+                                "exploration policy) | a snapshot path (its policy, for all)")
+    states: int = opt(1000, "transitions evaluated per snapshot")
+    fit_states: int = opt(1000, "other transitions the refitted heads (U(s-), refits) train on")
+    fit_updates: int = opt(1000, "Adam steps of each refitted ensemble")
+    task: str = opt("", "task (empty: each snapshot's)")
+    distractors: str = opt("driving", "distractors of the collected episodes (empty: each "
+                                      "snapshot's)")
+    seed: int = opt(4000, "seed of the collected episodes")
+    device: str = opt("auto", "torch device")
+    out: str = opt("", "write the result as JSON here (empty: print only)")
+
+
+@dataclass
+class OODConfig:
+    """``seex analyze ood``: normalised return under the training and a test distractor set and
+    the drop (Fig. 6b)."""
+
+    snapshot: str = opt("???", "a snapshot (.pt), normally the end of a fine-tuning run")
+    task: str = opt("", "task (empty: the snapshot's)")
+    train: str = opt("", "training distractors (empty: the snapshot's)")
+    test: str = opt("random", "test distractors: none | driving | random | a folder of videos")
+    episodes: int = opt(10, "evaluation episodes per distractor set (the paper: 50)")
+    top_k: int = opt(0, "if > 0, also report the mean of the best k episodes (labelled)")
+    seed: int = opt(3000, "seed of the evaluation episodes (the same for both sets)")
+    device: str = opt("auto", "torch device")
+    out: str = opt("", "write the result as JSON here (empty: print only)")
+
+
+@dataclass
+class CoverageConfig:
+    """``seex analyze coverage``: how much of the proprioceptive state space a pre-training run
+    visited (histogram and kNN entropies), against random actions."""
+
+    run_dir: str = opt("???", "a pre-training run directory (with replay/ and config.yaml)")
+    episodes: int = opt(50, "replay episodes to replay, evenly spaced (0: all)")
+    skip_seed: bool = opt(True, "leave out episodes collected entirely in the random seed "
+                                "frames")
+    baseline: bool = opt(True, "also measure as many episodes of uniform random actions")
+    bins: int = opt(20, "histogram bins per state dimension")
+    k: int = opt(12, "neighbours of the kNN entropy")
+    max_states: int = opt(10000, "states subsampled for the kNN entropy (it is quadratic)")
+    seed: int = opt(0, "seed of the subsampling and of the baseline episodes")
+    out: str = opt("", "write the result as JSON here (empty: print only)")
+
+
+@dataclass
+class ReportConfig:
+    """``seex report``: tables (mean ± s.e., IQM with 95% stratified-bootstrap CIs, probability
+    of improvement), learning curves, bar charts, reconstruction strips and the analyses, as
+    PNG files + index.html + summary.json."""
+
+    runs: str = opt("runs/**/result.json", "glob of fine-tuning result.json files")
+    out: str = opt("report", "output folder (index.html, summary.json, figures/)")
+    analyses: str = opt("auto", "glob of analysis JSON files (auto: **/*.json below the runs "
+                                "glob's folder; none: skip)")
+    score: str = opt("normalized_score", "the per-run score: normalized_score | "
+                                         "normalized_top<k> (from eval.jsonl's last line)")
+    method_keys: list[str] = opt([], "config keys that also name a method, e.g. "
+                                     "[agent.intrinsic.heads]")
+    reps: int = opt(2000, "bootstrap resamples")
+    confidence: float = opt(0.95, "confidence of the intervals")
+    seed: int = opt(0, "seed of the bootstrap")
+
+
+# ------------------------------------------------------------------------------ helpers
+def load_snapshot(path: str, task: str, distractors: str, seed: int, device: str):
+    """Build a snapshot's agent and an environment for it.
+
+    Returns:
+        ``(agent, env, source config, task, distractors)``.
+    """
+    from seex.run import checkpoint, session
+
+    if not Path(path).is_file():
+        raise SeexError(f"snapshot {path} does not exist; give a run_dir/snapshots/*.pt file")
+    data = checkpoint.load(path)
+    source = session.snapshot_config(path, data)
+    task, distractors = task or source.task, distractors or source.distractors
+    from seex.envs import check_task, domain_of
+
+    check_task(task)
+    if domain_of(task) != domain_of(source.task):
+        raise SeexError(f"{path} was trained on {source.task}; give a task of the "
+                        f"{domain_of(source.task)} domain, not {task}")
+    env = session.make_task_env(task, distractors, seed, source.render)
+    agent = session.build_agent(source, env, device)
+    session.load_weights(agent, data["agent"], prefixes=("",))
+    agent.eval()
+    return agent, env, source, task, distractors
+
+
+def write_json(path: str, result: dict[str, Any]) -> None:
+    """Write ``result`` as indented JSON (folders created)."""
+    if path:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        Path(path).write_text(json.dumps(result, indent=1) + "\n")
+
+
+def _note(text: str) -> None:
+    print(f"seex analyze: {text}", file=sys.stderr, flush=True)
+
+
+def _positive(**values: int) -> None:
+    for name, value in values.items():
+        if value <= 0:
+            raise SeexError(f"{name}={value} must be > 0")
+
+
+# -------------------------------------------------------------------------- uncertainty
+def uncertainty(cfg: UncertaintyConfig) -> dict[str, Any]:
+    """Run ``seex analyze uncertainty`` (see :mod:`seex.analysis.uncertainty`)."""
+    from seex.analysis import uncertainty as module
+
+    if not cfg.snapshots:
+        raise SeexError("snapshots=[...] is empty; give one or more snapshot paths, e.g. "
+                        "snapshots=[runs/a/snapshots/snapshot_1000000.pt]")
+    _positive(states=cfg.states, fit_states=cfg.fit_states, fit_updates=cfg.fit_updates)
+    results = []
+    for path in cfg.snapshots:
+        agent, env, source, task, distractors = load_snapshot(
+            path, cfg.task, cfg.distractors, cfg.seed, cfg.device)
+        actor = _actor(cfg.policy, agent, env, task, distractors, cfg)
+        _note(f"{path}: {source.agent.name} on {task} ({distractors}), policy {cfg.policy}")
+        found = module.snapshot_uncertainty(agent, env, cfg.states, cfg.seed, actor,
+                                            cfg.fit_states, cfg.fit_updates,
+                                            progress=lambda text, p=path: _note(f"{p}: {text}"))
+        results.append({"snapshot": path, "agent": source.agent.name, "task": task,
+                        "domain": _domain(task), "distractors": distractors,
+                        "pretrain_frame": int(source.frame), **found})
+    result = {"analysis": "uncertainty", "policy": cfg.policy, "seed": cfg.seed,
+              "exo_measure": "heads fitted in the analysis on s-_t -> next exo embedding "
+                             "(see seex/analysis/uncertainty.py); KL(s-) is the exo branch's "
+                             "prior/posterior disagreement",
+              "statistic": "mean +- std (population) over the collected states",
+              "results": results}
+    write_json(cfg.out, result)
+    return result
+
+
+def _actor(policy: str, agent, env, task: str, distractors: str, cfg):
+    if policy == "random":
+        return None
+    if policy == "agent":
+        return agent
+    if not policy.endswith(".pt"):
+        raise SeexError(f"policy={policy!r} is not random, agent or a snapshot path (.pt)")
+    return load_snapshot(policy, task, distractors, cfg.seed, cfg.device)[0]
+
+
+def _domain(task: str) -> str:
+    from seex.envs import domain_of
+
+    return domain_of(task)
+
+
+# -------------------------------------------------------------------------------- OOD
+def ood(cfg: OODConfig) -> dict[str, Any]:
+    """Run ``seex analyze ood`` (see :mod:`seex.analysis.ood`)."""
+    from seex.analysis.ood import distractor_shift
+
+    _positive(episodes=cfg.episodes)
+    agent, _, source, task, train = load_snapshot(cfg.snapshot, cfg.task, cfg.train, cfg.seed,
+                                                  cfg.device)
+    if cfg.test == train:
+        _note(f"train and test distractors are both {train!r}: the drop measures nothing")
+    from seex.run import session
+
+    def make(distractors: str):
+        return session.make_task_env(task, distractors, cfg.seed, source.render)
+
+    found = distractor_shift(agent, make, task, train, cfg.test, cfg.episodes, cfg.seed,
+                             cfg.top_k)
+    result = {"analysis": "ood", "snapshot": cfg.snapshot, "agent": source.agent.name,
+              "task": task, "domain": _domain(task), "seed": cfg.seed, **found}
+    write_json(cfg.out, result)
+    return result
+
+
+# ---------------------------------------------------------------------------- coverage
+def coverage(cfg: CoverageConfig) -> dict[str, Any]:
+    """Run ``seex analyze coverage`` (see :mod:`seex.analysis.coverage`)."""
+    from seex.analysis.coverage import run_coverage
+
+    _positive(bins=cfg.bins, k=cfg.k, max_states=cfg.max_states)
+    if cfg.episodes < 0:
+        raise SeexError(f"episodes={cfg.episodes} must be >= 0 (0: all)")
+    result = run_coverage(Path(cfg.run_dir), episodes=cfg.episodes, skip_seed=cfg.skip_seed,
+                          baseline=cfg.baseline, bins=cfg.bins, k=cfg.k,
+                          max_states=cfg.max_states, seed=cfg.seed, progress=_note)
+    if not result["verified"]:
+        _note("replayed images differ from the stored ones: the states below are not exactly "
+              "the run's (see 'replay_check')")
+    write_json(cfg.out, result)
+    return result
+
+
+#: name → (options, runner), registered by ``seex.run.commands``.
+ANALYSIS_COMMANDS = {
+    "uncertainty": (UncertaintyConfig, uncertainty),
+    "ood": (OODConfig, ood),
+    "coverage": (CoverageConfig, coverage),
+}
+
+
+# ------------------------------------------------------------------------------ report
+def report_command(argv: list[str]) -> None:
+    """``seex report key=value ...``: write the report and say where it is."""
+    from seex.run.commands import _help, parse
+
+    if any(a in ("-h", "--help") for a in argv):
+        print(_help(ReportConfig, "report"))
+        return
+    cfg = parse(ReportConfig, argv, "report")
+    _positive(reps=cfg.reps)
+    if not 0 < cfg.confidence < 1:
+        raise SeexError(f"confidence={cfg.confidence} must be between 0 and 1")
+    from seex.analysis.report import write_report
+
+    summary = write_report(cfg)
+    counts = summary["counts"]
+    print(f"wrote {Path(cfg.out) / 'index.html'}: {counts['runs']} runs, {counts['methods']} "
+          f"methods, {counts['tasks']} tasks, {counts['not_done']} runs not done, "
+          f"{counts['analyses']} analysis files")

@@ -1,0 +1,291 @@
+"""State-space coverage of a pre-training run: did exploration visit more than random actions?
+
+Replay stores only images, so the proprioceptive states (``info["state"]``) are recovered by
+**replaying the stored actions**: training episode ``i`` was reset with the seed
+``seed * 1_000_003 + i`` (``seex.run.loop.Run.episode_seed``) and the environments are
+deterministic given that seed, so stepping a fresh environment with the episode's stored
+actions reproduces it. (With ``envs=N`` workers, episodes are stored in the order they finish,
+so the seed is looked for among the ``N`` nearest indices, by the first image.) Each replayed
+image is compared with the stored one (``replay_check``); the run is ``verified`` when every
+replayed episode's mean absolute pixel difference is below ``TOLERANCE`` grey levels (0 when
+the GL backend is the one used in training; another backend can change anti-aliased edges
+slightly, never the physics).
+
+From the states (an evenly spaced subset of the episodes, ``episodes``; by default without the
+episodes collected entirely during the random seed frames), with dimensions that never change
+left out (e.g. toy_reach's fixed goal):
+
+* ``histogram_entropy``: the entropy (nats) of each dimension's histogram, ``bins`` equal bins
+  between the minimum and maximum over the run *and* the baseline (so both use the same bins),
+  averaged over dimensions; its maximum is ``ln(bins)``. ``occupied`` is the mean fraction of
+  non-empty bins. ``joint_entropy``: the same for the joint histogram when at most 3 dimensions
+  vary (e.g. toy_reach's agent position), else ``None``.
+* ``knn_entropy``: the Kozachenko–Leonenko estimate (nats) on states standardised by the pooled
+  mean and std, ``ψ(N) - ψ(k) + ln V_d + d/N Σ ln ε_i`` with ``ε_i`` the distance to the
+  ``k``-th neighbour (floored at ``EPS_FLOOR`` so repeated states, such as a body resting
+  against a wall, stay finite), on at most ``max_states`` subsampled states;
+  ``particle_entropy``: APT's bounded variant ``mean ln(1 + ε_i)``.
+* ``baseline``: the same numbers for as many episodes of uniform random actions (seeds
+  ``seed * 1_000_003 + 900_000 + i``), cut to the same lengths.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable
+from math import lgamma, log, pi
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.special import digamma
+
+from seex.errors import SeexError
+
+#: Largest mean absolute pixel difference (grey levels) of a verified replayed episode.
+TOLERANCE = 1.0
+#: Floor of kNN distances in standardised units.
+EPS_FLOOR = 1e-3
+_EPISODE = re.compile(r"^(\d{6})-(\d+)\.npz$")
+
+
+# ------------------------------------------------------------------------------ entropies
+def histogram_entropy(values: np.ndarray, low: float, high: float, bins: int) -> float:
+    """Entropy (nats) of the histogram of ``values [N]`` with ``bins`` bins on ``[low, high]``."""
+    counts, _ = np.histogram(values, bins=bins, range=(low, high))
+    return entropy_of_counts(counts)
+
+
+def entropy_of_counts(counts: np.ndarray) -> float:
+    """``-Σ p ln p`` of a histogram's counts (any shape)."""
+    p = np.asarray(counts, np.float64).reshape(-1)
+    p = p[p > 0] / p.sum()
+    return float(-(p * np.log(p)).sum())
+
+
+def knn_distances(x: np.ndarray, k: int, chunk: int = 1024) -> np.ndarray:
+    """Distance of each point of ``x [N, d]`` to its ``k``-th nearest other point ``[N]``."""
+    n = len(x)
+    if n <= k:
+        raise ValueError(f"kNN entropy needs more than k={k} states, got {n}")
+    x = np.asarray(x, np.float64)
+    squares = (x * x).sum(1)
+    out = np.empty(n)
+    for start in range(0, n, chunk):
+        block = slice(start, min(start + chunk, n))
+        d2 = squares[block, None] + squares[None] - 2.0 * x[block] @ x.T
+        rows = np.arange(block.stop - start)
+        d2[rows, rows + start] = np.inf  # not its own neighbour
+        out[block] = np.sqrt(np.maximum(np.partition(d2, k - 1, axis=1)[:, k - 1], 0.0))
+    return out
+
+
+def knn_entropy(x: np.ndarray, k: int) -> float:
+    """Kozachenko–Leonenko entropy estimate (nats) of samples ``x [N, d]``."""
+    n, d = x.shape
+    eps = np.maximum(knn_distances(x, k), EPS_FLOOR)
+    log_ball = 0.5 * d * log(pi) - lgamma(0.5 * d + 1.0)
+    return float(digamma(n) - digamma(k) + log_ball + d * np.log(eps).mean())
+
+
+def particle_entropy(x: np.ndarray, k: int) -> float:
+    """APT's particle entropy ``mean ln(1 + ε_k)`` of samples ``x [N, d]``."""
+    return float(np.log1p(knn_distances(x, k)).mean())
+
+
+def coverage_numbers(states: np.ndarray, low: np.ndarray, high: np.ndarray, scale: np.ndarray,
+                     centre: np.ndarray, bins: int, k: int, max_states: int,
+                     rng: np.random.Generator) -> dict[str, Any]:
+    """Every entropy of the module docstring for one set of states ``[N, d]`` (varying dims).
+
+    Args:
+        states: the states, restricted to the dimensions that vary.
+        low, high: histogram ranges per dimension ``[d]``.
+        scale, centre: standardisation per dimension ``[d]``.
+        bins: histogram bins per dimension.
+        k: neighbours.
+        max_states: subsample size of the kNN estimates.
+        rng: for the subsample.
+    """
+    per_dim = [np.histogram(states[:, j], bins=bins, range=(low[j], high[j]))[0]
+               for j in range(states.shape[1])]
+    joint = None
+    if states.shape[1] <= 3:
+        counts, _ = np.histogramdd(states, bins=bins, range=list(zip(low, high, strict=True)))
+        joint = entropy_of_counts(counts)
+    sample = states if len(states) <= max_states else states[
+        rng.choice(len(states), max_states, replace=False)]
+    standard = (sample - centre) / scale
+    return {"states": int(len(states)),
+            "histogram_entropy": float(np.mean([entropy_of_counts(c) for c in per_dim])),
+            "histogram_entropy_per_dim": [entropy_of_counts(c) for c in per_dim],
+            "occupied": float(np.mean([(c > 0).mean() for c in per_dim])),
+            "joint_entropy": joint, "knn_entropy": knn_entropy(standard, k),
+            "particle_entropy": particle_entropy(standard, k), "knn_states": int(len(sample)),
+            "histograms": [c.tolist() for c in per_dim]}
+
+
+def compare_coverage(sets: dict[str, np.ndarray], bins: int, k: int, max_states: int,
+                     seed: int) -> dict[str, Any]:
+    """Coverage of each named set of states ``[N, S]`` on shared bins and standardisation."""
+    pooled = np.concatenate(list(sets.values()))
+    varying = np.flatnonzero(pooled.max(0) > pooled.min(0))
+    if varying.size == 0:
+        raise SeexError("no state dimension varies in these episodes; nothing to measure")
+    pooled = pooled[:, varying]
+    low, high = pooled.min(0), pooled.max(0)
+    centre, scale = pooled.mean(0), pooled.std(0)
+    rng = np.random.default_rng(seed)
+    out: dict[str, Any] = {"dims": int(sets[next(iter(sets))].shape[1]),
+                           "dims_used": varying.tolist(), "bins": bins, "k": k,
+                           "histogram_entropy_max": log(bins),
+                           "edges": [np.linspace(a, b, bins + 1).tolist()
+                                     for a, b in zip(low, high, strict=True)]}
+    for name, states in sets.items():
+        out[name] = coverage_numbers(states[:, varying], low, high, scale, centre, bins, k,
+                                     max_states, rng)
+    return out
+
+
+# ------------------------------------------------------------------------------- replaying
+def replay_files(run_dir: Path) -> list[Path]:
+    """The run's stored episodes ``replay/<index>-<length>.npz`` in index order."""
+    files = sorted(p for p in (run_dir / "replay").glob("*.npz") if _EPISODE.match(p.name))
+    if not files:
+        raise SeexError(f"{run_dir}/replay holds no episodes; give a pre-training run_dir whose "
+                        "replay/ is kept")
+    return files
+
+
+def episode_index(path: Path) -> int:
+    """Index ``i`` of ``replay/<i>-<length>.npz``."""
+    return int(_EPISODE.match(path.name).group(1))
+
+
+def choose_episodes(files: list[Path], episodes: int, skip_before: int,
+                    action_repeat: int) -> list[Path]:
+    """Up to ``episodes`` (0: all) evenly spaced files among those ending after frame
+    ``skip_before`` (the episodes' frames are counted from the file lengths)."""
+    lengths = np.array([int(_EPISODE.match(p.name).group(2)) for p in files])
+    ends = np.cumsum((lengths - 1) * action_repeat)
+    kept = [p for p, end in zip(files, ends, strict=True) if end > skip_before]
+    if not kept:
+        raise SeexError(f"every stored episode ends within the first {skip_before} (seed) "
+                        "frames; pass skip_seed=false to measure them")
+    if episodes and len(kept) > episodes:
+        kept = [kept[i] for i in np.linspace(0, len(kept) - 1, episodes).round().astype(int)]
+    return kept
+
+
+def find_seed(env: Any, run_seed: int, index: int, first_image: np.ndarray,
+              window: int) -> int:
+    """The seed of stored episode ``index``: ``run_seed * 1_000_003 + j`` for the ``j`` nearest
+    to ``index`` (within ``window``) whose reset image equals ``first_image``; ``index`` itself
+    when none does (the replay check then reports the mismatch).
+
+    With one environment the ``i``-th stored episode is the ``i``-th started one; with ``N``
+    workers episodes finish out of order, so the stored index is only near the started one.
+    """
+    candidates = sorted(range(max(index - window, 0), index + window + 1),
+                        key=lambda j: (abs(j - index), j))
+    for j in candidates:
+        obs, _ = env.reset(seed=run_seed * 1_000_003 + j)
+        if np.array_equal(obs["image"], first_image):
+            return run_seed * 1_000_003 + j
+    return run_seed * 1_000_003 + index
+
+
+def replay_episode(env: Any, seed: int, actions: np.ndarray,
+                   images: np.ndarray | None = None) -> tuple[np.ndarray, float | None]:
+    """Reset ``env`` with ``seed``, step it with ``actions[1:]`` (``actions[t] = a_{t-1}``).
+
+    Returns:
+        ``(states [L, S], mean absolute pixel difference to images [L, 64, 64, 3] or None)``.
+    """
+    obs, info = env.reset(seed=seed)
+    states, differences = [info["state"]], [_difference(obs, images, 0)]
+    for t in range(1, len(actions)):
+        obs, _, terminated, truncated, info = env.step(np.asarray(actions[t], np.float32))
+        states.append(info["state"])
+        differences.append(_difference(obs, images, t))
+        if (terminated or truncated) and t < len(actions) - 1:
+            break  # the stored episode is longer than the replayed one: not the same episode
+    difference = None if images is None else float(np.mean(differences))
+    if images is not None and len(states) < len(actions):
+        difference = float("inf")
+    return np.asarray(states, np.float64), difference
+
+
+def _difference(obs: dict, images: np.ndarray | None, t: int) -> float:
+    if images is None:
+        return 0.0
+    return float(np.abs(obs["image"].astype(np.int16) - images[t].astype(np.int16)).mean())
+
+
+def random_episode(env: Any, seed: int, length: int) -> np.ndarray:
+    """States ``[<= length, S]`` of one episode of uniform random actions."""
+    rng = np.random.default_rng(seed)
+    space = env.action_space
+    actions = rng.uniform(space.low, space.high, (length,) + space.shape).astype(np.float32)
+    return replay_episode(env, seed, actions)[0]
+
+
+# ------------------------------------------------------------------------------ the analysis
+def run_coverage(run_dir: Path, episodes: int = 50, skip_seed: bool = True,
+                 baseline: bool = True, bins: int = 20, k: int = 12, max_states: int = 10000,
+                 seed: int = 0, progress: Callable[[str], None] = lambda text: None
+                 ) -> dict[str, Any]:
+    """Replay a pre-training run's episodes and measure their coverage (module docstring).
+
+    Args:
+        run_dir: the pre-training run directory.
+        episodes: replayed episodes, evenly spaced (0: all).
+        skip_seed: leave out the episodes collected entirely during the seed frames.
+        baseline: also measure as many uniform-random-action episodes.
+        bins: histogram bins.
+        k: kNN neighbours.
+        max_states: subsample of the kNN estimates.
+        seed: seed of the subsample and of the baseline episodes.
+        progress: called with a line of text now and then.
+    """
+    from omegaconf import OmegaConf
+
+    from seex.run.session import make_task_env
+
+    if not (run_dir / "config.yaml").is_file():
+        raise SeexError(f"{run_dir} has no config.yaml; give a seex pre-training run_dir")
+    cfg = OmegaConf.load(run_dir / "config.yaml")
+    env = make_task_env(cfg.task, cfg.distractors, int(cfg.seed), cfg.render)
+    repeat = int(getattr(env.unwrapped, "action_repeat", 1))
+    skip = int(cfg.train.seed_frames) if skip_seed else 0
+    chosen = choose_episodes(replay_files(run_dir), episodes, skip, repeat)
+    states, check = [], []
+    for number, path in enumerate(chosen):
+        progress(f"replaying {path.name} ({number + 1}/{len(chosen)})")
+        with np.load(path) as data:
+            actions, images = data["action"], data["image"]
+        index = episode_index(path)
+        episode_seed = find_seed(env, int(cfg.seed), index, images[0], int(cfg.get("envs", 1)))
+        found, difference = replay_episode(env, episode_seed, actions, images)
+        states.append(found)
+        check.append({"episode": index, "seed": episode_seed, "steps": len(found),
+                      "mean_abs_diff": difference})
+    sets = {"run": np.concatenate(states)}
+    if baseline:
+        progress(f"{len(chosen)} episodes of random actions")
+        sets["baseline"] = np.concatenate([
+            random_episode(env, int(seed) * 1_000_003 + 900_000 + i, len(s))
+            for i, s in enumerate(states)])
+    env.close()
+    verified = all(c["mean_abs_diff"] <= TOLERANCE for c in check)
+    return {"analysis": "coverage", "run_dir": str(run_dir), "agent": cfg.agent.name,
+            "task": cfg.task, "distractors": cfg.distractors, "frames": _frames(run_dir),
+            "episodes_replayed": len(chosen), "skip_seed_frames": skip, "verified": verified,
+            "replay_check": check, **compare_coverage(sets, bins, k, max_states, seed)}
+
+
+def _frames(run_dir: Path) -> int | None:
+    import json
+
+    done = run_dir / "done.json"
+    return json.loads(done.read_text()).get("frames") if done.is_file() else None

@@ -23,6 +23,10 @@ commands:
   finetune                    fine-tune a snapshot on a task with its reward (Hydra; -m for sweeps)
   eval                        evaluate any snapshot under any distractor set
   analyze separation          score the learned mask against the ground-truth agent mask
+  analyze uncertainty         Table 1: ensemble uncertainty U(s+), U(s-), U(z) on collected states
+  analyze ood                 normalised return under the training and a test distractor set
+  analyze coverage            state-space coverage of a pre-training run vs random actions
+  report                      tables, figures, index.html and summary.json from run directories
   sweep run | status          run a methods x tasks x seeds grid / show its runs' state
   demo                        the main job end to end at a CPU-friendly size
 
@@ -61,6 +65,12 @@ def _analyze(argv: list[str]) -> None:
     analyze(argv)
 
 
+def _report(argv: list[str]) -> None:
+    from seex.analysis.commands import report_command
+
+    report_command(argv)
+
+
 def _sweep(argv: list[str]) -> None:
     from seex.run.sweep import sweep
 
@@ -80,6 +90,7 @@ COMMANDS: dict[str, Callable[[list[str]], None]] = {
     "finetune": _hydra("finetune"),
     "eval": _hydra("eval"),
     "analyze": _analyze,
+    "report": _report,
     "sweep": _sweep,
     "demo": _demo,
 }

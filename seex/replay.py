@@ -47,25 +47,26 @@ class Replay:
         self._size = 0  # steps stored
         self._starts: list[int] = []  # first step index of each episode
         self._lengths: list[int] = []
-        self._current: dict[str, list] = {}
+        self._current: dict[int, dict[str, list]] = {}  # episodes in flight, per worker
         if self.directory is not None:
             self.directory.mkdir(parents=True, exist_ok=True)
             self._load_directory()
 
     # ----------------------------------------------------------------------------- writing
-    def add_step(self, step: dict[str, np.ndarray]) -> None:
-        """Append one step to the episode in flight (``step["is_first"]`` starts a new one)."""
-        if step["is_first"] and self._current:
-            self._current = {}  # an unfinished episode is discarded, as after a crash
+    def add_step(self, step: dict[str, np.ndarray], worker: int = 0) -> None:
+        """Append one step to ``worker``'s episode in flight (``is_first`` starts a new one)."""
+        current = self._current.setdefault(worker, {})
+        if step["is_first"] and current:
+            current.clear()  # an unfinished episode is discarded, as after a crash
         for key, value in step.items():
-            self._current.setdefault(key, []).append(np.asarray(value))
+            current.setdefault(key, []).append(np.asarray(value))
 
-    def end_episode(self) -> None:
-        """Finish the episode in flight: store it in memory and write it to disk."""
-        if not self._current:
+    def end_episode(self, worker: int = 0) -> None:
+        """Finish ``worker``'s episode in flight: store it in memory and write it to disk."""
+        current = self._current.pop(worker, {})
+        if not current:
             return
-        episode = {key: np.stack(values) for key, values in self._current.items()}
-        self._current = {}
+        episode = {key: np.stack(values) for key, values in current.items()}
         self.add_episode(episode, write=True)
 
     def add_episode(self, episode: dict[str, np.ndarray], write: bool = False) -> None:

@@ -108,6 +108,15 @@ def test_dreamer_pretrains_with_random_actions(tmp_path):
     assert "pretrain/wm/endo/kl" in keys and "pretrain/wm/exo/kl" not in keys
 
 
+def test_parallel_environment_workers(tmp_path):
+    run_dir = tmp_path / "workers"
+    assert seex("pretrain", "agent=seex", *TOY, "frames=400", "envs=2",
+                f"run_dir={run_dir}") == 0
+    done = json.loads((run_dir / "done.json").read_text())
+    assert done["frames"] == 400 and done["episodes"] == 4  # 2 workers × 2 episodes of 100
+    assert len(list((run_dir / "replay").glob("*.npz"))) == 4
+
+
 def test_sigkill_then_resume(tmp_path):
     run_dir = tmp_path / "killed"
     args = [sys.executable, "-m", "seex.cli", "pretrain", "agent=seex", *TOY, "frames=2400",

@@ -39,10 +39,15 @@ class Every:
         self.period, self.last = int(period), int(start)
 
     def __call__(self, frame: int) -> bool:
-        if self.period <= 0 or frame // self.period == self.last // self.period:
-            return False
+        return self.count(frame) > 0
+
+    def count(self, frame: int) -> int:
+        """How many multiples of ``period`` were crossed since the last call."""
+        if self.period <= 0:
+            return 0
+        crossed = frame // self.period - self.last // self.period
         self.last = frame
-        return True
+        return max(crossed, 0)
 
 
 class Until:
@@ -79,7 +84,8 @@ class Phase:
 
 @dataclass
 class Counters:
-    """Progress of a run; saved in checkpoints."""
+    """Progress of a run; saved in checkpoints. ``episode`` counts episodes *started* (it picks
+    the next episode's seed); finished episodes are in the replay."""
 
     frame: int = 0
     episode: int = 0
@@ -93,8 +99,9 @@ class Counters:
 class Run:
     """Everything the loop works on. Built by :mod:`seex.run.session` (tests inject fakes).
 
-    ``make_env(seed)`` builds an environment; ``snapshot_data()`` returns the extra fields of
-    snapshots (config, kind); ``progress`` is a callable ``(counters, info) -> None``.
+    ``env`` is an :class:`~seex.run.workers.EnvPool` (one or several environment workers);
+    ``snapshot_data()`` returns the extra fields of snapshots (config, kind); ``progress`` is a
+    callable ``(counters, info) -> None``.
     """
 
     cfg: Any
@@ -117,7 +124,11 @@ class Run:
 
 
 def train(run: Run, phase: Phase) -> None:
-    """Run ``phase`` from ``run.counters`` to ``phase.frames`` frames."""
+    """Run ``phase`` from ``run.counters`` to ``phase.frames`` frames.
+
+    With several environment workers, the actions go out, the due updates run while the
+    workers step, and then the results come back (collection overlaps training).
+    """
     cfg, c = run.cfg.train, run.counters
     start = c.frame
     update, log, media = Every(cfg.train_every, start), Every(cfg.log_every, start), Every(
@@ -126,63 +137,72 @@ def train(run: Run, phase: Phase) -> None:
     checkpoint_due = Every(cfg.checkpoint_every, start)
     pending_checkpoint, until = False, Until(phase.frames)
     metrics: dict[str, float] = {}
-    episode = _Episode(run, run.episode_seed(c.episode))
-    clock = _Clock(c.frame, c.updates)
+    episodes = [_Episode(run, worker) for worker in range(run.env.size)]
+    state, clock, step = None, _Clock(c.frame, c.updates), run.env.size * run.action_repeat
     while until(c.frame):
         seeding = c.frame < cfg.seed_frames
         with clock.timing("act"):
-            action = _act(run, phase, episode, seeding)
+            actions, state = _act(run, phase, episodes, state, seeding)
+        run.env.step_async(actions)
+        c.frame += step
+        for _ in range(update.count(c.frame)):
+            if not seeding and run.replay.can_sample():
+                with clock.timing("update"):
+                    metrics = _update(run, phase)
         with clock.timing("env"):
-            done = episode.step(action)
-        c.frame += run.action_repeat
-        if update(c.frame) and not seeding and run.replay.can_sample():
-            with clock.timing("update"):
-                metrics = _update(run, phase)
+            results = run.env.step_wait()
+        ended = [e for e, action, result in zip(episodes, actions, results, strict=True)
+                 if e.record(action, result, cfg.max_episode_frames)]
         if log(c.frame):
             run.logger.write(c.frame, {**metrics, **clock.perf(c.frame, c.updates)})
         if phase.evaluate and evaluate(c.frame):
             evaluation(run, phase)
         if media(c.frame) and run.replay.can_sample():
             _media(run, phase)
-        _maybe_snapshot(run, phase, c.frame)
+        _maybe_snapshot(run, phase, c.frame, step)
         pending_checkpoint |= checkpoint_due(c.frame)
-        if done or episode.cut(cfg.max_episode_frames, run.action_repeat):
-            run.replay.end_episode()
-            c.episode += 1
+        for episode in ended:
+            run.replay.end_episode(episode.worker)
             run.logger.write(c.frame, {"episode/return": episode.ret,
                                        "episode/length": episode.length})
             run.progress(c, {"return": episode.ret})
-            if pending_checkpoint and until(c.frame):
-                save_checkpoint(run)
-                pending_checkpoint = False
-            episode = _Episode(run, run.episode_seed(c.episode))
-        else:
+        if ended and pending_checkpoint and until(c.frame):
+            save_checkpoint(run)  # episodes still in flight are collected again on resume
+            pending_checkpoint = False
+        for episode in ended:
+            if until(c.frame):
+                episode.start()
+        if not ended:
             run.progress(c, {})
     save_snapshot(run, c.frame)
-    if phase.evaluate and (not run.cfg.train.eval_every or c.frame % cfg.eval_every):
+    if phase.evaluate and (not cfg.eval_every or c.frame % cfg.eval_every):
         evaluation(run, phase)  # the final score is always measured at the last frame
 
 
 class _Episode:
-    """The episode in flight: steps the env and writes each step to replay."""
+    """The episode in flight in one environment worker; writes each step to replay."""
 
-    def __init__(self, run: Run, seed: int):
-        self.run, self.ret, self.length = run, 0.0, 0
-        obs, _ = run.env.reset(seed=seed)
-        self.obs = obs
-        self.state = None
-        self.action_dim = run.env.action_space.shape[0]
-        run.replay.add_step(_replay_step(obs["image"], np.zeros(self.action_dim, np.float32), 0.0,
-                                         True, False))
+    def __init__(self, run: Run, worker: int):
+        self.run, self.worker = run, worker
+        self.start()
 
-    def step(self, action: np.ndarray) -> bool:
-        obs, reward, terminated, truncated, _ = self.run.env.step(action)
-        self.obs, self.ret, self.length = obs, self.ret + float(reward), self.length + 1
-        self.run.replay.add_step(_replay_step(obs["image"], action, reward, False, terminated))
-        return bool(terminated or truncated)
+    def start(self) -> None:
+        """Reset the worker's environment with the next episode seed."""
+        run = self.run
+        self.ret, self.length = 0.0, 0
+        self.obs = run.env.reset(self.worker, run.episode_seed(run.counters.episode))
+        run.counters.episode += 1
+        zeros = np.zeros(run.env.action_space.shape, np.float32)
+        run.replay.add_step(_replay_step(self.obs["image"], zeros, 0.0, True, False), self.worker)
 
-    def cut(self, max_frames: int, repeat: int) -> bool:
-        return max_frames > 0 and self.length * repeat >= max_frames
+    def record(self, action: np.ndarray, result: tuple, max_frames: int) -> bool:
+        """Store one step; True when the episode is over (or cut at ``max_frames``)."""
+        obs, reward, terminated, truncated = result
+        self.obs, self.ret, self.length = obs, self.ret + reward, self.length + 1
+        self.run.replay.add_step(_replay_step(obs["image"], action, reward, False, terminated),
+                                 self.worker)
+        cut = max_frames > 0 and self.length * self.run.action_repeat >= max_frames
+        return terminated or truncated or cut
 
 
 def _replay_step(image, action, reward, first, terminal) -> dict[str, np.ndarray]:
@@ -191,14 +211,16 @@ def _replay_step(image, action, reward, first, terminal) -> dict[str, np.ndarray
             "is_terminal": np.bool_(terminal)}
 
 
-def _act(run: Run, phase: Phase, episode: _Episode, seeding: bool) -> np.ndarray:
+def _act(run: Run, phase: Phase, episodes: list[_Episode], state, seeding: bool):
+    """Actions ``[N, A]`` for every worker, and the agent's recurrent state."""
+    space = run.env.action_space
     if phase.reward == "none" or (seeding and phase.seed_policy == "random"):
-        low, high = run.env.action_space.low, run.env.action_space.high
-        return run.rng.uniform(low, high).astype(np.float32)
-    obs = {"image": episode.obs["image"][None],
-           "is_first": np.asarray([episode.length == 0])}
-    action, episode.state = run.agent.act(obs, episode.state, mode="train")
-    return np.asarray(action[0], np.float32)
+        shape = (len(episodes), *space.shape)
+        return run.rng.uniform(space.low, space.high, shape).astype(np.float32), state
+    obs = {"image": np.stack([e.obs["image"] for e in episodes]),
+           "is_first": np.asarray([e.length == 0 for e in episodes])}
+    action, state = run.agent.act(obs, state, mode="train")
+    return np.asarray(action, np.float32), state
 
 
 def _update(run: Run, phase: Phase) -> dict[str, float]:
@@ -288,9 +310,9 @@ def evaluation(run: Run, phase: Phase) -> dict[str, float]:
 
 
 # ------------------------------------------------------------------ snapshots, checkpoints
-def _maybe_snapshot(run: Run, phase: Phase, frame: int) -> None:
+def _maybe_snapshot(run: Run, phase: Phase, frame: int, step: int) -> None:
     for point in phase.snapshots:
-        if frame - run.action_repeat < point <= frame:
+        if frame - step < point <= frame:
             save_snapshot(run, point)
 
 

@@ -129,19 +129,25 @@ def _execute_run(cfg, phase, run_dir: Path, kind: str) -> dict[str, Any]:
     if status == "done":
         print(f"seex {kind}: {run_dir} already holds a finished run; nothing to do")
         return json.loads(_final_file(run_dir, kind).read_text())
-    env = make_task_env(cfg.task, cfg.distractors, int(cfg.seed), cfg.render)
-    eval_env = make_task_env(cfg.task, cfg.distractors, int(cfg.seed) + 10_000, cfg.render) \
-        if phase.evaluate else None
-    agent = build_agent(cfg, env, cfg.device)
+    if int(cfg.envs) < 1:
+        raise SeexError(f"envs={cfg.envs} must be >= 1 (environment worker processes)")
+    # the evaluation env is built first, in this process: bad task or video input fails here,
+    # before any worker starts or any file is written
+    eval_env = make_task_env(cfg.task, cfg.distractors, int(cfg.seed) + 10_000, cfg.render)
+    agent = build_agent(cfg, eval_env, cfg.device)
     if kind == "finetune":
         _transfer(agent, cfg)
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(resolved))
     from seex.replay import Replay
+    from seex.run.workers import EnvPool, EnvSpec
 
+    specs = [EnvSpec(cfg.task, cfg.distractors, int(cfg.seed) + i, cfg.render)
+             for i in range(int(cfg.envs))]
+    env = EnvPool(specs)
     run = Run(cfg=cfg, run_dir=run_dir, agent=agent, env=env, eval_env=eval_env,
               replay=Replay(run_dir / "replay", length=cfg.agent.batch_length, seed=cfg.seed),
-              logger=None, action_repeat=_action_repeat(env),
+              logger=None, action_repeat=env.action_repeat,
               rng=np.random.default_rng(int(cfg.seed)),
               shift_generator=torch.Generator().manual_seed(int(cfg.seed)),
               snapshot_data=lambda: {"config": OmegaConf.to_yaml(resolved), "kind": kind})
@@ -162,6 +168,7 @@ def _execute_run(cfg, phase, run_dir: Path, kind: str) -> dict[str, Any]:
         return _finish(cfg, run, kind)
     finally:
         run.logger.close()
+        run.env.close()
 
 
 def _prepare(run_dir: Path, resolved: dict, kind: str) -> str:
@@ -205,7 +212,7 @@ def _finish(cfg, run, kind: str) -> dict[str, Any]:
     if kind == "pretrain":
         result = {"agent": cfg.agent.name, "task": cfg.task, "distractors": cfg.distractors,
                   "seed": int(cfg.seed), "frames": c.frame, "updates": c.updates,
-                  "episodes": c.episode,
+                  "episodes": run.replay.episodes,
                   "snapshots": sorted(p.name for p in (run.run_dir / "snapshots").glob("*.pt"))}
     else:
         last = json.loads((run.run_dir / "eval.jsonl").read_text().splitlines()[-1])
@@ -287,10 +294,6 @@ def make_task_env(task: str, distractors: str, seed: int, render: str):
     from seex.envs import make_env
 
     return make_env(task, distractors=distractors, seed=seed, render=render)
-
-
-def _action_repeat(env) -> int:
-    return int(getattr(env.unwrapped, "action_repeat", 1))
 
 
 def _device(name: str) -> str:

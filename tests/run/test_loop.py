@@ -11,6 +11,7 @@ from seex.envs import make_env
 from seex.replay import Replay
 from seex.run import checkpoint, loop
 from seex.run.logger import Logger, read_metrics
+from seex.run.workers import EnvPool, EnvSpec
 
 
 class FakeAgent:
@@ -48,8 +49,11 @@ def _run(tmp_path, **train):
         "train": {"seed_frames": 60, "train_every": 5, "log_every": 50, "checkpoint_every": 100,
                   "eval_every": 100, "eval_episodes": 2, "eval_top_k": 0, "media_every": 150,
                   "max_episode_frames": 0, **train}})
-    env = make_env("toy_reach", distractors="none", seed=0, episode_steps=40)
-    eval_env = make_env("toy_reach", distractors="none", seed=1, episode_steps=40)
+    def build(spec):
+        return make_env("toy_reach", distractors="none", seed=spec.seed, episode_steps=40)
+
+    env = EnvPool([EnvSpec("toy_reach", "none", 0, "fast")], build=build)
+    eval_env = build(EnvSpec("toy_reach", "none", 1, "fast"))
     return loop.Run(cfg=cfg, run_dir=tmp_path, agent=FakeAgent(), env=env, eval_env=eval_env,
                     replay=Replay(tmp_path / "replay", length=8, seed=0),
                     logger=Logger(tmp_path, tensorboard=False), action_repeat=1,

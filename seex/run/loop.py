@@ -142,7 +142,7 @@ def train(run: Run, phase: Phase) -> None:
     while until(c.frame):
         seeding = c.frame < cfg.seed_frames
         with clock.timing("act"):
-            actions, state = _act(run, phase, episodes, state, seeding)
+            actions, state, extras = _act(run, phase, episodes, state, seeding)
         run.env.step_async(actions)
         c.frame += step
         for _ in range(update.count(c.frame)):
@@ -151,8 +151,9 @@ def train(run: Run, phase: Phase) -> None:
                     metrics = _update(run, phase)
         with clock.timing("env"):
             results = run.env.step_wait()
-        ended = [e for e, action, result in zip(episodes, actions, results, strict=True)
-                 if e.record(action, result, cfg.max_episode_frames)]
+        ended = [e for i, (e, result) in enumerate(zip(episodes, results, strict=True))
+                 if e.record(actions[i], result, cfg.max_episode_frames,
+                             {key: value[i] for key, value in extras.items()})]
         if log(c.frame):
             run.logger.write(c.frame, {**metrics, **clock.perf(c.frame, c.updates)})
         if phase.evaluate and evaluate(c.frame):
@@ -192,15 +193,23 @@ class _Episode:
         self.ret, self.length = 0.0, 0
         self.obs = run.env.reset(self.worker, run.episode_seed(run.counters.episode))
         run.counters.episode += 1
-        zeros = np.zeros(run.env.action_space.shape, np.float32)
-        run.replay.add_step(_replay_step(self.obs["image"], zeros, 0.0, True, False), self.worker)
 
-    def record(self, action: np.ndarray, result: tuple, max_frames: int) -> bool:
-        """Store one step; True when the episode is over (or cut at ``max_frames``)."""
+    def record(self, action: np.ndarray, result: tuple, max_frames: int,
+               extras: dict[str, np.ndarray]) -> bool:
+        """Store one step; True when the episode is over (or cut at ``max_frames``).
+
+        ``extras`` are per-step values the agent asks to keep in replay (e.g. a skill); the
+        episode's first step, stored here with zeros of the same shapes, had none yet.
+        """
+        replay, obs = self.run.replay, self.obs
+        if self.length == 0:
+            zeros = np.zeros_like(action, np.float32)
+            first = _replay_step(obs["image"], zeros, 0.0, True, False)
+            replay.add_step(first | {k: np.zeros_like(v) for k, v in extras.items()}, self.worker)
         obs, reward, terminated, truncated = result
         self.obs, self.ret, self.length = obs, self.ret + reward, self.length + 1
-        self.run.replay.add_step(_replay_step(obs["image"], action, reward, False, terminated),
-                                 self.worker)
+        step = _replay_step(obs["image"], action, reward, False, terminated)
+        replay.add_step(step | extras, self.worker)
         cut = max_frames > 0 and self.length * self.run.action_repeat >= max_frames
         return terminated or truncated or cut
 
@@ -212,15 +221,24 @@ def _replay_step(image, action, reward, first, terminal) -> dict[str, np.ndarray
 
 
 def _act(run: Run, phase: Phase, episodes: list[_Episode], state, seeding: bool):
-    """Actions ``[N, A]`` for every worker, and the agent's recurrent state."""
+    """Actions ``[N, A]`` for every worker, the agent's recurrent state, and the values the
+    agent wants stored in replay with the step (``state["replay"]``: name → ``[N, ...]``)."""
     space = run.env.action_space
     if phase.reward == "none" or (seeding and phase.seed_policy == "random"):
         shape = (len(episodes), *space.shape)
-        return run.rng.uniform(space.low, space.high, shape).astype(np.float32), state
+        actions = run.rng.uniform(space.low, space.high, shape).astype(np.float32)
+        return actions, state, _random_extras(run.agent, len(episodes))
     obs = {"image": np.stack([e.obs["image"] for e in episodes]),
            "is_first": np.asarray([e.length == 0 for e in episodes])}
     action, state = run.agent.act(obs, state, mode="train")
-    return np.asarray(action, np.float32), state
+    extras = state.get("replay", {}) if isinstance(state, dict) else {}
+    return np.asarray(action, np.float32), state, {k: np.asarray(v) for k, v in extras.items()}
+
+
+def _random_extras(agent: Any, size: int) -> dict[str, np.ndarray]:
+    """Replay extras while acting randomly: what ``agent.random_extras(size)`` gives, if any."""
+    provide = getattr(agent, "random_extras", None)
+    return provide(size) if provide is not None else {}
 
 
 def _update(run: Run, phase: Phase) -> dict[str, float]:

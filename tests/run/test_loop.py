@@ -129,3 +129,25 @@ def test_score_normalises_by_the_expert_and_reports_top_k():
     assert out["return_mean"] == 20.0
     assert out["normalized_score"] == pytest.approx(20.0 / 971.0)
     assert out["return_top2_mean"] == 25.0
+
+
+class SkillAgent(FakeAgent):
+    """Asks the loop to keep a per-step skill in replay (as DIAYN/APS do)."""
+
+    def act(self, obs, state, mode):
+        action, _ = super().act(obs, None, mode)
+        return action, {"replay": {"skill": np.asarray([[0.0, 1.0]], np.float32)}}
+
+    def random_extras(self, size):
+        return {"skill": np.tile(np.asarray([[1.0, 0.0]], np.float32), (size, 1))}
+
+
+def test_agent_extras_are_stored_with_each_step(tmp_path):
+    run = _run(tmp_path)
+    run.agent = SkillAgent()
+    phase = loop.Phase("pretrain", frames=80, reward="intrinsic", seed_policy="random")
+    run.cfg.train.seed_frames = 40  # the first episode acts randomly, the second with the agent
+    loop.train(run, phase)
+    first, second = run.replay.episode(0)["skill"], run.replay.episode(1)["skill"]
+    assert first.shape == (41, 2) and (first[0] == 0).all()  # nothing chose o_0's action
+    assert (first[1:] == [1.0, 0.0]).all() and (second[1:] == [0.0, 1.0]).all()

@@ -124,8 +124,9 @@ class Replay:
                 with np.load(path) as data:
                     episode = {key: data[key] for key in data.files}
             except Exception as error:  # a truncated file from a crash mid-write
-                raise SeexError(f"replay episode {path} is unreadable ({error}); delete it "
-                                "and the later episodes to resume, or start a new run_dir") from None
+                raise SeexError(f"replay episode {path} is unreadable ({error}); delete it and "
+                                "the later episodes to resume, or start a new run_dir"
+                                ) from None
             self._append(episode)
 
     # ---------------------------------------------------------------------------- reading

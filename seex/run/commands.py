@@ -45,8 +45,8 @@ def parse(schema: type, argv: list[str], command: str):
     """``key=value`` arguments → a validated instance of ``schema``."""
     from omegaconf import OmegaConf
 
-    from seex.run.hydra_app import _unknown_key
     from seex.run.config import valid_keys
+    from seex.run.hydra_app import _unknown_key
 
     keys = valid_keys(schema)
     for item in argv:

@@ -80,7 +80,8 @@ def _start_wandb(run_dir: str | Path, config: dict):
     except ImportError:
         from seex.errors import SeexError
 
-        raise SeexError("logger.wandb=true needs the wandb package: .venv/bin/pip install wandb") from None
+        raise SeexError("logger.wandb=true needs the wandb package: "
+                        ".venv/bin/pip install wandb") from None
     return wandb.init(project="seex", dir=str(run_dir), config=config, resume="allow",
                       id=Path(run_dir).resolve().name)
 

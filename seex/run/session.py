@@ -39,9 +39,8 @@ CRITIC = ("behavior.critic.", "behavior.critic_target.")
 # ------------------------------------------------------------------------------ commands
 def pretrain(cfg) -> dict[str, Any]:
     """``seex pretrain``: reward-free pre-training (REFERENCE.md §1)."""
-    from seex.run.loop import Phase
-
     from seex.envs import domain_of
+    from seex.run.loop import Phase
 
     _check_common(cfg)
     cfg.agent.domain = domain_of(cfg.task)  # picks the domain's Exo-Rec α (REFERENCE.md §4)

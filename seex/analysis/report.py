@@ -223,8 +223,8 @@ def gather_analyses(pattern: str, root: Path, out: Path) -> dict[str, list[dict[
     pattern = str(root / "**" / "*.json") if pattern == "auto" else pattern
     for name in sorted(glob.glob(pattern, recursive=True)):
         path = Path(name)
-        if out.resolve() in path.resolve().parents:
-            continue
+        if out.resolve() in path.resolve().parents or path.name == "result.json":
+            continue  # the report's own files; results are read (and reported) as runs
         try:
             data = json.loads(path.read_text())
         except (OSError, ValueError) as error:

@@ -113,16 +113,22 @@ def collect_transitions(agent: Any, env: Any, states: int, seed: int,
         actor: an agent whose exploration policy acts (sampled actions); ``None`` = uniform
             random actions.
 
+    The torch RNG (posterior samples, sampled actions) is seeded with ``seed`` inside and
+    restored after, so the same arguments give the same transitions.
+
     Returns:
         ``(transitions, episodes used)``.
     """
     if states <= 0:
         raise ValueError(f"states must be > 0, got {states}")
     parts, total = [], 0
-    while total < states:
-        episode = collect_episodes(env, 1, seed + len(parts), actor)[0]
-        parts.append(episode_transitions(agent, episode))
-        total += len(parts[-1])
+    devices = [agent.device] if agent.device.type == "cuda" else []
+    with torch.random.fork_rng(devices=devices):  # sampled posteriors and actions: seeded
+        torch.manual_seed(seed)
+        while total < states:
+            episode = collect_episodes(env, 1, seed + len(parts), actor)[0]
+            parts.append(episode_transitions(agent, episode))
+            total += len(parts[-1])
     return Transitions.concat(parts).head(states), len(parts)
 
 

@@ -1,0 +1,148 @@
+"""``seex analyze uncertainty | ood | coverage`` end to end on a tiny real pre-training run
+(debug preset, toy_reach), their bad inputs, and their JSON files in ``seex report``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from seex.cli import main
+from seex.envs import EXPERT_SCORES
+
+
+@pytest.fixture(autouse=True, scope="module")
+def one_thread():
+    """Tiny models run fastest on one thread (and do not fight other processes for cores)."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def _pretrain(run_dir: Path, agent: str) -> Path:
+    assert main(["pretrain", f"agent={agent}", "task=toy_reach", "distractors=driving",
+                 "preset=debug", "frames=300", "train.seed_frames=250", "snapshots=[]",
+                 "logger.progress=false", "logger.tensorboard=false", f"run_dir={run_dir}"]) == 0
+    return run_dir
+
+
+@pytest.fixture(scope="module")
+def pretrained(tmp_path_factory) -> Path:
+    return _pretrain(tmp_path_factory.mktemp("analyses") / "runs" / "pt", "seex")
+
+
+@pytest.fixture(scope="module")
+def plan2explore(pretrained) -> Path:
+    return _pretrain(pretrained.parent / "p2e", "plan2explore")
+
+
+def _snapshot(run_dir: Path) -> str:
+    return str(run_dir / "snapshots" / "snapshot_300.pt")
+
+
+def test_uncertainty_command(pretrained, plan2explore, capsys):
+    """Table 1's second block: SeeX's exploration policy collects the states for both."""
+    out = pretrained.parent / "analysis" / "uncertainty.json"
+    snapshots = f"snapshots=[{_snapshot(pretrained)},{_snapshot(plan2explore)}]"
+    assert main(["analyze", "uncertainty", snapshots, f"policy={_snapshot(pretrained)}",
+                 "states=30", "fit_states=30", "fit_updates=5", f"out={out}"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    result = json.loads(out.read_text())
+    assert printed == result and result["analysis"] == "uncertainty"
+    assert result["policy"] == _snapshot(pretrained) and "exo_measure" in result
+    seex, p2e = result["results"]
+    assert (seex["agent"], p2e["agent"]) == ("seex", "plan2explore")
+    assert seex["domain"] == "toy" and seex["states"] == p2e["states"] == 30
+    assert seex["pretrain_frame"] == 300 and seex["headline"] == ["U(s+)", "U(s-)"]
+    assert {"U(s+)", "U(s-)", "U(s+) refit", "KL(s+)", "KL(s-)"} == set(seex["measures"])
+    assert p2e["headline"] == ["U(z)"] and {"U(z)", "U(z) refit", "KL(z)"} == set(p2e["measures"])
+    for entry in (seex, p2e):
+        for measure in entry["measures"].values():
+            assert np.isfinite([measure["mean"], measure["std"]]).all()
+
+
+def test_ood_command(pretrained):
+    out = pretrained.parent / "analysis" / "ood.json"
+    assert main(["analyze", "ood", f"snapshot={_snapshot(pretrained)}", "test=random",
+                 "episodes=1", f"out={out}"]) == 0
+    result = json.loads(out.read_text())
+    assert result["analysis"] == "ood" and result["task"] == "toy_reach"
+    train, test = result["train"], result["test"]
+    assert (train["distractors"], test["distractors"]) == ("driving", "random")
+    for side in (train, test):
+        assert len(side["returns"]) == 1
+        assert side["normalized_score"] == pytest.approx(
+            side["returns"][0] / EXPERT_SCORES["toy_reach"])
+    expected = (test["normalized_score"] - train["normalized_score"]) / train["normalized_score"]
+    assert result["drop"] == pytest.approx(expected)
+    assert result["difference"] == pytest.approx(
+        test["normalized_score"] - train["normalized_score"])
+
+
+def test_coverage_command(pretrained):
+    out = pretrained.parent / "analysis" / "coverage.json"
+    assert main(["analyze", "coverage", f"run_dir={pretrained}", "episodes=0",
+                 "skip_seed=false", "k=5", f"out={out}"]) == 0
+    result = json.loads(out.read_text())
+    episodes = sorted((pretrained / "replay").glob("*.npz"))
+    assert result["verified"] is True and result["episodes_replayed"] == len(episodes)
+    assert [c["mean_abs_diff"] for c in result["replay_check"]] == [0.0] * len(episodes)
+    steps = sum(int(p.stem.split("-")[1]) for p in episodes)
+    assert result["run"]["states"] == result["baseline"]["states"] == steps
+    assert result["dims"] == 4 and result["dims_used"] == [0, 1]  # the goal never moves
+    for side in ("run", "baseline"):
+        assert 0 < result[side]["histogram_entropy"] <= result["histogram_entropy_max"]
+        assert np.isfinite(result[side]["knn_entropy"])
+
+
+@pytest.mark.parametrize("argv, named", [
+    (["analyze", "uncertainty", "snapshots=[]"], "snapshots"),
+    (["analyze", "uncertainty", "snapshots=[missing.pt]"], "does not exist"),
+    (["analyze", "uncertainty", "snapshots=[a.pt]", "states=0"], "states=0"),
+    (["analyze", "ood", "snapshot=missing.pt", "episodes=0"], "episodes=0"),
+    (["analyze", "coverage", "run_dir=/nonexistent/run"], "config.yaml"),
+    (["analyze", "coverage", "run_dir=x", "colour=red"], "colour"),
+    (["analyze", "nothing"], "unknown analysis"),
+])
+def test_bad_input_is_one_line(argv, named, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and named in err, err
+
+
+def test_policy_must_be_known(pretrained, capsys):
+    assert main(["analyze", "uncertainty", f"snapshots=[{_snapshot(pretrained)}]",
+                 "policy=smart", "states=5"]) == 2
+    assert "policy='smart'" in capsys.readouterr().err
+
+
+def test_analysis_files_appear_in_the_report(pretrained, capsys):
+    """The three JSON files written above (if they ran) plus one fine-tuning result."""
+    root = pretrained.parent
+    for name in ("uncertainty", "ood", "coverage"):
+        if not (root / "analysis" / f"{name}.json").exists():
+            pytest.skip(f"needs test_{name}_command")
+    ft = root / "ft"
+    ft.mkdir()
+    (ft / "config.yaml").write_text("seed: 0\nsnapshot: x.pt\n")
+    (ft / "eval.jsonl").write_text(json.dumps({"frame": 300, "normalized_score": 0.5}) + "\n")
+    (ft / "result.json").write_text(json.dumps({"agent": "seex", "task": "toy_reach", "seed": 0,
+                                                "normalized_score": 0.5}))
+    out = root / "report"
+    assert main(["report", f"runs={root}/**/result.json", f"out={out}"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["counts"]["analyses"] == 3
+    ood = json.loads((root / "analysis" / "ood.json").read_text())
+    (row,) = summary["analyses"]["ood_table"]
+    assert row["drop"] == pytest.approx(ood["drop"])
+    html = (out / "index.html").read_text()
+    for heading in ("Uncertainty (Table 1)", "OOD distractors (Fig. 6b)", "State-space coverage"):
+        assert heading in html
+    uncertainty = json.loads((root / "analysis" / "uncertainty.json").read_text())
+    mean = uncertainty["results"][0]["measures"]["U(s-)"]["mean"]
+    assert f"{mean:.3f}"[:4] in html or f"{mean:.3g}" in html
+    assert "wrote" in capsys.readouterr().out

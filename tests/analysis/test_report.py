@@ -1,0 +1,216 @@
+"""``seex report`` on synthetic run directories written here: hand-computed tables, numbers
+traceable to their run directories, unfinished and broken runs listed, a browsable page."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from seex.cli import main
+
+#: Final scores of the synthetic runs: method → task → one per seed.
+SCORES = {"seex": {"walker_stand": [0.8, 0.9, 1.0], "walker_walk": [0.5, 0.6, 0.7]},
+          "plan2explore": {"walker_stand": [0.2, 0.3, 0.4], "walker_walk": [0.1, 0.2, 0.3]}}
+
+
+def fake_run(root: Path, agent: str, task: str, seed: int, score: float,
+             pretrain_frames: int = 2_000_000, top30: float | None = None,
+             strip: bool = False) -> Path:
+    """A finished fine-tuning run directory: config.yaml, eval.jsonl (2 evaluations),
+    result.json and, optionally, a 5-row reconstruction strip in media/."""
+    run_dir = root / agent / f"{task}-f{pretrain_frames}-s{seed}"
+    run_dir.mkdir(parents=True)
+    (run_dir / "config.yaml").write_text(f"seed: {seed}\ntask: {task}\nsnapshot: x.pt\n"
+                                         f"agent:\n  name: {agent}\n")
+    last = {"frame": 20000, "normalized_score": score}
+    if top30 is not None:
+        last["normalized_top30"] = top30
+    lines = [{"frame": 10000, "normalized_score": score / 2}, last]
+    (run_dir / "eval.jsonl").write_text("".join(json.dumps(x) + "\n" for x in lines))
+    (run_dir / "result.json").write_text(json.dumps({
+        "agent": agent, "task": task, "distractors": "driving", "seed": seed,
+        "pretrain_frames": pretrain_frames, "finetune_frames": 20000,
+        "normalized_score": score, "snapshot": str(root / "none" / "snapshots" / "x.pt")}))
+    if strip:
+        (run_dir / "media").mkdir()
+        pixels = np.random.default_rng(seed).integers(0, 255, (5 * 66 - 2, 10 * 66 - 2, 3))
+        Image.fromarray(pixels.astype(np.uint8)).save(run_dir / "media" / "finetune_0002.png")
+    return run_dir
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory) -> tuple[Path, Path, dict]:
+    root = tmp_path_factory.mktemp("report") / "runs"
+    for agent, tasks in SCORES.items():
+        for task, scores in tasks.items():
+            for seed, score in enumerate(scores):
+                fake_run(root, agent, task, seed, score, strip=(agent, seed) == ("seex", 0))
+    failed = root / "seex" / "walker_run-s0"
+    failed.mkdir(parents=True)
+    (failed / "config.yaml").write_text("seed: 0\nsnapshot: x.pt\n")
+    (failed / "error.txt").write_text("RuntimeError: boom\n")
+    (root / "seex" / "walker_flip-s0").mkdir()
+    (root / "seex" / "walker_flip-s0" / "config.yaml").write_text("seed: 0\nsnapshot: x.pt\n")
+    broken = root / "plan2explore" / "walker_run-s1"
+    broken.mkdir()
+    (broken / "config.yaml").write_text("seed: 1\nsnapshot: x.pt\n")
+    (broken / "result.json").write_text("{not json")
+    (root / "separation.json").write_text(json.dumps({
+        "snapshot": "s.pt", "task": "walker_stand", "policy": "agent", "episodes": 2,
+        "mask_iou": 0.4213, "soft_iou": 0.4, "agent_area": 0.06, "mask_area": 0.1}))
+    (root / "unrelated.json").write_text(json.dumps({"foo": 1}))
+    (root / "damaged.json").write_text("{")
+    out = root.parent / "report"
+    assert main(["report", f"runs={root}/**/result.json", f"out={out}", "reps=500"]) == 0
+    return root, out, json.loads((out / "summary.json").read_text())
+
+
+def test_task_table_by_hand(report):
+    _, _, summary = report
+    stand = summary["tasks"]["walker_stand"]["seex"]
+    assert stand["mean"] == pytest.approx(0.9) and stand["n"] == 3
+    assert stand["stderr"] == pytest.approx(0.1 / math.sqrt(3))  # std(ddof=1) = 0.1
+    assert stand["seeds"] == [0, 1, 2]
+    assert summary["tasks"]["walker_walk"]["plan2explore"]["mean"] == pytest.approx(0.2)
+    assert summary["methods"] == ["seex", "plan2explore"]  # SeeX first
+
+
+def test_domain_table_by_hand(report):
+    _, _, summary = report
+    seex = summary["domains"]["walker"]["seex"]
+    assert seex["mean"] == pytest.approx(0.75)  # (0.9 + 0.6) / 2
+    assert seex["stderr"] == pytest.approx(math.sqrt(2 * (0.1 / math.sqrt(3)) ** 2) / 2)
+    # pooled 0.5 ... 1.0 (6 runs): drop one per end → mean(0.6, 0.7, 0.8, 0.9)
+    assert seex["iqm"]["point"] == pytest.approx(0.75)
+    assert seex["iqm"]["low"] <= 0.75 <= seex["iqm"]["high"]
+    assert seex["mean_ci"]["point"] == pytest.approx(0.75)
+    assert seex["tasks"] == ["walker_stand", "walker_walk"] and seex["n"] == 6
+
+
+def test_probability_of_improvement_of_separated_methods(report):
+    _, _, summary = report
+    pairs = {(p["x"], p["y"]): p for p in summary["improvement"]["walker"]}
+    assert set(pairs) == {("seex", "plan2explore"), ("plan2explore", "seex")}
+    assert (pairs[("seex", "plan2explore")]["point"], pairs[("seex", "plan2explore")]["low"]) \
+        == (1.0, 1.0)
+    assert pairs[("plan2explore", "seex")]["point"] == 0.0
+    assert pairs[("seex", "plan2explore")]["tasks"] == ["walker_stand", "walker_walk"]
+
+
+def test_learning_curves_from_eval_jsonl(report):
+    _, _, summary = report
+    curve = summary["curves"]["walker_stand"]["seex"]
+    assert curve["frames"] == [10000, 20000] and curve["n"] == [3, 3]
+    assert curve["mean"] == pytest.approx([0.45, 0.9])
+    assert curve["std"][1] == pytest.approx(0.1)
+
+
+def test_every_number_traces_back_to_its_run_directories(report):
+    root, _, summary = report
+    for task, methods in summary["tasks"].items():
+        for method, entry in methods.items():
+            scores = [json.loads((Path(d) / "result.json").read_text())["normalized_score"]
+                      for d in entry["runs"]]
+            assert all(Path(d).is_relative_to(root) for d in entry["runs"])
+            assert np.mean(scores) == pytest.approx(entry["mean"]), (task, method)
+    listed = {r["run_dir"] for r in summary["runs"]}
+    assert len(listed) == 12
+    for domain in summary["domains"].values():
+        for entry in domain.values():
+            assert set(entry["runs"]) <= listed
+
+
+def test_failed_stopped_and_broken_runs_are_listed(report):
+    root, out, summary = report
+    states = {Path(p["run_dir"]).name: (p["state"], p["detail"]) for p in summary["not_done"]}
+    assert states["walker_run-s0"] == ("failed", "RuntimeError: boom")
+    assert states["walker_flip-s0"][0] == "stopped"
+    (skipped,) = summary["skipped"]
+    assert skipped["path"].endswith("walker_run-s1/result.json") and "JSON" in skipped["reason"]
+    html = (out / "index.html").read_text()
+    for name in ("walker_run-s0", "walker_flip-s0", "walker_run-s1", "RuntimeError: boom"):
+        assert name in html
+
+
+def test_index_html_shows_existing_images_and_labelled_tables(report):
+    _, out, summary = report
+    html = (out / "index.html").read_text()
+    sources = re.findall(r'<img src="([^"]+)"', html)
+    assert len(sources) >= 5  # bars, curves, IQM, improvement, one strip
+    for source in sources:
+        assert not source.startswith("/") and (out / source).is_file(), source
+        with Image.open(out / source) as image:
+            image.verify()
+    tables = html.count("<table>")
+    assert tables == len(re.findall(r"<table><caption>[^<]+</caption>", html)) and tables >= 6
+    assert "mean ± s.e. over runs" in html and "stratified-bootstrap" in html
+    figures = [f["file"] for section in summary["figures"].values() for f in section]
+    assert all(f in sources for f in figures)
+
+
+def test_strips_of_seex_runs(report):
+    _, out, summary = report
+    strips = {Path(s["run_dir"]).name: s for s in summary["strips"]}
+    assert len(strips) == 6  # every SeeX run, none of Plan2Explore's
+    with_media = [s for s in strips.values() if s["figure"]]
+    assert len(with_media) == 2 and all((out / s["raw"]).is_file() for s in with_media)
+    assert "4 SeeX runs have no media" in (out / "index.html").read_text()
+
+
+def test_analysis_files_are_recognised(report):
+    _, out, summary = report
+    (separation,) = summary["analyses"]["separation"]
+    assert separation["mask_iou"] == 0.4213 and separation["file"].endswith("separation.json")
+    (unreadable,) = summary["analyses"]["unreadable"]
+    assert unreadable["file"].endswith("damaged.json")
+    assert "0.421" in (out / "index.html").read_text()
+
+
+def test_runs_of_other_pretraining_budgets_are_separate_methods(tmp_path):
+    root = tmp_path / "runs"
+    for frames, scores in ((100_000, [0.2, 0.4]), (500_000, [0.6, 0.8])):
+        for seed, score in enumerate(scores):
+            fake_run(root, "seex", "walker_walk", seed, score, pretrain_frames=frames)
+    assert main(["report", f"runs={root}/**/result.json", f"out={tmp_path / 'r'}",
+                 "reps=100"]) == 0
+    summary = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert summary["methods"] == ["seex · pretrain_frames=100000",
+                                  "seex · pretrain_frames=500000"]
+    series = summary["pretrain"]["walker_walk"]["seex"]
+    assert series["frames"] == [100_000, 500_000] and series["mean"] == pytest.approx([0.3, 0.7])
+    assert (tmp_path / "r" / "figures" / "pretrain_frames.png").is_file()
+
+
+def test_score_from_eval_jsonl_and_runs_without_it(tmp_path):
+    root = tmp_path / "runs"
+    fake_run(root, "seex", "walker_stand", 0, 0.5, top30=0.7)
+    fake_run(root, "seex", "walker_stand", 1, 0.5)
+    assert main(["report", f"runs={root}/**/result.json", f"out={tmp_path / 'r'}",
+                 "score=normalized_top30", "reps=100"]) == 0
+    summary = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert summary["tasks"]["walker_stand"]["seex"]["mean"] == 0.7
+    (skipped,) = summary["skipped"]
+    assert "normalized_top30" in skipped["reason"]
+
+
+def test_refuses_unusable_output_and_empty_globs(tmp_path, capsys):
+    fake_run(tmp_path / "runs", "seex", "walker_stand", 0, 0.5)
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("keep me")
+    assert main(["report", f"runs={tmp_path}/runs/**/result.json", f"out={mine}"]) == 2
+    assert "no seex report" in capsys.readouterr().err
+    assert (mine / "notes.txt").read_text() == "keep me"
+    assert main(["report", f"runs={tmp_path}/nothing/**/result.json",
+                 f"out={tmp_path / 'r'}"]) == 2
+    assert "matches no result.json" in capsys.readouterr().err
+    assert main(["report", "colour=red"]) == 2
+    for _ in range(2):  # a second report into the same folder replaces the first
+        assert main(["report", f"runs={tmp_path}/runs/**/result.json",
+                     f"out={tmp_path / 'r'}", "reps=50"]) == 0

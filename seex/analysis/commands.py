@@ -147,13 +147,14 @@ def uncertainty(cfg: UncertaintyConfig) -> dict[str, Any]:
     for path in cfg.snapshots:
         agent, env, source, task, distractors = load_snapshot(
             path, cfg.task, cfg.distractors, cfg.seed, cfg.device)
-        actor = _actor(cfg.policy, agent, env, task, distractors, cfg)
+        actor, policy_agent = _actor(cfg.policy, agent, env, task, distractors, cfg)
         _note(f"{path}: {source.agent.name} on {task} ({distractors}), policy {cfg.policy}")
         found = module.snapshot_uncertainty(agent, env, cfg.states, cfg.seed, actor,
                                             cfg.fit_states, cfg.fit_updates,
                                             progress=lambda text, p=path: _note(f"{p}: {text}"))
         results.append({"snapshot": path, "agent": source.agent.name, "task": task,
                         "domain": _domain(task), "distractors": distractors,
+                        "policy_agent": policy_agent,
                         "pretrain_frame": int(source.frame), **found})
     result = {"analysis": "uncertainty", "policy": cfg.policy, "seed": cfg.seed,
               "exo_measure": "heads fitted in the analysis on s-_t -> next exo embedding "
@@ -166,13 +167,15 @@ def uncertainty(cfg: UncertaintyConfig) -> dict[str, Any]:
 
 
 def _actor(policy: str, agent, env, task: str, distractors: str, cfg):
+    """The agent that collects the states and the name of its method (``None``: random)."""
     if policy == "random":
-        return None
+        return None, "random"
     if policy == "agent":
-        return agent
+        return agent, agent.config.name
     if not policy.endswith(".pt"):
         raise SeexError(f"policy={policy!r} is not random, agent or a snapshot path (.pt)")
-    return load_snapshot(policy, task, distractors, cfg.seed, cfg.device)[0]
+    actor = load_snapshot(policy, task, distractors, cfg.seed, cfg.device)[0]
+    return actor, actor.config.name
 
 
 def _domain(task: str) -> str:

@@ -124,7 +124,8 @@ def panel_curves(title: str, tasks: Sequence[str], methods: Sequence[str],
     for ax in list(axes.flat)[len(tasks):]:
         ax.set_visible(False)
     handles, labels = axes.flat[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside right upper", fontsize=8)
+    fig.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 4),
+               fontsize=8)
     fig.suptitle(textwrap.fill(title, 90), fontsize=11)
     return save(fig, path)
 

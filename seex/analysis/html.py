@@ -6,7 +6,7 @@ Every table's caption says which statistic it shows; every number comes from ``s
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Collection, Iterable, Sequence
 from html import escape
 from typing import Any
 
@@ -50,10 +50,13 @@ def interval(entry: dict[str, Any]) -> str:
 
 
 def table(headers: Sequence[str], rows: Iterable[Sequence[Any]], caption: str,
-          left: int = 1) -> str:
-    """An HTML table; the first ``left`` columns are left-aligned; cells are escaped."""
+          left: int | Collection[int] = 1) -> str:
+    """An HTML table; cells are escaped; text columns are left-aligned: the first ``left``
+    columns, or the columns whose indices ``left`` holds."""
+    lefts = set(range(left)) if isinstance(left, int) else set(left)
+
     def cell(tag: str, value: Any, i: int) -> str:
-        css = ' class="l"' if i < left else ""
+        css = ' class="l"' if i in lefts else ""
         return f"<{tag}{css}>{escape(str(value))}</{tag}>"
 
     head = "".join(cell("th", h, i) for i, h in enumerate(headers))

@@ -20,10 +20,10 @@ def separation_table(results: list[dict[str, Any]]) -> str:
              number(r.get("agent_area")), number(r.get("distractor_iou")),
              _short(r.get("snapshot", "")), _short(r["file"])) for r in results]
     return table(["agent", "task", "policy", "episodes", "mask IoU", "soft IoU",
-                  "all-ones IoU (agent area)", "IoU with distractor", "snapshot", "file"], rows,
+                  "all-ones IoU", "IoU with distractor", "snapshot", "file"], rows,
                  "learned mask vs ground-truth agent mask, pooled over every frame of the "
                  "episodes; an all-ones mask scores the agent area; lower IoU with the "
-                 "look-alike distractor is better", left=3)
+                 "look-alike distractor is better", left={0, 1, 2, 8, 9})
 
 
 def uncertainty_table(results: list[dict[str, Any]]) -> str:
@@ -33,11 +33,11 @@ def uncertainty_table(results: list[dict[str, Any]]) -> str:
     for f in results:
         for r in f["results"]:
             for name, m in r["measures"].items():
-                cells[(f["policy"], r["agent"], name)][r["domain"]].append(
+                cells[(_policy(f, r), r["agent"], name)][r["domain"]].append(
                     plus_minus(m["mean"], m["std"]))
     order = {m: i for i, m in enumerate(MEASURES)}
-    keys = sorted(cells, key=lambda k: (k[0], not k[1].startswith("seex"), k[1],
-                                        order.get(k[2], 99), k[2]))
+    keys = sorted(cells, key=lambda k: (k[0] != "random", k[0], not k[1].startswith("seex"),
+                                        k[1], order.get(k[2], 99), k[2]))
     rows = [(policy, agent, name, *["; ".join(cells[(policy, agent, name)].get(d, ["—"]))
                                    for d in domains]) for policy, agent, name in keys]
     note = paragraph("U(s+) / U(z): the snapshot's intrinsic ensemble (reward before "
@@ -81,7 +81,7 @@ def coverage_table(results: list[dict[str, Any]]) -> str:
                   "kNN entropy run / random", "run"], rows,
                  "state-space coverage of pre-training (nats; higher = more of the "
                  "proprioceptive state space visited) against as many uniform-random-action "
-                 "episodes", left=2)
+                 "episodes", left={0, 1, 9})
 
 
 def analyses_section(summary: dict[str, Any]) -> str:
@@ -105,6 +105,14 @@ def analyses_section(summary: dict[str, Any]) -> str:
                                "uncertainty | ood | coverage ... out=FILE.json` below the runs' "
                                "folder adds them here.", "small"))
     return "".join(parts)
+
+
+def _policy(file: dict[str, Any], result: dict[str, Any]) -> str:
+    """Who collected the states: ``random``, ``own`` or ``<method> (<snapshot>)``."""
+    policy = file["policy"]
+    if policy in ("random", "agent"):
+        return "random" if policy == "random" else "own exploration policy"
+    return f"{result.get('policy_agent', '?')} ({_short(policy, 3)})"
 
 
 def _short(path: str, keep: int = 4) -> str:

@@ -258,7 +258,8 @@ def ood_table(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
         groups[(r["agent"], r["domain"], r["train"]["distractors"],
                 r["test"]["distractors"])].append(r)
     rows = []
-    for (agent, domain, train, test), group in sorted(groups.items()):
+    for (agent, domain, train, test), group in sorted(
+            groups.items(), key=lambda item: (not item[0][0].startswith("seex"), item[0])):
         train_mean, _ = aggregate.mean_stderr([g["train"]["normalized_score"] for g in group])
         test_mean, test_se = aggregate.mean_stderr([g["test"]["normalized_score"] for g in group])
         if len(group) == 1:  # one run: the standard error over its episodes

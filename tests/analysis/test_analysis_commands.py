@@ -56,6 +56,7 @@ def test_uncertainty_command(pretrained, plan2explore, capsys):
     assert result["policy"] == _snapshot(pretrained) and "exo_measure" in result
     seex, p2e = result["results"]
     assert (seex["agent"], p2e["agent"]) == ("seex", "plan2explore")
+    assert seex["policy_agent"] == p2e["policy_agent"] == "seex"
     assert seex["domain"] == "toy" and seex["states"] == p2e["states"] == 30
     assert seex["pretrain_frame"] == 300 and seex["headline"] == ["U(s+)", "U(s-)"]
     assert {"U(s+)", "U(s-)", "U(s+) refit", "KL(s+)", "KL(s-)"} == set(seex["measures"])

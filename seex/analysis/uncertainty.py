@@ -10,6 +10,7 @@ over those states, per snapshot:
 * ``U(s+)`` (SeeX) and ``U(z)`` (Plan2Explore): the snapshot's own intrinsic module — ``K``
   heads predicting ``h_{t+1}`` from ``(s_t, a_t)`` — evaluated on the collected transitions:
   ``mean_e Var_k μ_k(s_t, a_t)[e]``, the intrinsic reward *before* its running normalisation.
+  Other agents (Dreamer, the baselines) have no such ensemble: they get the refit and KL rows.
 * ``U(s-)`` (SeeX): the same ensemble-variance measure on the exogenous branch. SeeX trains no
   ensemble on ``s⁻``, so one is fitted here: ``K`` heads of the snapshot's intrinsic
   architecture (layers, units, learning rate) predicting ``h⁻_{t+1} = E⁻(o_{t+1})`` from
@@ -22,8 +23,8 @@ over those states, per snapshot:
   concentrated in q_θ⁻ and p_θ⁻" says where it lives (the exogenous branch), not how it is
   measured. The prior/posterior disagreement is reported too, as ``KL(s-)`` (below).
 * ``U(s+) refit`` / ``U(z) refit``: the fitting protocol of ``U(s-)`` applied to the endogenous
-  (or only) branch with its action — a control: if ``U(s-) refit``-style numbers exceed these,
-  the gap comes from the branch and not from how the heads were trained.
+  (or only) branch with its action — a control: if ``U(s-)`` exceeds ``U(s+) refit`` too, the
+  gap comes from the branch and not from how the heads were trained.
 * ``KL(s+)``, ``KL(s-)``, ``KL(z)``: each branch's ``KL(post_{t+1} ‖ prior_{t+1})`` in nats
   (summed over the stochastic variables), the world model's own prior/posterior disagreement.
 
@@ -43,6 +44,7 @@ from torch import Tensor
 
 from seex.analysis.separation import collect_episodes, episode_batch
 from seex.intrinsic import disagreement
+from seex.intrinsic.disagreement import Disagreement
 from seex.nets import EnsembleMLP
 from seex.nets.distributions import categorical_kl
 
@@ -219,7 +221,7 @@ def uncertainty_measures(agent: Any, data: Transitions, fit: Transitions, update
     heads = agent.config.intrinsic.heads
     out: dict[str, dict[str, Any]] = {}
     endo = symbols["endo"]
-    if getattr(agent, "intrinsic", None) is not None and hasattr(agent.intrinsic, "predict"):
+    if isinstance(getattr(agent, "intrinsic", None), Disagreement):  # SeeX, Plan2Explore
         out[f"U({endo})"] = measure(
             pretrained_uncertainty(agent, data),
             f"variance across the snapshot's {heads} intrinsic heads of the predicted next "

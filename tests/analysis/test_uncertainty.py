@@ -91,6 +91,7 @@ def test_pretrained_uncertainty_is_the_unnormalised_intrinsic_reward(env):
 @pytest.mark.parametrize("name, headline, others", [
     ("seex", ["U(s+)", "U(s-)"], ["U(s+) refit", "KL(s+)", "KL(s-)"]),
     ("plan2explore", ["U(z)"], ["U(z) refit", "KL(z)"]),
+    ("dreamer", [], ["U(z) refit", "KL(z)"]),  # no ensemble of its own
 ])
 def test_snapshot_measures_have_the_table_1_keys(env, name, headline, others):
     agent = _agent(name)

@@ -19,6 +19,7 @@ distributions in fp32); ``fp16`` (GPU only) adds a gradient scaler; ``fp32`` dis
 from __future__ import annotations
 
 import contextlib
+import functools
 from typing import Any
 
 import numpy as np
@@ -27,10 +28,12 @@ from torch import Tensor, nn
 
 from seex.agent.config import AgentConfig
 from seex.behavior import ActorCritic
+from seex.behavior.actor_critic import with_skill
 from seex.errors import SeexError
+from seex.intrinsic.skills import Skills
 from seex.nets.optim import Optimizer
 from seex.rssm import RSSM
-from seex.types import WorldModelOutput
+from seex.types import WorldModelOutput, check_shape
 from seex.world_model import (
     Batch,
     DreamerWorldModel,
@@ -88,12 +91,20 @@ class Agent(nn.Module):
         scaler = torch.amp.GradScaler("cuda") if config.precision == "fp16" else None
         self.both = config.policy_input == "both"
         self.world_model = build_world_model(config, action_size)
-        self.behavior = ActorCritic(config.behavior, config.optim,
-                                    self.world_model.policy_feat_size(self.both), action_size,
-                                    self.both, scaler)
         intrinsic = INTRINSIC.get(config.name)
+        kind = getattr(intrinsic, "skill_kind", None)  # DIAYN, APS: skill-conditioned
+        self.skills = (Skills(kind, config.intrinsic.skills, config.intrinsic.skill_every)
+                       if kind else None)
+        self.behavior = ActorCritic(config.behavior, config.optim,
+                                    self.world_model.policy_feat_size(self.both)
+                                    + (self.skills.size if self.skills else 0), action_size,
+                                    self.both, scaler)
         self.intrinsic = (intrinsic(config, self.world_model, action_size, scaler)
                           if intrinsic is not None else None)
+        if hasattr(self.intrinsic, "successor"):  # APS's φ must reach fine-tuning: an alias
+            self.behavior.actor.add_module("successor", self.intrinsic.successor)  # (not
+            # optimised by the actor: its optimiser was built above)
+        self._random_skill: tuple[Tensor, Tensor] | None = None
         optim = config.optim
         self.world_model_optimizer = Optimizer("wm", self.world_model.parameters(),
                                                optim.world_model_lr, optim.eps, optim.clip,
@@ -131,11 +142,14 @@ class Agent(nn.Module):
         if reward not in REWARDS:
             raise SeexError(f"reward={reward!r} is not valid; choose one of {list(REWARDS)}")
         data = self.prepare(batch)
+        skill = self.replay_skill(batch, data)
         metrics, output = self.train_world_model(data, use_reward=reward == "extrinsic")
         if not world_model_only:
+            if reward == "extrinsic" and self.skills is not None and not bool(self.skills.chosen):
+                self.skills.choose(self.intrinsic.choose_skill(data, output, skill))
             if reward == "intrinsic" and self.intrinsic is not None:
-                metrics |= self.train_intrinsic(data, output)
-            metrics |= self.train_behavior(output, reward)
+                metrics |= self.train_intrinsic(data, output, skill)
+            metrics |= self.train_behavior(output, reward, skill)
         self.updates += 1
         return to_floats(metrics)
 
@@ -147,23 +161,45 @@ class Agent(nn.Module):
         metrics = self.world_model_optimizer.step(output.total)
         return metrics | {k: v.detach() for k, v in output.losses.items()} | output.metrics, output
 
-    def train_intrinsic(self, data: Batch, output: WorldModelOutput) -> dict[str, Tensor]:
+    def replay_skill(self, batch: dict[str, Tensor], data: Batch) -> Tensor | None:
+        """``batch["skill"]`` ``[B, T, Z]`` on the device for skill agents (zeros, i.e. "no
+        skill", if the batch has none); ``None`` for the other methods."""
+        if self.skills is None:
+            return None
+        shape = (*data.shape, self.skills.size)
+        if "skill" not in batch:
+            return torch.zeros(shape, device=self.device)
+        check_shape("batch['skill']", batch["skill"], shape)
+        return torch.as_tensor(batch["skill"]).to(self.device).float()
+
+    def train_intrinsic(self, data: Batch, output: WorldModelOutput,
+                        skill: Tensor | None = None) -> dict[str, Tensor]:
         """One step of the intrinsic-reward module on replay (stop-gradient inputs)."""
         with self.autocast():
+            if skill is not None:
+                return self.intrinsic.update(data, output, skill)
             return self.intrinsic.update(data, output)
 
-    def train_behavior(self, output: WorldModelOutput, reward: str) -> dict[str, Tensor]:
-        """One actor-critic step in imagination from every posterior state of the batch."""
+    def train_behavior(self, output: WorldModelOutput, reward: str,
+                       skill: Tensor | None = None) -> dict[str, Tensor]:
+        """One actor-critic step in imagination from every posterior state of the batch
+        (skill agents: each start keeps its replay skill, or the chosen one)."""
         if reward == "intrinsic" and self.intrinsic is None:
             return {}
         branches = ("endo", "exo") if self.both else ("endo",)
         start = {name: output.observed[name].post.detach().flatten() for name in branches}
+        starts = None
+        if self.skills is not None:
+            shape = output.observed["endo"].post.batch_shape
+            starts = self.skills.starts(skill, shape, self.device)
         if reward == "intrinsic":
             label, frozen = self.intrinsic.reward, (self.intrinsic,)
+            if starts is not None:
+                label = functools.partial(self.intrinsic.reward, skill=starts)
         else:
             label, frozen = self.world_model.imagined_reward, ()
         with self.autocast():
-            return self.behavior.update(self.world_model, start, label, frozen)
+            return self.behavior.update(self.world_model, start, label, frozen, skill=starts)
 
     # ------------------------------------------------------------------------ acting
     @torch.no_grad()
@@ -195,8 +231,25 @@ class Agent(nn.Module):
                 prior = branch.rssm.img_step(prev, action if branch.rssm.action_size else None)
                 latent[name] = branch.rssm.obs_step(prior, branch.encoder(image))
             feat = torch.cat([latent[name].feat() for name in latent], -1)
+            extra = {}
+            if self.skills is not None:
+                skill, age = self.skills.advance(state["skill"], state["age"], is_first)
+                feat = with_skill(feat, skill)
+                extra = {"skill": skill, "age": age, "replay": {"skill": skill.cpu().numpy()}}
             action = self.behavior.act(feat, sample=mode == "train").float()
-        return action.cpu().numpy().astype(np.float32), {**latent, "action": action}
+        return action.cpu().numpy().astype(np.float32), {**latent, "action": action, **extra}
+
+    def random_extras(self, size: int) -> dict[str, np.ndarray]:
+        """Replay extras of the random seed phase: skill agents store skills resampled every
+        ``skill_every`` steps, as when acting; nothing for the other methods."""
+        if self.skills is None:
+            return {}
+        if self._random_skill is None or self._random_skill[0].shape[0] != size:
+            self._random_skill = (torch.zeros(size, self.skills.size, device=self.device),
+                                  torch.full((size,), self.skills.every, device=self.device))
+        first = torch.zeros(size, dtype=torch.bool, device=self.device)
+        self._random_skill = self.skills.advance(*self._random_skill, first)
+        return {"skill": self._random_skill[0].cpu().numpy()}
 
     def initial_state(self, size: int) -> dict[str, Any]:
         """The recurrent state before the first observation of ``size`` environments."""
@@ -205,6 +258,9 @@ class Agent(nn.Module):
                                                        device=self.device)}
         if self.both:
             state["exo"] = self.world_model.branch("exo").rssm.initial(size, self.device)
+        if self.skills is not None:  # age = every: a skill is drawn at the first step
+            state["skill"] = torch.zeros(size, self.skills.size, device=self.device)
+            state["age"] = torch.full((size,), self.skills.every, device=self.device)
         return state
 
     # ---------------------------------------------------------------------- inspection

@@ -89,7 +89,8 @@ class BehaviorConfig:
 
 @dataclass
 class IntrinsicConfig:
-    """The disagreement ensemble (SeeX §4.2, Plan2Explore) and its reward normalisation."""
+    """The intrinsic-reward module: the disagreement ensemble (SeeX §4.2, Plan2Explore) and the
+    baselines' settings (``layers``/``units`` size each method's networks); reward norm."""
 
     heads: int = _field(5, "ensemble size K")
     layers: int = _field(1, "hidden layers per head")
@@ -97,6 +98,13 @@ class IntrinsicConfig:
     scale: float = _field(1.0, "multiplier of the intrinsic reward")
     normalize: bool = _field(True, "divide the reward by a running mean of its magnitude")
     momentum: float = _field(0.95, "momentum of that running mean")
+    outputs: int = _field(512, "RND: output size of the random target and the predictor")
+    knn_k: int = _field(12, "APT/APS: neighbours k of the particle-entropy reward")
+    knn_rms: bool = _field(True, "APT/APS: divide kNN distances by their running std")
+    knn_clip: float = _field(0.0, "APT/APS: distances below this count as 0 (after rms)")
+    knn_memory_mb: int = _field(256, "APT/APS: memory of one block of the chunked kNN (MiB)")
+    skills: int = _field(50, "DIAYN: number of one-hot skills; APS: skill dimension")
+    skill_every: int = _field(50, "DIAYN/APS: agent steps between skill resamples")
 
 
 @dataclass
@@ -155,9 +163,20 @@ def preset_values(preset: str) -> dict:
     return values.get("agent") or {}
 
 
+def agent_values(agent: str) -> dict:
+    """The method settings of ``seex/configs/agent/<agent>.yaml`` (its ``agent:`` section
+    without ``name``; empty when the method has no file), as the CLI applies them."""
+    path = resources.files("seex").joinpath("configs", "agent", f"{agent}.yaml")
+    if not path.is_file():
+        return {}
+    values = OmegaConf.to_container(OmegaConf.create(path.read_text())) or {}
+    return {k: v for k, v in (values.get("agent") or {}).items() if k != "name"}
+
+
 def load_agent_config(preset: str, agent: str, domain: str,
                       overrides: tuple[str, ...] | list[str] = ()) -> AgentConfig:
-    """Merge defaults ← preset ← (name, domain) ← ``key=value`` overrides into an AgentConfig.
+    """Merge defaults ← method settings ← preset ← (name, domain) ← ``key=value`` overrides
+    into an AgentConfig (the order of the CLI's defaults list: agent yaml, then preset).
 
     Args:
         preset: ``debug`` | ``small`` | ``paper``.
@@ -170,7 +189,7 @@ def load_agent_config(preset: str, agent: str, domain: str,
         SeexError: unknown key (the message lists the valid keys), bad type or bad choice.
     """
     schema = OmegaConf.structured(AgentConfig)
-    layers = [preset_values(preset), {"name": agent, "domain": domain},
+    layers = [agent_values(agent), preset_values(preset), {"name": agent, "domain": domain},
               OmegaConf.from_dotlist(list(overrides))]
     merged = schema
     for layer in layers:

@@ -93,7 +93,8 @@ class ActorCritic(nn.Module):
 
     def update(self, world_model: WorldModel, start: dict[str, State],
                reward: Callable[[Imagined], Tensor],
-               frozen_modules: tuple[nn.Module, ...] = ()) -> dict[str, Tensor]:
+               frozen_modules: tuple[nn.Module, ...] = (),
+               skill: Tensor | None = None) -> dict[str, Tensor]:
         """One actor and one critic step on trajectories imagined from ``start``.
 
         Args:
@@ -102,6 +103,8 @@ class ActorCritic(nn.Module):
             reward: labels imagined transitions ``[N, H]`` (gradients flow through it to the
                 states; its own parameters should be listed in ``frozen_modules``).
             frozen_modules: further modules whose parameters must not get gradients.
+            skill: ``[N, Z]`` skill of each trajectory (DIAYN, APS): actor and critic read
+                ``feat ⊕ skill``; ``None`` for the other methods.
 
         Returns:
             detached scalar metrics under ``behavior/``, ``actor/``, ``critic/``.
@@ -110,8 +113,8 @@ class ActorCritic(nn.Module):
             self.critic_target.load_state_dict(self.critic.state_dict())
         self.updates += 1
         with frozen(world_model, *frozen_modules):
-            imagined, log_prob = self._imagine(world_model, start)
-            feat = imagined.policy_feat()
+            imagined, log_prob = self._imagine(world_model, start, skill)
+            feat = with_skill(imagined.policy_feat(), skill)
             rewards = reward(imagined).float()
             value = self.critic_target(feat).squeeze(-1).float()
             returns = lambda_returns(rewards, value, self.config.discount,
@@ -130,11 +133,11 @@ class ActorCritic(nn.Module):
         return metrics
 
     def _imagine(self, world_model: WorldModel,
-                 start: dict[str, State]) -> tuple[Imagined, Tensor]:
+                 start: dict[str, State], skill: Tensor | None) -> tuple[Imagined, Tensor]:
         log_probs: list[Tensor] = []
 
         def policy(feat: Tensor) -> Tensor:
-            action, log_prob = self.actor(feat).rsample()
+            action, log_prob = self.actor(with_skill(feat, skill)).rsample()
             log_probs.append(log_prob)
             return action
 
@@ -145,3 +148,11 @@ class ActorCritic(nn.Module):
         """An action ``[N, A]`` for features ``[N, F]``: a sample, or the mean (``tanh(μ)``)."""
         distribution = self.actor(feat)
         return distribution.rsample()[0] if sample else distribution.mode()
+
+
+def with_skill(feat: Tensor, skill: Tensor | None) -> Tensor:
+    """``feat [N, ..., F] ⊕ skill [N, Z]`` (broadcast over the middle dims), or ``feat``."""
+    if skill is None:
+        return feat
+    skill = skill.reshape(skill.shape[0], *([1] * (feat.dim() - 2)), skill.shape[-1])
+    return torch.cat([feat, skill.to(feat.dtype).expand(*feat.shape[:-1], -1)], -1)

@@ -26,6 +26,7 @@ from seex.errors import SeexError
 
 #: Keys every stored step has; extra keys (e.g. a skill) are stored if present in every step.
 CORE_KEYS = ("image", "action", "reward", "is_first", "is_terminal")
+SEED_KEY = "episode_seed"  # stored beside an episode's steps, never part of a batch
 _FILE = re.compile(r"^(\d{6})-(\d+)\.npz$")
 
 
@@ -61,28 +62,35 @@ class Replay:
         for key, value in step.items():
             current.setdefault(key, []).append(np.asarray(value))
 
-    def end_episode(self, worker: int = 0) -> None:
-        """Finish ``worker``'s episode in flight: store it in memory and write it to disk."""
+    def end_episode(self, worker: int = 0, seed: int | None = None) -> None:
+        """Finish ``worker``'s episode in flight: store it in memory and write it to disk.
+
+        ``seed`` (the seed its environment was reset with) is written beside the steps as
+        ``episode_seed``, so analyses can re-run the episode (it is not part of batches).
+        """
         current = self._current.pop(worker, {})
         if not current:
             return
         episode = {key: np.stack(values) for key, values in current.items()}
-        self.add_episode(episode, write=True)
+        self.add_episode(episode, write=True, seed=seed)
 
-    def add_episode(self, episode: dict[str, np.ndarray], write: bool = False) -> None:
+    def add_episode(self, episode: dict[str, np.ndarray], write: bool = False,
+                    seed: int | None = None) -> None:
         """Add a whole episode (arrays with a leading time axis)."""
         lengths = {key: len(value) for key, value in episode.items()}
         n = lengths["image"]
         if len(set(lengths.values())) != 1:
             raise ValueError(f"episode arrays differ in length: {lengths}")
         if write and self.directory is not None:
-            self._write(episode, len(self._lengths), n)
+            self._write(episode, len(self._lengths), n, seed)
         self._append(episode)
 
-    def _write(self, episode: dict[str, np.ndarray], index: int, n: int) -> None:
+    def _write(self, episode: dict[str, np.ndarray], index: int, n: int,
+               seed: int | None) -> None:
         path = self.directory / f"{index:06d}-{n}.npz"
         tmp = path.with_suffix(".tmp.npz")
-        np.savez(tmp, **episode)
+        extra = {} if seed is None else {SEED_KEY: np.int64(seed)}
+        np.savez(tmp, **episode, **extra)
         os.replace(tmp, path)
 
     def _append(self, episode: dict[str, np.ndarray]) -> None:
@@ -122,7 +130,7 @@ class Replay:
                                 " the run directory is damaged: start a new run_dir")
             try:
                 with np.load(path) as data:
-                    episode = {key: data[key] for key in data.files}
+                    episode = {key: data[key] for key in data.files if key != SEED_KEY}
             except Exception as error:  # a truncated file from a crash mid-write
                 raise SeexError(f"replay episode {path} is unreadable ({error}); delete it and "
                                 "the later episodes to resume, or start a new run_dir"

@@ -81,7 +81,7 @@ def test_finetune_and_eval(toy_pretrain, tmp_path):
     keys = set().union(*read_metrics(run_dir))
     assert "finetune/wm/reward" in keys and "finetune/actor/loss" in keys
     out = tmp_path / "eval.json"
-    assert seex("eval", f"snapshot={run_dir / 'snapshots' / 'snapshot_400.pt'}",
+    assert seex("eval", f"snapshot={run_dir / 'snapshots' / 'snapshot_600.pt'}",
                 "distractors=random", "episodes=2", f"out={out}") == 0
     evaluated = json.loads(out.read_text())
     assert evaluated["distractors"] == "random" and len(evaluated["returns"]) == 2

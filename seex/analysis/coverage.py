@@ -41,6 +41,7 @@ import numpy as np
 from scipy.special import digamma
 
 from seex.errors import SeexError
+from seex.replay import SEED_KEY
 
 #: Largest mean absolute pixel difference (grey levels) of a verified replayed episode.
 TOLERANCE = 1.0
@@ -264,8 +265,10 @@ def run_coverage(run_dir: Path, episodes: int = 50, skip_seed: bool = True,
         progress(f"replaying {path.name} ({number + 1}/{len(chosen)})")
         with np.load(path) as data:
             actions, images = data["action"], data["image"]
+            stored = int(data[SEED_KEY]) if SEED_KEY in data.files else None
         index = episode_index(path)
-        episode_seed = find_seed(env, int(cfg.seed), index, images[0], int(cfg.get("envs", 1)))
+        episode_seed = stored if stored is not None else find_seed(
+            env, int(cfg.seed), index, images[0], int(cfg.get("envs", 1)))
         found, difference = replay_episode(env, episode_seed, actions, images)
         states.append(found)
         check.append({"episode": index, "seed": episode_seed, "steps": len(found),

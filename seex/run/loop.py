@@ -163,7 +163,7 @@ def train(run: Run, phase: Phase) -> None:
         _maybe_snapshot(run, phase, c.frame, step)
         pending_checkpoint |= checkpoint_due(c.frame)
         for episode in ended:
-            run.replay.end_episode(episode.worker)
+            run.replay.end_episode(episode.worker, seed=episode.seed)
             run.logger.write(c.frame, {"episode/return": episode.ret,
                                        "episode/length": episode.length})
             run.progress(c, {"return": episode.ret})
@@ -191,7 +191,8 @@ class _Episode:
         """Reset the worker's environment with the next episode seed."""
         run = self.run
         self.ret, self.length = 0.0, 0
-        self.obs = run.env.reset(self.worker, run.episode_seed(run.counters.episode))
+        self.seed = run.episode_seed(run.counters.episode)
+        self.obs = run.env.reset(self.worker, self.seed)
         run.counters.episode += 1
 
     def record(self, action: np.ndarray, result: tuple, max_frames: int,

@@ -291,7 +291,7 @@ def test_skills_resample_every_period_and_at_episode_starts_then_stay_chosen():
     assert seen == [True, False, False, True, False, False, True]
     fixed = torch.eye(50)[7]
     skills.choose(fixed)
-    skill, _ = skills.advance(skill, age, torch.tensor([True, False]))
+    skill, _ = skills.advance(skill, torch.zeros(2, dtype=torch.long), torch.tensor([True, False]))
     assert torch.equal(skill, fixed.expand(2, -1))
     assert torch.equal(skills.starts(None, (2, 3), torch.device("cpu")), fixed.expand(6, -1))
 

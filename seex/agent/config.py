@@ -124,7 +124,8 @@ class OptimConfig:
 class AgentConfig:
     """Everything that shapes an agent; ``name`` picks the method."""
 
-    name: str = _field("seex", "method: seex | dreamer | plan2explore (and registered baselines)")
+    name: str = _field("seex", "method: seex | dreamer | plan2explore | icm | rnd | lbs | apt "
+                       "| diayn | aps")
     domain: str = _field("walker", "domain (walker | quadruped | jaco | toy): picks α")
     precision: str = _field("bf16", "bf16 | fp32 (| fp16 with a grad scaler, GPU only)")
     channels_last: bool = _field(False, "run convolutions in channels_last memory format")

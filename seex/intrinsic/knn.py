@@ -35,9 +35,12 @@ def knn_distances(x: Tensor, k: int, memory_mb: float = 256.0) -> Tensor:
     Returns:
         ``[M, k]`` ascending distances (column 0 is the self-distance, 0).
     """
+    with torch.autocast(x.device.type, enabled=False):  # rank in fp32, not bf16
+        return _knn_distances(x.detach().float(), min(k, x.shape[0]), memory_mb)
+
+
+def _knn_distances(x: Tensor, k: int, memory_mb: float) -> Tensor:
     size = x.shape[0]
-    k = min(k, size)
-    x = x.detach().float()
     rows = max(1, int(memory_mb * 2**20 // (4 * 4 * max(size, 1))))  # ≤ 4 [rows, M] fp32 temps
     squared = x.square().sum(-1)
     blocks = []

@@ -1,0 +1,74 @@
+"""Peak extra memory and time of the chunked kNN particle reward (APT, APS) — not a test.
+
+At the ``paper`` preset the imagined batch holds ``M = 50 × 50 × 15 = 37,500`` reached states of
+``D = 200`` deterministic dims. The reference's dense distance matrix needs ``M² × 4`` bytes
+(5.2 GiB, plus the ``[M, M, D]`` broadcast of ``torch.norm`` in URLB); the chunked version's
+blocks are sized by ``intrinsic.knn_memory_mb``. Checks equality with the dense computation
+on a subset (``--check`` points) and reports the peak extra memory of the full-size call
+(CUDA: allocator peak; CPU: growth of the process's maximum resident set).
+
+    python bench/knn.py                     # paper sizes
+    python bench/knn.py --points 10000      # quicker on a CPU
+
+Writes ``bench/results/knn.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import resource
+import time
+from pathlib import Path
+
+import torch
+
+from seex.intrinsic.knn import dense_knn_distances, knn_distances
+
+
+def peak_mb(device: torch.device) -> float:
+    """Allocator peak on CUDA; the process's maximum resident set on CPU (MiB)."""
+    if device.type == "cuda":
+        return torch.cuda.max_memory_allocated(device) / 2**20
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--points", type=int, default=37_500, help="M (paper: 37,500)")
+    parser.add_argument("--dims", type=int, default=200, help="D (paper deter: 200)")
+    parser.add_argument("--k", type=int, default=12)
+    parser.add_argument("--memory-mb", type=float, default=256.0, help="knn_memory_mb")
+    parser.add_argument("--check", type=int, default=2000, help="points compared with dense")
+    parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
+    parser.add_argument("--out", default="bench/results/knn.json")
+    args = parser.parse_args()
+    device = torch.device(args.device)
+    generator = torch.Generator().manual_seed(0)
+    x = torch.randn(args.points, args.dims, generator=generator).to(device)
+    small = x[: args.check]
+    error = (knn_distances(small, args.k, args.memory_mb / 64)
+             - dense_knn_distances(small, args.k)).abs().max().item()
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+        torch.cuda.reset_peak_memory_stats(device)
+    before = peak_mb(device) if device.type == "cpu" else torch.cuda.memory_allocated() / 2**20
+    start = time.perf_counter()
+    knn_distances(x, args.k, args.memory_mb)
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+    seconds = time.perf_counter() - start
+    extra = peak_mb(device) - before
+    dense_mb = args.points**2 * 4 / 2**20
+    result = {"machine": platform.node(), "device": str(device), "points": args.points,
+              "dims": args.dims, "k": args.k, "knn_memory_mb": args.memory_mb,
+              "seconds": seconds, "peak_extra_mb": extra, "dense_matrix_mb": dense_mb,
+              "max_abs_error_vs_dense": error, "checked_points": args.check}
+    print(json.dumps(result, indent=1))
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(result, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -33,15 +33,16 @@ def test_grid_runs_pretrain_then_finetune_and_reruns_skip(launcher, tmp_path, ca
 @pytest.mark.slow
 def test_a_failing_job_is_reported_and_does_not_stop_the_others(tmp_path):
     root = tmp_path / "sweep"
-    # seed 1's fine-tuning asks for a video folder that does not exist: that job alone fails
+    # seed 1's pre-training run directory holds another run: that job alone is refused
     bad = root / "pretrain" / "seex" / "none" / "s1"
     bad.mkdir(parents=True)
     (bad / "config.yaml").write_text("frames: 1\n")  # another config: the run is refused
     main(["sweep", "run", *GRID, f"root={root}", "launcher=joblib"])
     rows = {run: (state, detail) for run, state, detail in status(root)}
-    assert rows[str(bad)][0] in ("failed", "stopped")
+    state, detail = rows[str(bad)]
+    assert state == "failed" and "another config" in detail  # its last error line
     done = [run for run, (state, _) in rows.items() if state == "done"]
-    assert len(done) == 5  # 3 pre-training + 3 fine-tuning runs minus the refused one's FT
+    assert len(done) == 6  # the 3 other pre-training runs and their 3 fine-tuning runs
     missing = [run for run, (state, _) in rows.items() if state == "missing"]
     assert missing == [str(bad / "finetune" / "toy_reach-f600-s1")]
     assert "missing" in format_status(status(root))

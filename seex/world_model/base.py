@@ -78,6 +78,11 @@ class WorldModel(nn.Module):
             scales["wm/reward"] = self.config.reward_scale
         if set(losses) != set(scales):
             raise RuntimeError(f"loss keys {sorted(losses)} differ from scales {sorted(scales)}")
+        for key in [key for key, scale in scales.items() if scale == 0]:
+            # a term weighted 0 (e.g. Exo-Rec with α = 0) is not part of the loss; its value
+            # is still reported, as a metric
+            metrics[f"{key}_unweighted"] = losses.pop(key).detach()
+            del scales[key]
         total = sum(scales[key] * value for key, value in losses.items())
         return WorldModelOutput(observed, losses, scales, total, metrics)
 

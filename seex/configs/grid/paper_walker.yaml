@@ -1,7 +1,7 @@
 # Fig. 3 / Figs. 11-14 (walker): every method, 3 seeds, 2M pre-training frames with the four
 # snapshots, each fine-tuned for 100k frames on the four walker tasks.
 domain: walker
-agents: [seex, plan2explore, dreamer]
+agents: [seex, plan2explore, icm, rnd, lbs, apt, diayn, aps, dreamer]
 seeds: [0, 1, 2]
 distractors: driving
 preset: paper

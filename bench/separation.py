@@ -24,6 +24,7 @@ from seex.agent import load_agent_config, make_agent
 from seex.analysis.separation import (
     EpisodeSet,
     collect_episodes,
+    episode_batch,
     fit_world_model,
     separation_scores,
 )
@@ -46,8 +47,24 @@ def parse() -> argparse.Namespace:
     parser.add_argument("--threads", type=int, default=2, help="torch CPU threads")
     parser.add_argument("--device", default="cpu", help="torch device")
     parser.add_argument("--out", default="", help="JSON file for the curve (default: none)")
+    parser.add_argument("--strip", default="", help="PNG of obs/recon/endo/exo/mask at the end")
     parser.add_argument("overrides", nargs="*", help="agent config overrides key=value")
     return parser.parse_args()
+
+
+def write_strip(agent, env, path: str, seed: int, frames: int = 12) -> None:
+    """Rows obs / recon / endo / exo / mask / ground truth of one fresh episode, as a PNG."""
+    import numpy as np
+    from PIL import Image
+
+    episode = collect_episodes(env, 1, seed)[0]
+    strips = agent.reconstruct(episode_batch(episode))
+    truth = np.repeat(episode["agent_mask"][..., None], 3, -1).astype(np.uint8) * 255
+    rows = [strips[k] for k in ("obs", "recon", "endo", "exo", "mask")] + [truth]
+    step = max(1, len(truth) // frames)
+    grid = np.concatenate([np.concatenate(list(r[::step][:frames]), 1) for r in rows], 0)
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Image.fromarray(grid).save(path)
 
 
 def main() -> None:
@@ -63,7 +80,7 @@ def main() -> None:
     label = "zero-action control" if args.zero_actions else "actions"
     print(f"# {args.task}/{args.distractors} preset={args.preset} {label} {args.overrides}")
     print(f"{'updates':>7} {'min':>6} {'iou':>6} {'soft':>6} {'distr':>6} {'m_area':>6} "
-          f"{'a_area':>6} {'recon':>8}")
+          f"{'a_area':>6} {'recon':>8} {'exo_rec':>8} {'kl+':>6} {'kl-':>6}")
 
     class Budget(Exception):
         pass
@@ -73,10 +90,14 @@ def main() -> None:
                                    policy="random", zero_actions=args.zero_actions)
         minutes = (time.perf_counter() - start) / 60
         curve.append({"updates": update, "minutes": minutes, **scores,
-                      "recon": metrics["wm/recon"], "exo_rec": metrics["wm/exo_rec"]})
+                      "recon": metrics["wm/recon"], "exo_rec": metrics["wm/exo_rec"],
+                      "endo_kl": metrics["wm/endo/kl_value"],
+                      "exo_kl": metrics["wm/exo/kl_value"]})
         print(f"{update:7d} {minutes:6.2f} {scores['mask_iou']:6.3f} {scores['soft_iou']:6.3f} "
               f"{scores.get('distractor_iou', float('nan')):6.3f} {scores['mask_area']:6.3f} "
-              f"{scores['agent_area']:6.3f} {metrics['wm/recon']:8.2f}", flush=True)
+              f"{scores['agent_area']:6.3f} {metrics['wm/recon']:8.2f} "
+              f"{metrics['wm/exo_rec']:8.2f} {metrics['wm/endo/kl_value']:6.2f} "
+              f"{metrics['wm/exo/kl_value']:6.2f}", flush=True)
         if args.minutes and minutes >= args.minutes:
             raise Budget
 
@@ -84,6 +105,8 @@ def main() -> None:
         fit_world_model(agent, data, args.updates, args.zero_actions, report, args.eval_every)
     except Budget:
         pass
+    if args.strip:
+        write_strip(agent, env, args.strip, seed=20_000 + args.seed)
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps({"args": vars(args), "curve": curve}, indent=1))

@@ -157,3 +157,35 @@ def test_training_never_reads_ground_truth_masks_nor_reward_without_reward_head(
 def test_reward_head_reads_the_endogenous_features():
     model = world_model()
     assert model.reward.inputs == model.endo.feat_size
+
+
+def test_fused_mixed_losses_match_autograd_values_and_gradients():
+    from seex.world_model.separated import mixed_image_losses
+
+    torch.manual_seed(0)
+    mixer = MaskMixer("sigmoid").double()
+    with torch.no_grad():
+        mixer.conv.weight.add_(0.3 * torch.randn_like(mixer.conv.weight))
+        mixer.conv.bias.add_(0.1)
+    target = torch.rand(2, 3, 3, 64, 64, dtype=torch.float64) - 0.5
+    inputs = [torch.randn(2, 3, 3, 64, 64, dtype=torch.float64, requires_grad=True)
+              for _ in range(4)]
+
+    def reference(endo, exo, endo_logits, exo_logits):
+        mask = torch.sigmoid(mixer.conv(torch.cat([endo_logits, exo_logits], -3).flatten(0, 1)))
+        mask = mask.reshape(endo.shape)
+        recon = mask * endo + (1 - mask) * exo
+        return (0.5 * (target - recon).square().sum() / 6,
+                0.5 * (target - exo).square().sum() / 6, mask)
+
+    fused = mixed_image_losses(target, *inputs, mixer)
+    expected = reference(*inputs)
+    for a, b in zip(fused, expected, strict=True):
+        torch.testing.assert_close(a, b.detach())
+    weights = (0.7, 2.0)
+    params = [*inputs, mixer.conv.weight, mixer.conv.bias]
+    grads = torch.autograd.grad(weights[0] * fused[0] + weights[1] * fused[1], params)
+    expected_grads = torch.autograd.grad(weights[0] * expected[0] + weights[1] * expected[1],
+                                         params)
+    for a, b in zip(grads, expected_grads, strict=True):
+        torch.testing.assert_close(a, b)

@@ -35,6 +35,7 @@ from typing import TYPE_CHECKING
 import torch
 from torch import Tensor, nn
 
+from seex.nets.distributions import gaussian_nll
 from seex.types import Observed, check_shape
 from seex.world_model.base import WorldModel
 from seex.world_model.branch import Branch
@@ -57,18 +58,111 @@ class MaskMixer(nn.Module):
             raise ValueError(f"mask squash must be 'sigmoid' or 'softmax', got {squash!r}")
         self.squash = squash
         self.conv = nn.Conv2d(6, 3 if squash == "sigmoid" else 6, kernel_size=1)
+        self.reset_parameters()
+
+    def reset_parameters(self) -> None:
+        """Start from the symmetric mix ``m = σ(m⁺ - m⁻)`` per channel, bias 0 (so m = ½ where
+        both branches agree): a random start favours one branch everywhere, and the favoured
+        branch, getting the larger share of the reconstruction gradient, takes the whole image
+        (measured: with PyTorch's default init the mask fell to 0 within 100 updates)."""
+        with torch.no_grad():
+            self.conv.weight.zero_()
+            self.conv.bias.zero_()
+            eye = torch.eye(3)
+            if self.squash == "sigmoid":
+                self.conv.weight[:, :3, 0, 0] = eye
+                self.conv.weight[:, 3:, 0, 0] = -eye
+            else:  # endo logits from endo channels, exo logits from exo channels
+                self.conv.weight[:3, :3, 0, 0] = eye
+                self.conv.weight[3:, 3:, 0, 0] = eye
 
     def forward(self, endo: Tensor, exo: Tensor) -> Tensor:
         """Mask logits ``[..., 3, 64, 64]`` of both branches → final mask ``[..., 3, 64, 64]``."""
         check_shape("exo mask logits", exo, tuple(endo.shape))
-        lead = endo.shape[:-3]
-        x = torch.cat([endo, exo], -3).reshape(-1, 6, *endo.shape[-2:])
-        y = self.conv(x)
+        logits = _mix_logits(endo, exo, self.conv.weight.flatten(1), self.conv.bias)
         if self.squash == "sigmoid":
-            mask = torch.sigmoid(y.float())
-        else:
-            mask = y.float().reshape(-1, 2, 3, *endo.shape[-2:]).softmax(1)[:, 0]
-        return mask.reshape(*lead, 3, *endo.shape[-2:])
+            return torch.sigmoid(logits)
+        pairs = logits.unflatten(-3, (2, 3))
+        return pairs.softmax(-4).select(-4, 0)
+
+
+def _wide(x: Tensor) -> Tensor:
+    """``x`` in at least fp32 (bf16/fp16 decoder outputs are mixed in fp32)."""
+    return x if x.dtype == torch.float64 else x.float()
+
+
+def _mix_logits(endo: Tensor, exo: Tensor, weight: Tensor, bias: Tensor) -> Tensor:
+    """The 1×1 conv ``[..., 3+3, H, W] → [..., O, H, W]`` as two channel contractions: the same
+    numbers as ``conv2d``, about 5× faster on a CPU for six channels, and no concatenation."""
+    weight = _wide(weight)
+    return (torch.einsum("oc,...chw->...ohw", weight[:, :3], _wide(endo))
+            + torch.einsum("oc,...chw->...ohw", weight[:, 3:], _wide(exo))
+            + _wide(bias)[:, None, None])
+
+
+def mixed_image_losses(target: Tensor, endo: Tensor, exo: Tensor, endo_logits: Tensor,
+                       exo_logits: Tensor, mixer: MaskMixer) -> tuple[Tensor, Tensor, Tensor]:
+    """Both image terms of SeeX from the decoder outputs.
+
+    Args:
+        target: observations ``o`` ``[..., 3, 64, 64]``.
+        endo: endo image ``ô⁺``; exo: exo image ``ô⁻``; endo_logits / exo_logits: the
+            branches' mask logits; all ``[..., 3, 64, 64]``.
+        mixer: the mask-mixing model.
+
+    Returns:
+        ``(recon, exo_rec, mask)``: mean over frames of ``-ln N(o; m ⊙ ô⁺ + (1 - m) ⊙ ô⁻, 1)``
+        and of ``-ln N(o; ô⁻, 1)`` (without constants), and the mask ``m`` (no gradient). The
+        sigmoid mixer uses a fused forward/backward (same values and gradients as autograd's,
+        ``tests/test_world_model.py``), which keeps SeeX's update within 1.8× of Dreamer's.
+    """
+    if mixer.squash == "sigmoid":
+        return _SigmoidMixLosses.apply(_wide(target), endo, exo, endo_logits, exo_logits,
+                                       mixer.conv.weight.flatten(1), mixer.conv.bias)
+    mask = mixer(endo_logits, exo_logits)
+    exo = exo.float()
+    recon = exo + mask * (endo.float() - exo)
+    return (gaussian_nll(target, recon, 3).mean(), gaussian_nll(target, exo, 3).mean(),
+            mask.detach())
+
+
+class _SigmoidMixLosses(torch.autograd.Function):
+    """Fused forward/backward of the sigmoid mask mix and both image losses (see
+    :func:`mixed_image_losses`): a dozen passes over the images instead of autograd's ~40."""
+
+    @staticmethod
+    def forward(ctx, target, endo, exo, endo_logits, exo_logits, weight, bias):
+        frames = target[..., 0, 0, 0].numel()
+        endo_f, exo_f = _wide(endo), _wide(exo)
+        mask = torch.sigmoid(_mix_logits(endo_logits, exo_logits, weight, bias))
+        gap = endo_f - exo_f
+        exo_error = exo_f - target
+        recon_error = torch.addcmul(exo_error, mask, gap)  # m ⊙ ô⁺ + (1 - m) ⊙ ô⁻ - o
+        recon = 0.5 * recon_error.square().sum() / frames
+        exo_rec = 0.5 * exo_error.square().sum() / frames
+        ctx.save_for_backward(endo_logits, exo_logits, weight, mask, gap, exo_error,
+                              recon_error)
+        ctx.frames, ctx.dtypes = frames, (endo.dtype, exo.dtype)
+        ctx.mark_non_differentiable(mask)
+        return recon, exo_rec, mask
+
+    @staticmethod
+    def backward(ctx, grad_recon, grad_exo_rec, grad_mask):
+        endo_logits, exo_logits, weight, mask, gap, exo_error, recon_error = ctx.saved_tensors
+        grad_error = recon_error.mul_(grad_recon / ctx.frames)  # d loss / d recon
+        grad_endo = mask * grad_error
+        grad_exo = (grad_error - grad_endo).add_(exo_error * (grad_exo_rec / ctx.frames))
+        grad_logits = gap.mul_(grad_error).mul_(mask).mul_(1.0 - mask)  # through σ'
+        weight = _wide(weight)
+        grad_endo_logits = torch.einsum("oc,...ohw->...chw", weight[:, :3], grad_logits)
+        grad_exo_logits = torch.einsum("oc,...ohw->...chw", weight[:, 3:], grad_logits)
+        flat = grad_logits.movedim(-3, 0).reshape(3, -1)
+        grad_weight = torch.cat([flat @ _wide(endo_logits).movedim(-3, 0).reshape(3, -1).T,
+                                 flat @ _wide(exo_logits).movedim(-3, 0).reshape(3, -1).T], 1)
+        grad_bias = flat.sum(1)
+        return (None, grad_endo.to(ctx.dtypes[0]), grad_exo.to(ctx.dtypes[1]),
+                grad_endo_logits.to(endo_logits.dtype), grad_exo_logits.to(exo_logits.dtype),
+                grad_weight, grad_bias)
 
 
 def exo_rec_schedule(alpha: float, update: int, delay: int, ramp: int) -> float:
@@ -106,21 +200,24 @@ class SeparatedWorldModel(WorldModel):
         endo, endo_mask = self.endo.decode(observed["endo"].post.feat())
         exo, exo_mask = self.exo.decode(observed["exo"].post.feat())
         mask = self.mixer(endo_mask, exo_mask)
-        recon = mask * endo.float() + (1.0 - mask) * exo.float()
+        exo = exo.float()
+        recon = exo + mask * (endo.float() - exo)  # = m ⊙ ô⁺ + (1 - m) ⊙ ô⁻
         return {"endo": endo, "exo": exo, "mask": mask, "recon": recon}
 
     def image_losses(self, data: Batch, observed: dict[str, Observed],
                      update: int) -> tuple[dict[str, Tensor], dict[str, float],
                                            dict[str, Tensor]]:
         """``wm/recon`` (mixed image) and ``wm/exo_rec`` (exo decoder alone), with scales."""
-        parts = self.decode_parts(observed)
-        losses = {"wm/recon": self.nll(data.image, parts["recon"]),
-                  "wm/exo_rec": self.nll(data.image, parts["exo"])}
+        endo, endo_logits = self.endo.decode(observed["endo"].post.feat())
+        exo, exo_logits = self.exo.decode(observed["exo"].post.feat())
+        recon, exo_rec, mask = mixed_image_losses(data.image, endo, exo, endo_logits,
+                                                  exo_logits, self.mixer)
+        losses = {"wm/recon": recon, "wm/exo_rec": exo_rec}
         config = self.config
         scales = {"wm/recon": config.image_scale,
                   "wm/exo_rec": exo_rec_schedule(self.alpha, update, config.exo_rec_delay,
                                                  config.exo_rec_ramp)}
-        metrics = {"wm/mask_mean": parts["mask"].mean().detach()}
+        metrics = {"wm/mask_mean": mask.mean()}
         return losses, scales, metrics
 
     def reconstruct(self, data: Batch) -> dict[str, Tensor]:

@@ -1,0 +1,73 @@
+"""Mask scores (golden), the separation analysis on toy_reach, and the learning test."""
+
+import numpy as np
+import pytest
+import torch
+
+from seex.agent import load_agent_config, make_agent
+from seex.analysis.separation import (EpisodeSet, collect_episodes, fit_world_model,
+                                      score_masks, separation_scores)
+
+torch.set_num_threads(2)
+
+
+def test_score_masks_golden():
+    mask = np.zeros((2, 64, 64))
+    mask[0, :8, :8] = 0.9  # 64 px predicted in frame 0
+    mask[1, :8, :4] = 0.6  # 32 px predicted in frame 1
+    truth = np.zeros((2, 64, 64), bool)
+    truth[0, :8, :4] = True  # 32 px
+    truth[1, :8, :8] = True  # 64 px
+    distractor = np.zeros((2, 64, 64), bool)
+    distractor[:, 60:, 60:] = True
+    scores = score_masks(mask, {"agent_mask": truth, "distractor_mask": distractor})
+    # pooled over frames: intersection 32 + 32, union 64 + 64
+    assert scores["mask_iou"] == pytest.approx(0.5)
+    # soft: Σ min = 32·0.9 + 32·0.6; Σ max = (32·1 + 32·0.9) + (32·1 + 32·1)
+    assert scores["soft_iou"] == pytest.approx((28.8 + 19.2) / (60.8 + 64))
+    assert scores["agent_area"] == pytest.approx(96 / (2 * 4096))
+    assert scores["mask_area"] == pytest.approx(96 / (2 * 4096))
+    assert scores["distractor_iou"] == 0.0
+
+
+def test_all_ones_mask_scores_the_agent_area():
+    truth = np.zeros((3, 64, 64), bool)
+    truth[:, 10:20, 10:30] = True
+    scores = score_masks(np.ones((3, 64, 64)), {"agent_mask": truth})
+    assert scores["mask_iou"] == pytest.approx(scores["agent_area"])
+    assert "distractor_iou" not in scores
+
+
+@pytest.fixture(scope="module")
+def toy():
+    from seex.envs import make_env
+
+    return make_env("toy_reach", distractors="driving", seed=0)
+
+
+def test_collected_episodes_follow_the_replay_convention(toy):
+    episode = collect_episodes(toy, 1, seed=0)[0]
+    length = len(episode["image"])
+    assert episode["image"].shape == (length, 64, 64, 3) and episode["image"].dtype == np.uint8
+    assert episode["is_first"][0] and not episode["is_first"][1:].any()
+    np.testing.assert_array_equal(episode["action"][0], 0.0)
+    assert episode["agent_mask"].shape == (length, 64, 64)
+    batch = EpisodeSet([episode], seed=0).sample(3, 10)
+    assert batch["image"].shape == (3, 10, 64, 64, 3) and batch["is_first"][:, 0].all()
+    assert "agent_mask" not in batch and "distractor_mask" not in batch
+
+
+@pytest.mark.parametrize("policy", ["agent", "random"])
+def test_separation_scores_of_an_untrained_agent(toy, policy):
+    torch.manual_seed(0)
+    agent = make_agent(load_agent_config("debug", "seex", "toy"), 2)
+    scores = separation_scores(agent, toy, episodes=1, seed=0, policy=policy)
+    assert set(scores) == {"mask_iou", "soft_iou", "agent_area", "mask_area", "distractor_iou"}
+    assert all(0.0 <= v <= 1.0 for v in scores.values())
+    assert 0.04 < scores["agent_area"] < 0.09  # toy_reach's agent covers ≈ 6 % of the image
+
+
+def test_separation_needs_the_separated_world_model(toy):
+    agent = make_agent(load_agent_config("debug", "dreamer", "toy"), 2)
+    with pytest.raises(ValueError, match="separated world model"):
+        separation_scores(agent, toy, episodes=1, seed=0)

@@ -23,8 +23,8 @@ class DemoConfig:
     task: str = opt("walker_walk", "fine-tuning task (pre-training uses its domain's primal task)")
     distractors: str = opt("driving", "distractor set of both phases")
     preset: str = opt("small", "preset of both phases")
-    pretrain_frames: int = opt(12000, "pre-training frames")
-    finetune_frames: int = opt(8000, "fine-tuning frames")
+    pretrain_frames: int = opt(10000, "pre-training frames")
+    finetune_frames: int = opt(6000, "fine-tuning frames")
     eval_episodes: int = opt(2, "evaluation episodes")
     render: str = opt("fast", "render quality (fast keeps the demo within its time on a CPU)")
     seed: int = opt(0, "seed")
@@ -46,11 +46,13 @@ def demo(argv: list[str]) -> dict:
               f"render={cfg.render}"]
     pretrain = ["agent=seex", f"task={PRIMAL_TASKS[domain_of(cfg.task)]}",
                 f"frames={cfg.pretrain_frames}", f"snapshots=[{cfg.pretrain_frames}]",
+                f"train.media_every={max(cfg.pretrain_frames // 2, 1)}",
                 f"run_dir={pretrain_dir}", *common]
     snapshot = pretrain_dir / "snapshots" / f"snapshot_{cfg.pretrain_frames}.pt"
     finetune = [f"snapshot={snapshot}", f"task={cfg.task}", f"frames={cfg.finetune_frames}",
                 f"train.eval_every={cfg.finetune_frames}",
-                f"train.eval_episodes={cfg.eval_episodes}", f"run_dir={finetune_dir}", *common]
+                f"train.eval_episodes={cfg.eval_episodes}", f"run_dir={finetune_dir}",
+                f"train.media_every={max(cfg.finetune_frames // 2, 1)}", *common]
     _say("seex pretrain " + " ".join(pretrain))
     run_command("pretrain", pretrain)
     _say("seex finetune " + " ".join(finetune))

@@ -5,8 +5,12 @@ import pytest
 import torch
 
 from seex.agent import load_agent_config, make_agent
-from seex.analysis.separation import (EpisodeSet, collect_episodes, fit_world_model,
-                                      score_masks, separation_scores)
+from seex.analysis.separation import (
+    EpisodeSet,
+    collect_episodes,
+    score_masks,
+    separation_scores,
+)
 
 torch.set_num_threads(2)
 

@@ -89,14 +89,15 @@ def main() -> None:
         scores = separation_scores(agent, env, args.eval_episodes, seed=10_000 + args.seed,
                                    policy="random", zero_actions=args.zero_actions)
         minutes = (time.perf_counter() - start) / 60
+        exo_rec = metrics.get("wm/exo_rec", metrics.get("wm/exo_rec_unweighted", float("nan")))
         curve.append({"updates": update, "minutes": minutes, **scores,
-                      "recon": metrics["wm/recon"], "exo_rec": metrics["wm/exo_rec"],
+                      "recon": metrics["wm/recon"], "exo_rec": exo_rec,
                       "endo_kl": metrics["wm/endo/kl_value"],
                       "exo_kl": metrics["wm/exo/kl_value"]})
         print(f"{update:7d} {minutes:6.2f} {scores['mask_iou']:6.3f} {scores['soft_iou']:6.3f} "
               f"{scores.get('distractor_iou', float('nan')):6.3f} {scores['mask_area']:6.3f} "
               f"{scores['agent_area']:6.3f} {metrics['wm/recon']:8.2f} "
-              f"{metrics['wm/exo_rec']:8.2f} {metrics['wm/endo/kl_value']:6.2f} "
+              f"{exo_rec:8.2f} {metrics['wm/endo/kl_value']:6.2f} "
               f"{metrics['wm/exo/kl_value']:6.2f}", flush=True)
         if args.minutes and minutes >= args.minutes:
             raise Budget

@@ -12,7 +12,7 @@ from seex.analysis.separation import (
     separation_scores,
 )
 
-torch.set_num_threads(2)
+torch.set_num_threads(1)
 
 
 def test_score_masks_golden():

@@ -6,7 +6,7 @@ import torch
 from seex.agent import load_agent_config
 from seex.agent.agent import build_world_model
 from seex.world_model import MaskMixer, prepare_batch
-from seex.world_model.separated import exo_rec_schedule
+from seex.world_model.separated import separation_schedule
 
 torch.set_num_threads(1)
 ACTIONS = 2
@@ -137,10 +137,23 @@ def test_exo_rec_weight_is_the_domain_alpha_unless_set():
     assert world_model("seex", "world_model.exo_rec_scale=0.5").alpha == 0.5
 
 
-def test_exo_rec_schedule_delay_then_ramp():
-    values = [exo_rec_schedule(3.0, u, delay=2, ramp=3) for u in range(7)]
+def test_separation_schedule_delay_then_ramp():
+    values = [3 * separation_schedule(u, delay=2, ramp=3) for u in range(7)]
     assert values == [0.0, 0.0, 1.0, 2.0, 3.0, 3.0, 3.0]
-    assert exo_rec_schedule(3.0, 0, delay=0, ramp=0) == 3.0
+    assert separation_schedule(0, delay=0, ramp=0) == 1.0
+
+
+def test_schedule_ramps_exo_rec_and_the_endo_kl_weight():
+    model = world_model("seex", "world_model.separation_delay=2",
+                        "world_model.separation_ramp=2", "world_model.endo_kl_scale=5",
+                        "world_model.exo_rec_scale=3")
+    data = prepare_batch(fake_batch(), ACTIONS, torch.device("cpu"))
+    early = model.loss(data, use_reward=False, update=0)
+    late = model.loss(data, use_reward=False, update=10)
+    assert "wm/exo_rec" not in early.scales  # weight 0: reported as a metric only
+    assert "wm/exo_rec_unweighted" in early.metrics
+    assert early.scales["wm/endo/kl"] == 1.0 and late.scales["wm/endo/kl"] == 5.0
+    assert late.scales["wm/exo_rec"] == 3.0 and late.scales["wm/exo/kl"] == 1.0
 
 
 def test_training_never_reads_ground_truth_masks_nor_reward_without_reward_head():

@@ -67,7 +67,7 @@ class WorldModel(nn.Module):
         """
         observed = self.observe(data)
         losses, scales, metrics = self.image_losses(data, observed, update)
-        kl_scales = {"endo": self.config.endo_kl_scale, "exo": self.config.exo_kl_scale}
+        kl_scales = self.kl_scales(update)
         for name in self.branches:
             losses[f"wm/{name}/kl"], metrics[f"wm/{name}/kl_value"] = (
                 self.branch(name).kl(observed[name]))
@@ -85,6 +85,10 @@ class WorldModel(nn.Module):
             del scales[key]
         total = sum(scales[key] * value for key, value in losses.items())
         return WorldModelOutput(observed, losses, scales, total, metrics)
+
+    def kl_scales(self, update: int) -> dict[str, float]:
+        """Weight of each branch's KL term at this update."""
+        return {"endo": self.config.endo_kl_scale, "exo": self.config.exo_kl_scale}
 
     @staticmethod
     def nll(image: Tensor, mean: Tensor) -> Tensor:

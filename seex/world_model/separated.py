@@ -23,7 +23,7 @@ Loss (eq. 8–10, per step, averaged over ``[B, T]``)::
     wm/exo/kl   KL(post⁻ ‖ prior⁻)                     balanced, free nats (no action)
     wm/reward   -ln N(r_t; r̂(s⁺_t), 1)                only when a reward is learned
 
-α may start at 0 and ramp up (``exo_rec_delay``, ``exo_rec_ramp``): Exo-Rec from the first
+α may start at 0 and ramp up (``separation_delay``, ``separation_ramp``): Exo-Rec from the first
 update lets the exogenous branch explain the whole image before the endogenous one has learned
 anything, and the mask then has no reason to pick the endogenous branch.
 """
@@ -165,13 +165,14 @@ class _SigmoidMixLosses(torch.autograd.Function):
                 grad_weight, grad_bias)
 
 
-def exo_rec_schedule(alpha: float, update: int, delay: int, ramp: int) -> float:
-    """α at a given update: 0 for ``delay`` updates, then a linear ramp over ``ramp`` updates."""
+def separation_schedule(update: int, delay: int, ramp: int) -> float:
+    """Fraction in [0, 1] of the separation pressures at an update: 0 for ``delay`` updates,
+    then a linear ramp over ``ramp`` updates (1 at once if ``ramp`` is 0)."""
     if update < delay:
         return 0.0
     if ramp <= 0:
-        return alpha
-    return alpha * min(1.0, (update - delay + 1) / ramp)
+        return 1.0
+    return min(1.0, (update - delay + 1) / ramp)
 
 
 class SeparatedWorldModel(WorldModel):
@@ -213,12 +214,20 @@ class SeparatedWorldModel(WorldModel):
         recon, exo_rec, mask = mixed_image_losses(data.image, endo, exo, endo_logits,
                                                   exo_logits, self.mixer)
         losses = {"wm/recon": recon, "wm/exo_rec": exo_rec}
-        config = self.config
-        scales = {"wm/recon": config.image_scale,
-                  "wm/exo_rec": exo_rec_schedule(self.alpha, update, config.exo_rec_delay,
-                                                 config.exo_rec_ramp)}
+        scales = {"wm/recon": self.config.image_scale,
+                  "wm/exo_rec": self.alpha * self.progress(update)}
         metrics = {"wm/mask_mean": mask.mean()}
         return losses, scales, metrics
+
+    def progress(self, update: int) -> float:
+        """How far the separation schedule is at an update (0 … 1)."""
+        return separation_schedule(update, self.config.separation_delay,
+                                   self.config.separation_ramp)
+
+    def kl_scales(self, update: int) -> dict[str, float]:
+        """The exo KL weight, and the endo weight ramping from 1 to ``endo_kl_scale``."""
+        endo = 1.0 + (self.config.endo_kl_scale - 1.0) * self.progress(update)
+        return {"endo": endo, "exo": self.config.exo_kl_scale}
 
     def reconstruct(self, data: Batch) -> dict[str, Tensor]:
         """``recon``, ``endo``, ``exo`` images and the ``mask`` ``[B, T, 3, 64, 64]``."""

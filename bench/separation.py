@@ -48,6 +48,7 @@ def parse() -> argparse.Namespace:
     parser.add_argument("--device", default="cpu", help="torch device")
     parser.add_argument("--out", default="", help="JSON file for the curve (default: none)")
     parser.add_argument("--strip", default="", help="PNG of obs/recon/endo/exo/mask at the end")
+    parser.add_argument("--checkpoint", default="", help="save the agent's state dict here")
     parser.add_argument("overrides", nargs="*", help="agent config overrides key=value")
     return parser.parse_args()
 
@@ -108,6 +109,8 @@ def main() -> None:
         pass
     if args.strip:
         write_strip(agent, env, args.strip, seed=20_000 + args.seed)
+    if args.checkpoint:
+        torch.save(agent.state_dict(), args.checkpoint)
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps({"args": vars(args), "curve": curve}, indent=1))

@@ -2,9 +2,16 @@
 
 For each preset and agent, builds the agent, warms up, then times full updates on a synthetic
 replay batch of the preset's size, split into world model / intrinsic / behaviour phases, and
-reports the median over repeats, the peak memory and the SeeX/Dreamer ratio (must be ≤ 1.8×).
-Dreamer is timed with ``reward="extrinsic"`` (it has no intrinsic module, so that is the update
-that trains its behaviour); SeeX with ``reward="intrinsic"``. All runs share one process.
+reports the median over repeats, the peak memory and three ratios measured in the same process:
+
+* ``seex_over_dreamer``: SeeX's pre-training update (``reward="intrinsic"``: separated world
+  model + disagreement heads + behaviour on their reward) over Dreamer's update (one-branch world
+  model + behaviour on the reward head, ``reward="extrinsic"``: Dreamer has no intrinsic
+  module);
+* ``seex_over_dreamer_same_reward``: both with ``reward="extrinsic"`` (the fine-tuning update),
+  i.e. the cost of the second branch and the mask alone;
+* ``seex_over_plan2explore``: both pre-training with the same disagreement exploration on a
+  one- vs a two-branch world model.
 
     python bench/update.py --presets small paper --agents seex dreamer --repeats 5
     python bench/update.py --presets paper --repeats 1      # the paper preset is slow on CPU
@@ -38,7 +45,10 @@ def parse() -> argparse.Namespace:
     """Command-line options."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--presets", nargs="+", default=["small"], help="presets to time")
-    parser.add_argument("--agents", nargs="+", default=["seex", "dreamer"], help="agents")
+    parser.add_argument("--agents", nargs="+",
+                        default=["seex", "dreamer", "seex:extrinsic", "plan2explore"],
+                        help="agents, optionally with the reward of the update (NAME:REWARD); "
+                             "default reward: intrinsic if the agent has one, else extrinsic")
     parser.add_argument("--device", default="cpu", help="torch device")
     parser.add_argument("--repeats", type=int, default=5, help="timed updates (median)")
     parser.add_argument("--warmup", type=int, default=2, help="untimed updates first")
@@ -102,12 +112,13 @@ def peak_mb(device: torch.device) -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def measure(preset: str, name: str, args: argparse.Namespace) -> dict[str, float]:
-    """Median phase times of one agent at one preset."""
+def measure(preset: str, spec: str, args: argparse.Namespace) -> dict[str, float]:
+    """Median phase times of one agent (``NAME`` or ``NAME:REWARD``) at one preset."""
+    name, _, reward = spec.partition(":")
     config = load_agent_config(preset, name, "walker", args.overrides)
     torch.manual_seed(0)
     agent = make_agent(config, ACTIONS, args.device)
-    reward = "extrinsic" if agent.intrinsic is None else "intrinsic"
+    reward = reward or ("extrinsic" if agent.intrinsic is None else "intrinsic")
     batch = synthetic_batch(config.batch_size, config.batch_length)
     if agent.device.type == "cuda":
         torch.cuda.reset_peak_memory_stats(agent.device)
@@ -118,7 +129,14 @@ def measure(preset: str, name: str, args: argparse.Namespace) -> dict[str, float
     return {"ms_per_update": median["total"], "ms_world_model": median["world_model"],
             "ms_intrinsic": median["intrinsic"], "ms_behavior": median["behavior"],
             "peak_mb": peak_mb(agent.device), "precision": config.precision,
-            "batch": [config.batch_size, config.batch_length]}
+            "batch": [config.batch_size, config.batch_length], "reward": reward}
+
+
+RATIOS = {  # name: (numerator, denominator)
+    "seex_over_dreamer": ("seex", "dreamer"),  # each agent's own update
+    "seex_over_dreamer_same_reward": ("seex:extrinsic", "dreamer"),  # fine-tuning updates
+    "seex_over_plan2explore": ("seex", "plan2explore"),  # pre-training, same exploration
+}
 
 
 def machine(device: str, threads: int) -> str:
@@ -134,22 +152,24 @@ def main() -> None:
     args = parse()
     torch.set_num_threads(args.threads)
     results: dict[str, dict[str, dict]] = {}
-    ratios: dict[str, float] = {}
-    print(f"{'preset':<7}{'agent':<14}{'ms/update':>10}{'wm':>9}{'intr':>8}{'behav':>9}"
+    ratios: dict[str, dict[str, float]] = {}
+    print(f"{'preset':<7}{'agent':<16}{'ms/update':>10}{'wm':>9}{'intr':>8}{'behav':>9}"
           f"{'peak MB':>9}")
     for preset in args.presets:
         results[preset] = {}
         for name in args.agents:
             row = measure(preset, name, args)
             results[preset][name] = row
-            print(f"{preset:<7}{name:<14}{row['ms_per_update']:>10.0f}"
+            print(f"{preset:<7}{name:<16}{row['ms_per_update']:>10.0f}"
                   f"{row['ms_world_model']:>9.0f}{row['ms_intrinsic']:>8.0f}"
                   f"{row['ms_behavior']:>9.0f}{row['peak_mb']:>9.0f}", flush=True)
-        if {"seex", "dreamer"} <= set(results[preset]):
-            ratio = (results[preset]["seex"]["ms_per_update"]
-                     / results[preset]["dreamer"]["ms_per_update"])
-            ratios[preset] = ratio
-            print(f"{preset:<7}SeeX / Dreamer = {ratio:.2f}x (limit 1.80x)")
+        ratios[preset] = {}
+        for label, (top, bottom) in RATIOS.items():
+            if {top, bottom} <= set(results[preset]):
+                ratio = (results[preset][top]["ms_per_update"]
+                         / results[preset][bottom]["ms_per_update"])
+                ratios[preset][label] = ratio
+                print(f"{preset:<7}{top} / {bottom} = {ratio:.2f}x")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"machine": machine(args.device, args.threads),

@@ -171,7 +171,6 @@ def test_config_dataclasses_are_plain_and_frozen_in_shape():
     assert dataclasses.is_dataclass(config.world_model) and dataclasses.is_dataclass(config.optim)
 
 
-@pytest.mark.slow
 def test_debug_updates_on_toy_reach_lower_the_world_model_loss():
     from seex.analysis.separation import EpisodeSet, collect_episodes
     from seex.envs import make_env

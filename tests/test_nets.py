@@ -126,3 +126,10 @@ def test_tanh_normal_log_prob_matches_torch_transformed_distribution():
                                atol=1e-3)
     assert (action.abs() < 1).all()
     torch.testing.assert_close(TanhNormal(mean, std).mode(), torch.tanh(mean))
+
+
+def test_decoder_first_layer_equals_its_transposed_conv():
+    decoder = ConvDecoder(10, depth=4, outputs=6)
+    x = torch.randn(7, decoder.width)
+    reference = decoder.net[0](x.reshape(7, decoder.width, 1, 1))
+    torch.testing.assert_close(decoder.first_layer(x), reference, rtol=1e-5, atol=1e-5)

@@ -153,7 +153,7 @@ def test_schedule_ramps_exo_rec_and_the_endo_kl_weight():
     assert "wm/exo_rec" not in early.scales  # weight 0: reported as a metric only
     assert "wm/exo_rec_unweighted" in early.metrics
     assert early.scales["wm/endo/kl"] == 1.0 and late.scales["wm/endo/kl"] == 5.0
-    assert late.scales["wm/exo_rec"] == 3.0 and late.scales["wm/exo/kl"] == 1.0
+    assert late.scales["wm/exo_rec"] == 3.0 and late.scales["wm/exo/kl"] == 1.0  # default
 
 
 def test_training_never_reads_ground_truth_masks_nor_reward_without_reward_head():

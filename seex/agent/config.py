@@ -55,15 +55,16 @@ class WorldModelConfig:
     endo_kl_scale: float = _field(
         1.0, "weight of KL(post+ ‖ prior+) (or the one branch's KL); for SeeX it starts at 1 "
         "and ramps to this value with the separation schedule")
-    exo_kl_scale: float = _field(1.0, "weight of KL(post- ‖ prior-) (SeeX only)")
+    exo_kl_scale: float = _field(
+        1.0, "SeeX: weight of KL(post- ‖ prior-); starts at 1 and ramps to this value with the "
+        "separation schedule")
     exo_rec_scale: float | None = _field(
         None, "Exo-Rec weight α on -ln q(o|s-); null = the domain's value "
         "(walker 3, quadruped 1, jaco 1, toy 1)")
     separation_delay: int = _field(
-        0, "SeeX: updates before the separation pressures start (Exo-Rec α = 0, endo KL "
-        "weight 1)")
+        0, "SeeX: updates before the separation pressures start (Exo-Rec α = 0, KL weights 1)")
     separation_ramp: int = _field(
-        0, "SeeX: updates over which α and the endo KL weight then ramp linearly to their values")
+        0, "SeeX: updates over which α and the KL weights then ramp linearly to their values")
     mask_squash: str = _field(
         "sigmoid", "final mask m from the 1×1 conv of the two masks: 'sigmoid' of its 3 "
         "outputs, or 'softmax' over endo/exo of its 6 outputs (same function class)")

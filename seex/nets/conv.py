@@ -84,7 +84,16 @@ class ConvDecoder(nn.Module):
             raise ValueError(f"decoder input: expected [..., {self.inputs}], "
                              f"got {tuple(feat.shape)}")
         lead = feat.shape[:-1]
-        x = self.linear(feat).reshape(-1, self.width, 1, 1)
+        x = self.first_layer(self.linear(feat).reshape(-1, self.width))
         if self.channels_last:
             x = x.contiguous(memory_format=torch.channels_last)
-        return self.net(x).reshape(*lead, self.outputs, 64, 64)
+        return self.net[1:](x).reshape(*lead, self.outputs, 64, 64)
+
+    def first_layer(self, x: Tensor) -> Tensor:
+        """The first transposed conv on its ``1 × 1`` input, ``[N, 32·depth]`` → ``[N, 4·depth,
+        5, 5]``, computed as the matrix product it equals (PyTorch's CPU transposed conv is
+        ~10× slower on a 1 × 1 input; the parameters stay those of the ConvTranspose2d)."""
+        layer = self.net[0]
+        weight = layer.weight.flatten(1)  # [in, out · 5 · 5]
+        out = nn.functional.linear(x, weight.T).unflatten(-1, layer.weight.shape[1:])
+        return out + layer.bias[:, None, None].to(out.dtype)

@@ -95,9 +95,16 @@ def _mix_logits(endo: Tensor, exo: Tensor, weight: Tensor, bias: Tensor) -> Tens
     """The 1×1 conv ``[..., 3+3, H, W] → [..., O, H, W]`` as two channel contractions: the same
     numbers as ``conv2d``, about 5× faster on a CPU for six channels, and no concatenation."""
     weight = _wide(weight)
-    return (torch.einsum("oc,...chw->...ohw", weight[:, :3], _wide(endo))
-            + torch.einsum("oc,...chw->...ohw", weight[:, 3:], _wide(exo))
-            + _wide(bias)[:, None, None])
+    logits = _channel_matmul(weight[:, :3], _wide(endo))
+    logits = logits + _channel_matmul(weight[:, 3:], _wide(exo))
+    return logits + _wide(bias)[:, None, None]
+
+
+def _channel_matmul(weight: Tensor, x: Tensor) -> Tensor:
+    """``weight [O, C]`` applied over the channel dim of ``x [..., C, H, W]`` (a batched
+    matmul on ``[M, C, H·W]``: ~4× faster than ``einsum`` or ``conv2d`` here)."""
+    flat = x.reshape(-1, x.shape[-3], x.shape[-2] * x.shape[-1])
+    return torch.matmul(weight, flat).reshape(*x.shape[:-3], weight.shape[0], *x.shape[-2:])
 
 
 def mixed_image_losses(target: Tensor, endo: Tensor, exo: Tensor, endo_logits: Tensor,
@@ -154,12 +161,16 @@ class _SigmoidMixLosses(torch.autograd.Function):
         grad_exo = (grad_error - grad_endo).add_(exo_error * (grad_exo_rec / ctx.frames))
         grad_logits = gap.mul_(grad_error).mul_(mask).mul_(1.0 - mask)  # through σ'
         weight = _wide(weight)
-        grad_endo_logits = torch.einsum("oc,...ohw->...chw", weight[:, :3], grad_logits)
-        grad_exo_logits = torch.einsum("oc,...ohw->...chw", weight[:, 3:], grad_logits)
-        flat = grad_logits.movedim(-3, 0).reshape(3, -1)
-        grad_weight = torch.cat([flat @ _wide(endo_logits).movedim(-3, 0).reshape(3, -1).T,
-                                 flat @ _wide(exo_logits).movedim(-3, 0).reshape(3, -1).T], 1)
-        grad_bias = flat.sum(1)
+        grad_endo_logits = _channel_matmul(weight[:, :3].T, grad_logits)
+        grad_exo_logits = _channel_matmul(weight[:, 3:].T, grad_logits)
+        flat = grad_logits.reshape(-1, 3, grad_logits.shape[-2] * grad_logits.shape[-1])
+
+        def outer(logits: Tensor) -> Tensor:  # Σ over frames and pixels of dlogits ⊗ logits
+            inputs = _wide(logits).reshape(flat.shape)
+            return torch.matmul(flat, inputs.transpose(1, 2)).sum(0)
+
+        grad_weight = torch.cat([outer(endo_logits), outer(exo_logits)], 1)
+        grad_bias = flat.sum((0, 2))
         return (None, grad_endo.to(ctx.dtypes[0]), grad_exo.to(ctx.dtypes[1]),
                 grad_endo_logits.to(endo_logits.dtype), grad_exo_logits.to(exo_logits.dtype),
                 grad_weight, grad_bias)
@@ -225,9 +236,11 @@ class SeparatedWorldModel(WorldModel):
                                    self.config.separation_ramp)
 
     def kl_scales(self, update: int) -> dict[str, float]:
-        """The exo KL weight, and the endo weight ramping from 1 to ``endo_kl_scale``."""
-        endo = 1.0 + (self.config.endo_kl_scale - 1.0) * self.progress(update)
-        return {"endo": endo, "exo": self.config.exo_kl_scale}
+        """Both KL weights, ramping from 1 to ``endo_kl_scale`` / ``exo_kl_scale``."""
+        progress = self.progress(update)
+        return {name: 1.0 + (scale - 1.0) * progress
+                for name, scale in (("endo", self.config.endo_kl_scale),
+                                    ("exo", self.config.exo_kl_scale))}
 
     def reconstruct(self, data: Batch) -> dict[str, Tensor]:
         """``recon``, ``endo``, ``exo`` images and the ``mask`` ``[B, T, 3, 64, 64]``."""

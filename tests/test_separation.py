@@ -8,6 +8,7 @@ from seex.agent import load_agent_config, make_agent
 from seex.analysis.separation import (
     EpisodeSet,
     collect_episodes,
+    fit_world_model,
     score_masks,
     separation_scores,
 )
@@ -75,3 +76,42 @@ def test_separation_needs_the_separated_world_model(toy):
     agent = make_agent(load_agent_config("debug", "dreamer", "toy"), 2)
     with pytest.raises(ValueError, match="separated world model"):
         separation_scores(agent, toy, episodes=1, seed=0)
+
+
+# The learning test of the issue. Measured on this design (README "Separation"): the mask learns
+# the moving objects, but it does not tell the agent from its look-alike — the zero-action
+# control separates the same way — so the assertions are expected to fail (strict: an
+# unexpected pass fails too, so a fix is noticed). The control runs only once the real run
+# passes. Budget: ≈ 4.5 minutes per run on 2 cores (400 updates: past the Exo-Rec ramp).
+UPDATES = 400
+
+
+def _trained_scores(env, data, zero_actions: bool) -> dict[str, float]:
+    torch.manual_seed(0)
+    agent = make_agent(load_agent_config("small", "seex", "toy"), 2)
+    fit_world_model(agent, data, UPDATES, zero_actions=zero_actions)
+    return separation_scores(agent, env, episodes=3, seed=1000, policy="random",
+                             zero_actions=zero_actions)
+
+
+def _separates(scores: dict[str, float]) -> bool:
+    return (scores["mask_iou"] >= 0.5 and scores["mask_iou"] >= 5 * scores["agent_area"]
+            and scores["distractor_iou"] <= 0.2)
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="SeeX's loss does not separate the agent from an "
+                   "action-independent look-alike within minutes of CPU training; see README")
+def test_mask_picks_the_agent_and_not_the_look_alike_because_of_the_actions():
+    from seex.envs import make_env
+
+    torch.set_num_threads(2)
+    try:
+        env = make_env("toy_reach", distractors="driving", seed=0)
+        data = EpisodeSet(collect_episodes(env, 30, seed=0), seed=0)
+        real = _trained_scores(env, data, zero_actions=False)
+        assert _separates(real), real
+        control = _trained_scores(env, data, zero_actions=True)
+        assert not _separates(control), control
+    finally:
+        torch.set_num_threads(1)

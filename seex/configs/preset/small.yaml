@@ -13,6 +13,8 @@ agent:
     classes: 16
     reward_layers: 2
     reward_units: 128
+    separation_delay: 200   # SeeX: Exo-Rec off for 200 updates, then ramped in over 200
+    separation_ramp: 200    # (from update 0 the exo branch takes the whole image: measured)
   behavior:
     actor_layers: 2
     actor_units: 128

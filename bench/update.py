@@ -14,6 +14,7 @@ reports the median over repeats, the peak memory and three ratios measured in th
   one- vs a two-branch world model.
 
     python bench/update.py --presets small paper --agents seex dreamer --repeats 5
+    python bench/update.py --presets small --agents seex,dreamer     # commas work too
     python bench/update.py --presets paper --repeats 1      # the paper preset is slow on CPU
 
 Writes ``bench/results/update.json``:
@@ -55,7 +56,10 @@ def parse() -> argparse.Namespace:
     parser.add_argument("--threads", type=int, default=2, help="torch CPU threads")
     parser.add_argument("--out", default="bench/results/update.json", help="JSON output")
     parser.add_argument("overrides", nargs="*", help="agent config overrides key=value")
-    return parser.parse_args()
+    args = parser.parse_args()
+    args.presets = [p for value in args.presets for p in value.split(",") if p]
+    args.agents = [a for value in args.agents for a in value.split(",") if a]
+    return args
 
 
 def synthetic_batch(size: int, length: int) -> dict[str, torch.Tensor]:

@@ -27,6 +27,22 @@ def test_disagreement_of_five_heads_golden():
     torch.testing.assert_close(disagreement(predictions), torch.tensor([[2.0]]))  # var(0..4)
 
 
+@pytest.mark.parametrize("dtype", [torch.float32, torch.bfloat16])
+def test_disagreement_value_and_gradient_equal_torch_var(dtype):
+    torch.manual_seed(0)
+    predictions = torch.randn(5, 4, 3, 7).to(dtype).requires_grad_()
+    weights = torch.randn(4, 3)
+    reward = disagreement(predictions)
+    assert reward.dtype == torch.float32 and reward.shape == (4, 3)
+    (reward * weights).sum().backward()
+    fused_grad, predictions.grad = predictions.grad, None
+    reference = predictions.float().var(0, unbiased=False).mean(-1)
+    (reference * weights).sum().backward()
+    torch.testing.assert_close(reward, reference)
+    assert fused_grad.dtype == dtype
+    torch.testing.assert_close(fused_grad, predictions.grad)
+
+
 def test_registry_names_plan2explore_and_seex_with_their_world_models():
     assert INTRINSIC["seex"] is Disagreement and INTRINSIC["plan2explore"] is Disagreement
     assert SEPARATED == ("seex",)

@@ -87,6 +87,26 @@ def test_ensemble_mlp_head_equals_its_own_mlp():
     torch.testing.assert_close(net(x)[1], expected)
 
 
+def test_ensemble_mlp_equals_a_loop_over_heads_with_gradients():
+    torch.manual_seed(0)
+    net = EnsembleMLP(heads=4, inputs=5, outputs=3, layers=2, units=6)
+    x = torch.randn(2, 7, 5, requires_grad=True)
+    out = net(x)
+    (out.square().sum()).backward()
+    fused_grad, x.grad = x.grad, None
+    expected = []
+    for k in range(4):
+        h = x
+        for i, layer in enumerate(net.layers):
+            h = h @ layer.weight[k] + layer.bias[k]
+            h = torch.nn.functional.elu(h) if i < 2 else h
+        expected.append(h)
+    expected = torch.stack(expected)
+    torch.testing.assert_close(out, expected)
+    expected.square().sum().backward()
+    torch.testing.assert_close(fused_grad, x.grad)
+
+
 def test_one_hot_sample_is_one_hot_with_straight_through_gradient():
     logits = torch.randn(4, 3, 5, requires_grad=True)
     sample = sample_one_hot(logits)

@@ -38,14 +38,31 @@ if TYPE_CHECKING:
 
 
 def disagreement(predictions: Tensor) -> Tensor:
-    """Variance across heads averaged over dims: ``[K, ..., E]`` → ``[...]``.
+    """Variance across heads averaged over dims: ``[K, ..., E]`` → ``[...]`` (fp32).
 
-    Written out as ``mean_k (μ_k - mean_k μ_k)²`` (``torch.var`` over the leading dim is ~10×
-    slower on CPU).
+    ``mean_e mean_k (μ_k - μ̄)²`` with a hand-written gradient, ``2 (μ_k - μ̄) / (K E)`` times the
+    incoming one (the ``μ̄`` term of the chain rule sums to zero over ``k``): three passes over
+    the ``[K, N, E]`` predictions instead of autograd's dozen, and only the predictions (in
+    their own, often bf16, dtype) are kept for the backward pass. ``torch.var`` gives the same
+    numbers (``tests/test_intrinsic.py``).
     """
-    predictions = predictions.float()
-    centred = predictions - predictions.mean(0)
-    return centred.square().mean(0).mean(-1)
+    return _Disagreement.apply(predictions)
+
+
+class _Disagreement(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, predictions: Tensor) -> Tensor:
+        mean = predictions.mean(0, dtype=torch.float32)
+        reward = (predictions - mean).square_().mean(0).mean(-1)
+        ctx.save_for_backward(predictions, mean)
+        return reward
+
+    @staticmethod
+    def backward(ctx, grad: Tensor) -> Tensor:
+        predictions, mean = ctx.saved_tensors
+        heads, dims = predictions.shape[0], predictions.shape[-1]
+        scale = grad.float().mul(2.0 / (heads * dims)).unsqueeze(-1)
+        return (predictions - mean).mul_(scale).to(predictions.dtype)
 
 
 class Disagreement(nn.Module):

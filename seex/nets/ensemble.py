@@ -1,7 +1,8 @@
 """Vectorised ensembles: ``K`` independent layers evaluated in one batched matmul.
 
 The weights of all heads live in one ``[K, in, out]`` tensor, so an ensemble of ``K`` MLPs costs
-one ``torch.baddbmm`` per layer, never a Python loop over heads.
+one matmul per layer (``addmm`` for the first, shared-input layer, ``baddbmm`` after it), never a
+Python loop over heads.
 """
 
 from __future__ import annotations
@@ -62,9 +63,12 @@ class EnsembleMLP(nn.Module):
             raise ValueError(f"ensemble input: expected [..., {self.inputs}], "
                              f"got {tuple(x.shape)}")
         lead = x.shape[:-1]
-        h = x.reshape(1, -1, self.inputs).expand(self.heads, -1, -1)
-        for i, layer in enumerate(self.layers):
-            h = layer(h)
-            if i < len(self.layers) - 1:
-                h = nn.functional.elu(h)
+        first = self.layers[0]
+        # every head reads the same input: the first layer is one [M, in] @ [in, K·out] matmul
+        # (no K-fold copy of the input, and its gradient sums over heads inside the matmul)
+        weight = first.weight.transpose(0, 1).reshape(self.inputs, -1)
+        h = torch.addmm(first.bias.reshape(-1), x.reshape(-1, self.inputs), weight)
+        h = h.view(-1, self.heads, first.outputs).transpose(0, 1)  # [K, M, out]
+        for layer in self.layers[1:]:
+            h = layer(nn.functional.elu(h))
         return h.reshape(self.heads, *lead, self.outputs)

@@ -5,10 +5,12 @@ At the ``paper`` preset the imagined batch holds ``M = 50 × 50 × 15 = 37,500``
 (5.2 GiB, plus the ``[M, M, D]`` broadcast of ``torch.norm`` in URLB); the chunked version's
 blocks are sized by ``intrinsic.knn_memory_mb``. Checks equality with the dense computation
 on a subset (``--check`` points) and reports the peak extra memory of the full-size call
-(CUDA: allocator peak; CPU: growth of the process's maximum resident set).
+(``bench/peak.py``; CUDA: allocator peak over what was allocated before; CPU: the peak
+resident set ``VmHWM``, reset just before the call, over the resident set then).
 
     python bench/knn.py                     # paper sizes
     python bench/knn.py --points 10000      # quicker on a CPU
+    python bench/knn.py --points 300 --check 100 --dims 8 --k 4 --memory-mb 1   # a smoke run
 
 Writes ``bench/results/knn.json``.
 """
@@ -18,20 +20,13 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import resource
 import time
 from pathlib import Path
 
+import peak
 import torch
 
 from seex.intrinsic.knn import dense_knn_distances, knn_distances
-
-
-def peak_mb(device: torch.device) -> float:
-    """Allocator peak on CUDA; the process's maximum resident set on CPU (MiB)."""
-    if device.type == "cuda":
-        return torch.cuda.max_memory_allocated(device) / 2**20
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
 def main() -> None:
@@ -50,16 +45,14 @@ def main() -> None:
     small = x[: args.check]
     error = (knn_distances(small, args.k, args.memory_mb / 64)
              - dense_knn_distances(small, args.k)).abs().max().item()
-    if device.type == "cuda":
-        torch.cuda.synchronize(device)
-        torch.cuda.reset_peak_memory_stats(device)
-    before = peak_mb(device) if device.type == "cpu" else torch.cuda.memory_allocated() / 2**20
+    peak.reset(device)
+    before = peak.current_mb(device)
     start = time.perf_counter()
     knn_distances(x, args.k, args.memory_mb)
     if device.type == "cuda":
         torch.cuda.synchronize(device)
     seconds = time.perf_counter() - start
-    extra = peak_mb(device) - before
+    extra = peak.peak_mb(device) - before
     dense_mb = args.points**2 * 4 / 2**20
     result = {"machine": platform.node(), "device": str(device), "points": args.points,
               "dims": args.dims, "k": args.k, "knn_memory_mb": args.memory_mb,

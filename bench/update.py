@@ -1,8 +1,9 @@
-"""Milliseconds per update of SeeX and the one-branch Dreamer, split into parts (not a test).
+"""Milliseconds per update of every agent, split into parts, and their ratios (not a test).
 
-For each preset and agent, builds the agent, warms up, then times full updates on a synthetic
-replay batch of the preset's size, split into world model / intrinsic / behaviour phases, and
-reports the median over repeats, the peak memory and three ratios measured in the same process:
+For each preset and agent, builds the agent, warms up, then times full updates
+(``Agent.train`` itself, its three phases timed from outside) on a synthetic replay batch of
+the preset's size, and reports the median over repeats, the peak memory, and ratios measured
+in the same process:
 
 * ``seex_over_dreamer``: SeeX's pre-training update (``reward="intrinsic"``: separated world
   model + disagreement heads + behaviour on their reward) over Dreamer's update (one-branch world
@@ -11,65 +12,104 @@ reports the median over repeats, the peak memory and three ratios measured in th
 * ``seex_over_dreamer_same_reward``: both with ``reward="extrinsic"`` (the fine-tuning update),
   i.e. the cost of the second branch and the mask alone;
 * ``seex_over_plan2explore``: both pre-training with the same disagreement exploration on a
-  one- vs a two-branch world model.
+  one- vs a two-branch world model;
+* ``intrinsic_k10_over_k5``: the intrinsic part of SeeX with K = 10 heads over K = 5
+  (``ms_intrinsic + ms_intrinsic_reward``: training the heads on replay plus labelling the
+  imagined transitions; the backward pass of that label belongs to the actor's loss and stays
+  in ``ms_behavior``); ``update_k10_over_k5``: the whole update.
+
+An agent is ``NAME[:REWARD][@KEY=VALUE...]``: the reward of the update (default: intrinsic if
+the agent has an intrinsic module, else extrinsic) and config overrides of that agent alone
+(``seex@intrinsic.heads=10``); ``all`` stands for every agent of seex. Skill agents (DIAYN,
+APS) get a ``skill`` entry in the batch as the training loop stores it (resampled every
+``skill_every`` steps, :meth:`Agent.random_extras`).
 
     python bench/update.py --presets small paper --agents seex dreamer --repeats 5
     python bench/update.py --presets small --agents seex,dreamer     # commas work too
-    python bench/update.py --presets paper --repeats 1      # the paper preset is slow on CPU
+    python bench/update.py --presets small --agents all seex@intrinsic.heads=10
+    python bench/update.py --presets paper --repeats 1 --merge  # keep the other presets' rows
 
 Writes ``bench/results/update.json``:
 ``{"machine": ..., "results": {PRESET: {AGENT: {"ms_per_update", "ms_world_model",
-"ms_intrinsic", "ms_behavior", "peak_mb", ...}}}, "seex_over_dreamer": {PRESET: ratio}}``.
-Peak memory on CPU is the process's maximum resident set so far (monotone over the run: time
-the presets from small to large); on CUDA it is the allocator's peak for that agent.
+"ms_intrinsic", "ms_intrinsic_reward", "ms_behavior", "peak_mb", ...}}},
+"seex_over_dreamer": {PRESET: ratio}, "intrinsic_k10_over_k5": {PRESET: ratio}, ...}``
+(one top-level entry per ratio of :data:`RATIOS`, with the presets that had both agents).
+``ms_intrinsic_reward`` (the forward pass of the intrinsic reward in imagination) is part of
+``ms_behavior``; the other phases add up to ``ms_per_update`` but for the metrics' sync.
+
+Peak memory is measured per agent in this one process (``bench/peak.py``): on CPU the peak
+resident set ``VmHWM``, reset before each agent (``malloc_trim(0)``, then ``5`` written to
+``/proc/self/clear_refs``) and read after its updates, so it includes the process's baseline
+(torch itself, a few hundred MiB) plus that agent, its batch and its updates, and nothing that
+ran before; on CUDA it is the allocator's peak for that agent.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import functools
 import json
 import platform
-import resource
 import statistics
 import time
 from pathlib import Path
 
+import numpy as np
+import peak
 import torch
 
-from seex.agent import load_agent_config, make_agent
+from seex.agent import agent_names, load_agent_config, make_agent
 
 ACTIONS = 6  # walker's action size
+DEFAULT_AGENTS = ["seex", "dreamer", "seex:extrinsic", "plan2explore"]
+K10 = "seex@intrinsic.heads=10"
 
 
-def parse() -> argparse.Namespace:
+def parse(argv: list[str] | None = None) -> argparse.Namespace:
     """Command-line options."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--presets", nargs="+", default=["small"], help="presets to time")
-    parser.add_argument("--agents", nargs="+",
-                        default=["seex", "dreamer", "seex:extrinsic", "plan2explore"],
-                        help="agents, optionally with the reward of the update (NAME:REWARD); "
-                             "default reward: intrinsic if the agent has one, else extrinsic")
+    parser.add_argument("--agents", nargs="+", default=DEFAULT_AGENTS,
+                        help="agents NAME[:REWARD][@KEY=VALUE...] (default reward: intrinsic "
+                             "if the agent has one, else extrinsic); 'all' = every agent")
     parser.add_argument("--device", default="cpu", help="torch device")
     parser.add_argument("--repeats", type=int, default=5, help="timed updates (median)")
     parser.add_argument("--warmup", type=int, default=2, help="untimed updates first")
     parser.add_argument("--threads", type=int, default=2, help="torch CPU threads")
     parser.add_argument("--out", default="bench/results/update.json", help="JSON output")
-    parser.add_argument("overrides", nargs="*", help="agent config overrides key=value")
-    args = parser.parse_args()
+    parser.add_argument("--merge", action="store_true",
+                        help="keep the presets of an existing --out file (same machine) that "
+                             "this run does not time")
+    parser.add_argument("overrides", nargs="*", help="config overrides key=value of every agent")
+    args = parser.parse_args(argv)
     args.presets = [p for value in args.presets for p in value.split(",") if p]
-    args.agents = [a for value in args.agents for a in value.split(",") if a]
+    agents = [a for value in args.agents for a in value.split(",") if a]
+    args.agents = list(dict.fromkeys(
+        expanded for a in agents for expanded in (agent_names() if a == "all" else [a])))
     return args
 
 
-def synthetic_batch(size: int, length: int) -> dict[str, torch.Tensor]:
-    """A replay batch ``[B, T, ...]`` of random images and actions."""
+def parse_spec(spec: str) -> tuple[str, str, list[str]]:
+    """``NAME[:REWARD][@KEY=VALUE...]`` → ``(name, reward or "", overrides)``."""
+    head, *overrides = spec.split("@")
+    name, _, reward = head.partition(":")
+    return name, reward, overrides
+
+
+def synthetic_batch(agent, size: int, length: int) -> dict[str, torch.Tensor]:
+    """A replay batch ``[B, T, ...]`` of random images and actions, plus, for skill agents, the
+    skills the loop stores with each step (:meth:`Agent.random_extras`, one call a step)."""
     is_first = torch.zeros(size, length, dtype=torch.bool)
     is_first[:, 0] = True
-    return {"image": torch.randint(0, 256, (size, length, 64, 64, 3), dtype=torch.uint8),
-            "action": torch.rand(size, length, ACTIONS) * 2 - 1,
-            "reward": torch.rand(size, length), "is_first": is_first,
-            "is_terminal": torch.zeros(size, length, dtype=torch.bool)}
+    batch = {"image": torch.randint(0, 256, (size, length, 64, 64, 3), dtype=torch.uint8),
+             "action": torch.rand(size, length, agent.action_size) * 2 - 1,
+             "reward": torch.rand(size, length), "is_first": is_first,
+             "is_terminal": torch.zeros(size, length, dtype=torch.bool)}
+    steps = [agent.random_extras(size) for _ in range(length)]
+    for key in steps[0]:
+        batch[key] = torch.as_tensor(np.stack([s[key] for s in steps], 1))
+    return batch
 
 
 class Stopwatch:
@@ -87,60 +127,90 @@ class Stopwatch:
         self.sync()
         self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - start
 
+    def timed(self, name: str, function):
+        """``function``, timed into ``seconds[name]`` at every call."""
+        @functools.wraps(function)
+        def wrapper(*args, **kwargs):
+            with self.phase(name):
+                return function(*args, **kwargs)
+        return wrapper
+
     def sync(self) -> None:
         """Wait for queued GPU work."""
         if self.device.type == "cuda":
             torch.cuda.synchronize(self.device)
 
 
+#: Agent methods timed as the phases of ``Agent.train`` (phase name: attribute).
+PHASES = {"world_model": "train_world_model", "intrinsic": "train_intrinsic",
+          "behavior": "train_behavior"}
+
+
+@contextlib.contextmanager
+def instrumented(agent, watch: Stopwatch):
+    """While inside, ``agent``'s phases (and its intrinsic reward's labelling) are timed."""
+    targets = [(agent, attribute, name) for name, attribute in PHASES.items()]
+    if agent.intrinsic is not None:
+        targets.append((agent.intrinsic, "reward", "intrinsic_reward"))
+    for owner, attribute, name in targets:
+        object.__setattr__(owner, attribute, watch.timed(name, getattr(owner, attribute)))
+    try:
+        yield
+    finally:
+        for owner, attribute, _ in targets:
+            object.__delattr__(owner, attribute)
+
+
 def timed_update(agent, batch: dict[str, torch.Tensor], reward: str) -> dict[str, float]:
-    """One full update through the agent's three phases, timed; ms per phase and in total."""
+    """One ``agent.train`` update, timed; ms per phase and in total (0 for a phase not run)."""
     watch = Stopwatch(agent.device)
-    with watch.phase("total"):
-        data = agent.prepare(batch)
-        with watch.phase("world_model"):
-            _, output = agent.train_world_model(data, use_reward=reward == "extrinsic")
-        with watch.phase("intrinsic"):
-            if reward == "intrinsic" and agent.intrinsic is not None:
-                agent.train_intrinsic(data, output)
-        with watch.phase("behavior"):
-            agent.train_behavior(output, reward)
-        agent.updates += 1
-    return {name: 1000 * seconds for name, seconds in watch.seconds.items()}
+    with instrumented(agent, watch), watch.phase("total"):
+        agent.train(batch, reward=reward)
+    names = ("total", *PHASES, "intrinsic_reward")
+    return {name: 1000 * watch.seconds.get(name, 0.0) for name in names}
 
 
-def peak_mb(device: torch.device) -> float:
-    """Peak memory so far: CUDA allocator peak, or the process's max resident set (CPU)."""
-    if device.type == "cuda":
-        return torch.cuda.max_memory_allocated(device) / 2**20
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-
-
-def measure(preset: str, spec: str, args: argparse.Namespace) -> dict[str, float]:
-    """Median phase times of one agent (``NAME`` or ``NAME:REWARD``) at one preset."""
-    name, _, reward = spec.partition(":")
-    config = load_agent_config(preset, name, "walker", args.overrides)
+def measure(preset: str, spec: str, args: argparse.Namespace) -> dict:
+    """Median phase times and peak memory of one agent spec at one preset."""
+    name, reward, overrides = parse_spec(spec)
+    source = peak.reset(args.device)
+    config = load_agent_config(preset, name, "walker", [*args.overrides, *overrides])
     torch.manual_seed(0)
     agent = make_agent(config, ACTIONS, args.device)
     reward = reward or ("extrinsic" if agent.intrinsic is None else "intrinsic")
-    batch = synthetic_batch(config.batch_size, config.batch_length)
-    if agent.device.type == "cuda":
-        torch.cuda.reset_peak_memory_stats(agent.device)
+    batch = synthetic_batch(agent, config.batch_size, config.batch_length)
     for _ in range(args.warmup):
         timed_update(agent, batch, reward)
     runs = [timed_update(agent, batch, reward) for _ in range(args.repeats)]
     median = {key: statistics.median(run[key] for run in runs) for key in runs[0]}
-    return {"ms_per_update": median["total"], "ms_world_model": median["world_model"],
-            "ms_intrinsic": median["intrinsic"], "ms_behavior": median["behavior"],
-            "peak_mb": peak_mb(agent.device), "precision": config.precision,
-            "batch": [config.batch_size, config.batch_length], "reward": reward}
+    row = {"ms_per_update": median["total"],
+           **{f"ms_{key}": value for key, value in median.items() if key != "total"},
+           "peak_mb": peak.peak_mb(args.device), "peak_source": source,
+           "precision": config.precision, "batch": [config.batch_size, config.batch_length],
+           "reward": reward, "overrides": overrides, "repeats": args.repeats,
+           "warmup": args.warmup}
+    del agent, batch
+    return row
 
 
-RATIOS = {  # name: (numerator, denominator)
-    "seex_over_dreamer": ("seex", "dreamer"),  # each agent's own update
-    "seex_over_dreamer_same_reward": ("seex:extrinsic", "dreamer"),  # fine-tuning updates
-    "seex_over_plan2explore": ("seex", "plan2explore"),  # pre-training, same exploration
+RATIOS = {  # name: (numerator, denominator, the timings compared)
+    "seex_over_dreamer": ("seex", "dreamer", ("ms_per_update",)),  # each agent's own update
+    "seex_over_dreamer_same_reward": ("seex:extrinsic", "dreamer", ("ms_per_update",)),
+    "seex_over_plan2explore": ("seex", "plan2explore", ("ms_per_update",)),
+    "intrinsic_k10_over_k5": (K10, "seex", ("ms_intrinsic", "ms_intrinsic_reward")),
+    "update_k10_over_k5": (K10, "seex", ("ms_per_update",)),
 }
+
+
+def ratios(results: dict[str, dict[str, dict]]) -> dict[str, dict[str, float]]:
+    """Every ratio of :data:`RATIOS` by preset, where the preset has both agents."""
+    out: dict[str, dict[str, float]] = {label: {} for label in RATIOS}
+    for label, (top, bottom, keys) in RATIOS.items():
+        for preset, rows in results.items():
+            if top in rows and bottom in rows:
+                out[label][preset] = (sum(rows[top][k] for k in keys)
+                                      / sum(rows[bottom][k] for k in keys))
+    return out
 
 
 def machine(device: str, threads: int) -> str:
@@ -151,33 +221,41 @@ def machine(device: str, threads: int) -> str:
             f"torch {torch.__version__}")
 
 
-def main() -> None:
-    """Time every (preset, agent), print a table with the SeeX/Dreamer ratio, write JSON."""
-    args = parse()
+def previous_results(path: Path, where: str) -> dict[str, dict[str, dict]]:
+    """The results of an earlier run written to ``path`` on the same machine, else none."""
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+    if data.get("machine") != where:
+        print(f"not merging {path}: it was measured on {data.get('machine')!r}")
+        return {}
+    return data.get("results", {})
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Time every (preset, agent), print a table and the ratios, write JSON."""
+    args = parse(argv)
     torch.set_num_threads(args.threads)
-    results: dict[str, dict[str, dict]] = {}
-    ratios: dict[str, dict[str, float]] = {}
-    print(f"{'preset':<7}{'agent':<16}{'ms/update':>10}{'wm':>9}{'intr':>8}{'behav':>9}"
-          f"{'peak MB':>9}")
+    where, out = machine(args.device, args.threads), Path(args.out)
+    results = previous_results(out, where) if args.merge else {}
+    print(f"{'preset':<7}{'agent':<26}{'ms/update':>10}{'wm':>9}{'intr':>8}{'reward':>8}"
+          f"{'behav':>9}{'peak MB':>9}")
     for preset in args.presets:
         results[preset] = {}
-        for name in args.agents:
-            row = measure(preset, name, args)
-            results[preset][name] = row
-            print(f"{preset:<7}{name:<16}{row['ms_per_update']:>10.0f}"
+        for spec in args.agents:
+            row = measure(preset, spec, args)
+            results[preset][spec] = row
+            print(f"{preset:<7}{spec:<26}{row['ms_per_update']:>10.0f}"
                   f"{row['ms_world_model']:>9.0f}{row['ms_intrinsic']:>8.0f}"
-                  f"{row['ms_behavior']:>9.0f}{row['peak_mb']:>9.0f}", flush=True)
-        ratios[preset] = {}
-        for label, (top, bottom) in RATIOS.items():
-            if {top, bottom} <= set(results[preset]):
-                ratio = (results[preset][top]["ms_per_update"]
-                         / results[preset][bottom]["ms_per_update"])
-                ratios[preset][label] = ratio
-                print(f"{preset:<7}{top} / {bottom} = {ratio:.2f}x")
-    out = Path(args.out)
+                  f"{row['ms_intrinsic_reward']:>8.0f}{row['ms_behavior']:>9.0f}"
+                  f"{row['peak_mb']:>9.0f}", flush=True)
+    measured = ratios(results)
+    for label, by_preset in measured.items():
+        for preset, ratio in by_preset.items():
+            print(f"{preset:<7}{label} = {ratio:.2f}x")
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"machine": machine(args.device, args.threads),
-                               "results": results, "seex_over_dreamer": ratios},
+    out.write_text(json.dumps({"machine": where, "results": results, **measured},
                               indent=1) + "\n")
 
 

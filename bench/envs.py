@@ -7,7 +7,8 @@ busy shared machine slows both alike; the compositing cost is reported as
 ``none_steps_per_s / driving_steps_per_s - 1`` (target ≤ 15 %), next to the time of the
 compositing operation alone. Writes ``bench/results/envs.json``.
 
-Usage: ``.venv/bin/python bench/envs.py [--steps 100]``
+Usage: ``.venv/bin/python bench/envs.py [--steps 100] [--tasks walker_walk] [--renders fast]
+[--toy-steps 3000] [--out FILE]``
 """
 
 import argparse
@@ -91,27 +92,33 @@ def table(rows: list[dict]) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=100, help="timed agent steps per env")
+    parser.add_argument("--tasks", nargs="+", default=list(TASKS), help="MuJoCo tasks")
+    parser.add_argument("--renders", nargs="+", default=list(RENDERS), choices=RENDERS)
+    parser.add_argument("--toy-steps", type=int, default=3000, help="timed toy_reach steps")
+    parser.add_argument("--out", default=str(RESULTS), help="JSON output")
     args = parser.parse_args()
     rows = []
-    for task in TASKS:
-        for render in RENDERS:
+    for task in args.tasks:
+        for render in args.renders:
             speed = measure_pair(task, render, args.steps)
             rows.append({"task": task, "render": render, **speed,
                          "composite_cost": speed["none"] / speed["driving"] - 1})
     by_key = {(r["task"], r["render"]): r for r in rows}
-    speedups = {t: by_key[t, "fast"]["none"] / by_key[t, "paper"]["none"] for t in TASKS}
-    toy = measure_toy()
+    speedups = {t: by_key[t, "fast"]["none"] / by_key[t, "paper"]["none"] for t in args.tasks
+                if {(t, "fast"), (t, "paper")} <= set(by_key)}
+    toy = measure_toy(args.toy_steps)
     print(f"GL backend: {gl_backend()}   CPU cores: {os.cpu_count()}")
     print(table(rows))
     print("fast / paper speed-up (none): "
           + ", ".join(f"{t.split('_')[0]} {s:.1f}x" for t, s in speedups.items()))
     print(f"toy_reach (driving): {toy:.0f} steps/s")
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    RESULTS.write_text(json.dumps({
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({
         "gl_backend": gl_backend(), "machine": platform.platform(), "cpus": os.cpu_count(),
         "steps": args.steps, "rows": rows,
         "fast_over_paper": speedups, "toy_reach_steps_per_s": toy}, indent=2) + "\n")
-    print(f"wrote {RESULTS}")
+    print(f"wrote {out}")
 
 
 if __name__ == "__main__":

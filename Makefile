@@ -35,6 +35,20 @@ test-fast: setup
 demo: setup
 	$(BIN)/seex demo
 
+# Every benchmark whose figure the README quotes, in order; each writes bench/results/*.json.
+# Slow (the paper-preset updates take a while on a CPU); not part of `make test`.
+UPDATE_AGENTS := seex dreamer seex:extrinsic plan2explore seex@intrinsic.heads=10
+BENCH_DEVICE  ?= cpu
+
+bench: setup
+	$(BIN)/python bench/envs.py
+	$(BIN)/python bench/collect.py --task walker_walk --workers 1 2 --render fast
+	$(BIN)/python bench/pipeline.py
+	$(BIN)/python bench/update.py --presets small --agents $(UPDATE_AGENTS) --device $(BENCH_DEVICE)
+	$(BIN)/python bench/update.py --presets paper --agents $(UPDATE_AGENTS) --device $(BENCH_DEVICE) \
+	  --repeats 1 --merge
+	$(BIN)/python bench/knn.py
+
 lint: setup
 	$(BIN)/ruff check seex tests bench
 

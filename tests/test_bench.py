@@ -1,0 +1,125 @@
+"""Smoke tests of the benchmarks (``bench/*.py``): each runs at a tiny size in a subprocess and
+writes its JSON, whose keys are checked and whose numbers must be positive (or, for
+differences, finite). No timing is asserted. ``bench/separation.py`` has its own test."""
+
+import importlib.util
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from seex.agent import agent_names
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run_bench(script: str, out: Path, *args: str, timeout: float = 120) -> dict:
+    """Run ``bench/<script>`` with one thread and ``--out``; returns the JSON it wrote."""
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    result = subprocess.run([sys.executable, str(ROOT / "bench" / script), *args,
+                             "--out", str(out)], cwd=ROOT, env=env, capture_output=True,
+                            text=True, timeout=timeout)
+    assert result.returncode == 0, result.stdout + result.stderr
+    return json.loads(out.read_text())
+
+
+def positive(value) -> bool:
+    return isinstance(value, int | float) and math.isfinite(value) and value > 0
+
+
+def finite(value) -> bool:
+    return isinstance(value, int | float) and math.isfinite(value)
+
+
+def test_update_times_every_agent_with_its_phases_peak_and_ratios(tmp_path):
+    specs = ["all", "seex:extrinsic", "seex@intrinsic.heads=10"]
+    data = run_bench("update.py", tmp_path / "update.json", "--presets", "debug", "--agents",
+                     *specs, "--repeats", "1", "--warmup", "1", "--threads", "1")
+    assert data["machine"]
+    rows = data["results"]["debug"]
+    assert set(rows) == {*agent_names(), "seex:extrinsic", "seex@intrinsic.heads=10"}
+    for spec, row in rows.items():
+        for key in ("ms_per_update", "ms_world_model", "ms_behavior", "peak_mb"):
+            assert positive(row[key]), (spec, key, row[key])
+        for key in ("ms_intrinsic", "ms_intrinsic_reward"):
+            assert finite(row[key]) and row[key] >= 0, (spec, key, row[key])
+        if row["reward"] == "intrinsic":  # the heads are trained and label imagination
+            assert positive(row["ms_intrinsic"]) and positive(row["ms_intrinsic_reward"]), spec
+        assert row["batch"] == [2, 8] and row["repeats"] == 1
+    assert rows["seex@intrinsic.heads=10"]["overrides"] == ["intrinsic.heads=10"]
+    for ratio in ("seex_over_dreamer", "seex_over_dreamer_same_reward",
+                  "seex_over_plan2explore", "intrinsic_k10_over_k5", "update_k10_over_k5"):
+        assert positive(data[ratio]["debug"]), ratio
+
+
+def bench_module(name: str):
+    """``bench/<name>.py`` imported in this process (its sibling ``peak`` importable)."""
+    folder = str(ROOT / "bench")
+    sys.path.insert(0, folder)
+    try:
+        spec = importlib.util.spec_from_file_location(f"bench_{name}", f"{folder}/{name}.py")
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+    finally:
+        sys.path.remove(folder)
+    return module
+
+
+def test_update_agent_specs_and_merging(tmp_path):
+    update = bench_module("update")
+    args = update.parse(["--agents", "seex,all", "seex@intrinsic.heads=10@intrinsic.layers=2"])
+    assert args.agents == ["seex", *[n for n in agent_names() if n != "seex"],
+                           "seex@intrinsic.heads=10@intrinsic.layers=2"]
+    assert update.parse([]).agents == update.DEFAULT_AGENTS
+    assert update.parse_spec("seex:extrinsic@intrinsic.heads=10") == (
+        "seex", "extrinsic", ["intrinsic.heads=10"])
+    out = tmp_path / "update.json"
+    out.write_text(json.dumps({"machine": "here", "results": {"small": {"seex": {}}}}))
+    assert update.previous_results(out, "here") == {"small": {"seex": {}}}
+    assert update.previous_results(out, "elsewhere") == {}  # never mixes machines
+    assert update.previous_results(tmp_path / "missing.json", "here") == {}
+
+
+def test_collect_measures_one_and_two_workers_and_their_ratio(tmp_path):
+    data = run_bench("collect.py", tmp_path / "collect.json", "--task", "toy_reach",
+                     "--preset", "debug", "--workers", "1", "2", "--steps", "8",
+                     "--threads", "1")
+    assert set(data["steps_per_second"]) == {"1", "2"}
+    assert all(positive(v) for v in data["steps_per_second"].values())
+    assert data["ratio_over_first"]["1"] == 1.0
+    assert positive(data["envs2_over_envs1"])
+
+
+def test_pipeline_reports_frames_per_second_and_time_shares(tmp_path):
+    data = run_bench("pipeline.py", tmp_path / "pipeline.json", "--task", "toy_reach",
+                     "--preset", "debug", "--frames", "400", "--log-every", "100",
+                     "--render", "fast", "--threads", "1")
+    row = data["results"]["fast"]
+    for key in ("fps", "fps_seeding", "act_share", "env_share", "update_share"):
+        assert positive(row[key]), key
+    assert finite(row["other_share"])
+    assert sum(row[f"{p}_share"] for p in ("act", "env", "update", "other")) == pytest.approx(1)
+    assert data["fps_ratio"] == {}
+
+
+def test_envs_reports_steps_per_second_and_compositing(tmp_path):
+    data = run_bench("envs.py", tmp_path / "envs.json", "--tasks", "walker_walk",
+                     "--renders", "fast", "--steps", "2", "--toy-steps", "20")
+    (row,) = data["rows"]
+    assert (row["task"], row["render"]) == ("walker_walk", "fast")
+    for key in ("none", "driving", "composite_ms"):
+        assert positive(row[key]), key
+    assert finite(row["composite_cost"])  # a difference of two speeds: either sign
+    assert positive(data["toy_reach_steps_per_s"]) and data["gl_backend"]
+
+
+def test_knn_reports_time_memory_and_equality_with_dense(tmp_path):
+    data = run_bench("knn.py", tmp_path / "knn.json", "--points", "600", "--check", "100",
+                     "--dims", "8", "--k", "4", "--memory-mb", "1", "--device", "cpu")
+    assert positive(data["seconds"]) and positive(data["dense_matrix_mb"])
+    assert finite(data["peak_extra_mb"]) and data["peak_extra_mb"] >= 0
+    assert data["max_abs_error_vs_dense"] < 1e-4

@@ -7,7 +7,9 @@ a resumed run gets its data back.
 
 In memory, all steps of all episodes live in one contiguous array per key (grown by doubling),
 so sampling ``B`` chunks of length ``T`` is a single fancy-indexing gather, not a loop over the
-batch. Images stay ``uint8``.
+batch. Images stay ``uint8``. For a CUDA agent the gather writes straight into pinned (page-locked)
+host memory (``sample(..., pin_memory=True)``) and :func:`to_device` copies it with
+``non_blocking=True``; on a CPU the batch is the plain gather, as before.
 
 Step convention (DreamerV2, see docs/interfaces.md): step ``t`` holds ``o_t``, the action that
 led to it (``a_{t-1}``, zeros at the first step), the reward received with it and flags.
@@ -164,8 +166,14 @@ class Replay:
         """True once at least one finished episode is as long as a chunk."""
         return any(n >= self.length for n in self._lengths)
 
-    def sample(self, batch: int) -> dict[str, torch.Tensor]:
+    def sample(self, batch: int, pin_memory: bool = False) -> dict[str, torch.Tensor]:
         """Draw ``batch`` chunks of ``length`` consecutive steps, uniformly over all chunks.
+
+        Args:
+            batch: ``B``.
+            pin_memory: gather into pinned host memory (for a fast, asynchronous copy to a
+                GPU); only where CUDA is available (:func:`pins`), else ignored. The values and
+                the random draws are the same either way.
 
         Returns:
             dict of CPU tensors ``[B, T, ...]`` (images ``uint8``).
@@ -178,7 +186,8 @@ class Replay:
         offset = (self.rng.random(batch) * chunks[episode]).astype(np.int64)
         first = np.asarray(self._starts)[episode] + offset
         index = first[:, None] + np.arange(self.length)[None]
-        out = {key: torch.from_numpy(array[index]) for key, array in self._store.items()}
+        pin = pin_memory and pins("cuda")
+        out = {key: _gather(array, index, pin) for key, array in self._store.items()}
         out["is_first"][:, 0] = True  # every chunk starts from a fresh latent state
         out["action"][:, 0] = 0.0  # ... so its incoming action is unknown (convention: zeros)
         return out
@@ -187,3 +196,27 @@ class Replay:
         """One stored episode as arrays ``[L, ...]`` (a view into the store)."""
         start, n = self._starts[index], self._lengths[index]
         return {key: array[start:start + n] for key, array in self._store.items()}
+
+
+def _gather(array: np.ndarray, index: np.ndarray, pin: bool) -> torch.Tensor:
+    """``array[index]`` as a tensor; with ``pin``, written straight into pinned memory."""
+    if not pin:
+        return torch.from_numpy(array[index])
+    shape = (*index.shape, *array.shape[1:])
+    out = torch.empty(shape, dtype=torch.from_numpy(array[:0]).dtype, pin_memory=True)
+    np.take(array, index, axis=0, out=out.numpy())
+    return out
+
+
+def pins(device: torch.device | str) -> bool:
+    """Whether batches for ``device`` go through pinned memory: a CUDA device, CUDA present."""
+    return torch.device(device).type == "cuda" and torch.cuda.is_available()
+
+
+def to_device(batch: dict[str, torch.Tensor],
+              device: torch.device | str) -> dict[str, torch.Tensor]:
+    """A sampled batch on ``device``: copied with ``non_blocking=True`` (asynchronous from
+    pinned memory) for CUDA; for any other device the very same dict, unchanged."""
+    if not pins(device):
+        return batch
+    return {key: value.to(device, non_blocking=True) for key, value in batch.items()}

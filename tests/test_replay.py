@@ -1,10 +1,11 @@
-"""Replay: episodes on disk, uniform chunk sampling, truncation for resume."""
+"""Replay: episodes on disk, uniform chunk sampling, truncation for resume, device moves."""
 
 import numpy as np
 import pytest
+import torch
 
 from seex.errors import SeexError
-from seex.replay import Replay
+from seex.replay import Replay, pins, to_device
 
 
 def _episode(length: int, marker: int, action_dim: int = 2) -> dict[str, np.ndarray]:
@@ -71,3 +72,52 @@ def test_unreadable_episode_is_a_clear_error(tmp_path):
 def test_sampling_before_data_raises():
     with pytest.raises(RuntimeError, match="no finished episode"):
         Replay(None, length=50).sample(1)
+
+
+def _twins(seed: int = 3) -> tuple[Replay, Replay]:
+    """Two replays holding the same episodes, with the same sampling seed."""
+    twins = Replay(None, length=5, seed=seed), Replay(None, length=5, seed=seed)
+    for replay in twins:
+        for marker, length in [(1, 9), (2, 14)]:
+            _fill(replay, _episode(length, marker))
+    return twins
+
+
+def test_pin_memory_request_gives_the_same_batch_and_draws():
+    plain, pinned = _twins()
+    for _ in range(2):  # the second draw checks that both consumed the generator alike
+        a, b = plain.sample(6), pinned.sample(6, pin_memory=True)
+        assert a.keys() == b.keys()
+        for key in a:
+            assert a[key].dtype == b[key].dtype and a[key].shape == b[key].shape
+            np.testing.assert_array_equal(a[key].numpy(), b[key].numpy())
+            assert b[key].is_pinned() == torch.cuda.is_available()  # pinned only with CUDA
+            assert not a[key].is_pinned()
+
+
+def test_cpu_batches_are_moved_by_nothing():
+    batch = _twins()[0].sample(4)
+    moved = to_device(batch, "cpu")
+    assert moved is batch and all(moved[k] is batch[k] for k in batch)
+    assert to_device(batch, torch.device("cpu")) is batch
+
+
+def test_pinned_path_only_for_a_cuda_device_with_cuda_present(monkeypatch):
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    assert pins("cuda") and pins(torch.device("cuda:0"))
+    assert not pins("cpu") and not pins(torch.device("cpu")) and not pins("meta")
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    assert not pins("cuda")
+    batch = _twins()[0].sample(2)
+    assert to_device(batch, "cuda") is batch  # nothing to copy to: left for the agent to refuse
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_pinned_batches_reach_the_gpu_unchanged():
+    plain, pinned = _twins()
+    expected = plain.sample(6)
+    moved = to_device(pinned.sample(6, pin_memory=True), "cuda")
+    torch.cuda.synchronize()
+    for key, value in expected.items():
+        assert moved[key].device.type == "cuda"
+        torch.testing.assert_close(moved[key].cpu(), value, rtol=0, atol=0)

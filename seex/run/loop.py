@@ -28,6 +28,7 @@ import torch
 
 from seex.augment import augment_batch
 from seex.envs import EXPERT_SCORES
+from seex.replay import pins, to_device
 from seex.run import checkpoint
 from seex.run.media import write_strip
 
@@ -243,7 +244,9 @@ def _random_extras(agent: Any, size: int) -> dict[str, np.ndarray]:
 
 
 def _update(run: Run, phase: Phase) -> dict[str, float]:
-    batch = run.replay.sample(run.cfg.agent.batch_size)
+    device = getattr(run.agent, "device", "cpu")
+    batch = run.replay.sample(run.cfg.agent.batch_size, pin_memory=pins(device))
+    batch = to_device(batch, device)  # CUDA: an asynchronous copy; CPU: the batch as it is
     augment = run.cfg.get("augment")
     if augment is not None and augment.get(phase.name, False):
         batch = augment_batch(batch, augment.pad, augment.copies, run.shift_generator)

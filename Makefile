@@ -39,11 +39,13 @@ demo: setup
 # Slow (the paper-preset updates take a while on a CPU); not part of `make test`.
 UPDATE_AGENTS := seex dreamer seex:extrinsic plan2explore seex@intrinsic.heads=10
 BENCH_DEVICE  ?= cpu
+# The first pipeline that logged its speed (issue 7's baseline), measured beside this code.
+PIPELINE_BASELINE := 4876446
 
 bench: setup
 	$(BIN)/python bench/envs.py
 	$(BIN)/python bench/collect.py --task walker_walk --workers 1 2 --render fast
-	$(BIN)/python bench/pipeline.py
+	$(BIN)/python bench/pipeline.py --baseline-commit $(PIPELINE_BASELINE)
 	$(BIN)/python bench/update.py --presets small --agents $(UPDATE_AGENTS) --device $(BENCH_DEVICE)
 	$(BIN)/python bench/update.py --presets paper --agents $(UPDATE_AGENTS) --device $(BENCH_DEVICE) \
 	  --repeats 1 --merge

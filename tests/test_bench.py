@@ -106,6 +106,30 @@ def test_pipeline_reports_frames_per_second_and_time_shares(tmp_path):
     assert data["fps_ratio"] == {}
 
 
+def test_pipeline_measures_a_baseline_commit_from_a_temporary_worktree(tmp_path):
+    baseline = "4876446"  # the first pipeline that logged its speed (make bench's baseline)
+    known = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--verify", "--quiet",
+                            f"{baseline}^{{commit}}"], capture_output=True, text=True)
+    if known.returncode != 0:
+        pytest.skip(f"{baseline} is not in this checkout's history")
+    trees = subprocess.run(["git", "-C", str(ROOT), "worktree", "list"], capture_output=True,
+                           text=True, check=True).stdout
+    data = run_bench("pipeline.py", tmp_path / "pipeline.json", "--task", "toy_reach",
+                     "--preset", "debug", "--frames", "400", "--log-every", "100",
+                     "--render", "fast", "--threads", "1", "--baseline-commit", baseline)
+    old, new = data["baseline"]["results"]["fast"], data["results"]["fast"]
+    assert data["baseline"]["commit"] == known.stdout.strip()
+    assert not Path(old["seex_file"]).is_relative_to(ROOT)  # the worktree's seex ran there
+    assert Path(old["seex_file"]).parts[-2:] == ("seex", "__init__.py")
+    assert Path(new["seex_file"]) == ROOT / "seex" / "__init__.py"
+    for key in ("fps", "act_share", "env_share", "update_share"):
+        assert positive(old[key]) and positive(new[key]), key
+    assert data["fps_over_baseline"]["fast"] == pytest.approx(new["fps"] / old["fps"])
+    assert not Path(old["seex_file"]).exists()  # the worktree is gone...
+    assert subprocess.run(["git", "-C", str(ROOT), "worktree", "list"], capture_output=True,
+                          text=True, check=True).stdout == trees  # ...and unregistered
+
+
 def test_envs_reports_steps_per_second_and_compositing(tmp_path):
     data = run_bench("envs.py", tmp_path / "envs.json", "--tasks", "walker_walk",
                      "--renders", "fast", "--steps", "2", "--toy-steps", "20")

@@ -32,7 +32,9 @@ def test_disagreement_value_and_gradient_equal_torch_var(dtype):
     torch.manual_seed(0)
     predictions = torch.randn(5, 4, 3, 7).to(dtype).requires_grad_()
     weights = torch.randn(4, 3)
+    before = predictions.detach().clone()
     reward = disagreement(predictions)
+    torch.testing.assert_close(predictions.detach(), before, rtol=0, atol=0)  # not in place
     assert reward.dtype == torch.float32 and reward.shape == (4, 3)
     (reward * weights).sum().backward()
     fused_grad, predictions.grad = predictions.grad, None

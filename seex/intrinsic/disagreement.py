@@ -41,10 +41,10 @@ def disagreement(predictions: Tensor) -> Tensor:
     """Variance across heads averaged over dims: ``[K, ..., E]`` → ``[...]`` (fp32).
 
     ``mean_e mean_k (μ_k - μ̄)²`` with a hand-written gradient, ``2 (μ_k - μ̄) / (K E)`` times the
-    incoming one (the ``μ̄`` term of the chain rule sums to zero over ``k``): three passes over
-    the ``[K, N, E]`` predictions instead of autograd's dozen, and only the predictions (in
-    their own, often bf16, dtype) are kept for the backward pass. ``torch.var`` gives the same
-    numbers (``tests/test_intrinsic.py``).
+    incoming one (the ``μ̄`` term of the chain rule sums to zero over ``k``): a few passes over
+    the ``[K, N, E]`` predictions instead of autograd's dozen, and only the centred predictions
+    (in the predictions' own, often bf16, dtype) are kept for the backward pass. ``torch.var``
+    gives the same numbers (``tests/test_intrinsic.py``).
     """
     return _Disagreement.apply(predictions)
 
@@ -52,17 +52,20 @@ def disagreement(predictions: Tensor) -> Tensor:
 class _Disagreement(torch.autograd.Function):
     @staticmethod
     def forward(ctx, predictions: Tensor) -> Tensor:
-        mean = predictions.mean(0, dtype=torch.float32)
-        reward = (predictions - mean).square_().mean(0).mean(-1)
-        ctx.save_for_backward(predictions, mean)
+        # one copy (also for fp32 input), then in place: mixed-dtype ops are slow on CPU
+        centred = predictions.to(torch.float32, copy=True, memory_format=torch.contiguous_format)
+        centred.sub_(centred.mean(0))
+        heads, dims = centred.shape[0], centred.shape[-1]
+        reward = torch.linalg.vector_norm(centred, 2, dim=(0, -1)).square_().div_(heads * dims)
+        ctx.save_for_backward(centred.to(predictions.dtype))
         return reward
 
     @staticmethod
     def backward(ctx, grad: Tensor) -> Tensor:
-        predictions, mean = ctx.saved_tensors
-        heads, dims = predictions.shape[0], predictions.shape[-1]
-        scale = grad.float().mul(2.0 / (heads * dims)).unsqueeze(-1)
-        return (predictions - mean).mul_(scale).to(predictions.dtype)
+        (centred,) = ctx.saved_tensors
+        heads, dims = centred.shape[0], centred.shape[-1]
+        scale = grad.float().mul(2.0 / (heads * dims)).unsqueeze(-1).to(centred.dtype)
+        return centred * scale
 
 
 class Disagreement(nn.Module):

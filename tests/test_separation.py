@@ -115,3 +115,28 @@ def test_mask_picks_the_agent_and_not_the_look_alike_because_of_the_actions():
         assert not _separates(control), control
     finally:
         torch.set_num_threads(1)
+
+
+def test_separation_benchmark_runs_at_a_tiny_size(tmp_path):
+    """``bench/separation.py`` end to end at the debug preset: the curve's rows and a strip."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    out, strip = tmp_path / "curve.json", tmp_path / "strip.png"
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    result = subprocess.run(
+        [sys.executable, str(root / "bench" / "separation.py"), "--preset", "debug",
+         "--updates", "4", "--episodes", "2", "--eval-every", "2", "--eval-episodes", "1",
+         "--threads", "1", "--out", str(out), "--strip", str(strip)],
+        cwd=root, env=env, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stdout + result.stderr
+    curve = json.loads(out.read_text())["curve"]
+    assert [row["updates"] for row in curve] == [2, 4]
+    for row in curve:
+        assert 0.0 <= row["mask_iou"] <= 1.0 and 0.0 <= row["distractor_iou"] <= 1.0
+        assert 0.04 < row["agent_area"] < 0.09
+    assert strip.stat().st_size > 0

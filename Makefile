@@ -45,7 +45,7 @@ PIPELINE_BASELINE := 4876446
 bench: setup
 	$(BIN)/python bench/envs.py
 	$(BIN)/python bench/collect.py --task walker_walk --workers 1 2 --render fast
-	$(BIN)/python bench/pipeline.py --baseline-commit $(PIPELINE_BASELINE)
+	$(BIN)/python bench/pipeline.py --baseline-commit $(PIPELINE_BASELINE) --render fast
 	$(BIN)/python bench/update.py --presets small --agents $(UPDATE_AGENTS) --device $(BENCH_DEVICE)
 	$(BIN)/python bench/update.py --presets paper --agents $(UPDATE_AGENTS) --device $(BENCH_DEVICE) \
 	  --repeats 1 --merge

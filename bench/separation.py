@@ -3,8 +3,10 @@
 Collects a fixed data set of random-policy episodes from ``toy_reach`` (agent + look-alike
 object + video background), trains only SeeX's world model on uniformly sampled chunks, and
 every ``--eval-every`` updates scores the learned mask on fresh episodes
-(``seex.analysis.separation``). ``--zero-actions`` is the control: the same run with the
-actions hidden from the model (all zeros), which must not separate the agent.
+(``seex.analysis.separation``) and prints ``act``: the nats per step by which the actions
+sharpen the endogenous prior (its KL with the actions shuffled in time minus with them as
+taken). ``--zero-actions`` is the control: the same run with the actions hidden from the model
+(all zeros), which must not separate the agent.
 
     python bench/separation.py --preset small --minutes 30
     python bench/separation.py --preset small --updates 1500 --zero-actions
@@ -23,6 +25,7 @@ import torch
 from seex.agent import load_agent_config, make_agent
 from seex.analysis.separation import (
     EpisodeSet,
+    action_information,
     collect_episodes,
     episode_batch,
     fit_world_model,
@@ -81,7 +84,7 @@ def main() -> None:
     label = "zero-action control" if args.zero_actions else "actions"
     print(f"# {args.task}/{args.distractors} preset={args.preset} {label} {args.overrides}")
     print(f"{'updates':>7} {'min':>6} {'iou':>6} {'soft':>6} {'distr':>6} {'m_area':>6} "
-          f"{'a_area':>6} {'recon':>8} {'exo_rec':>8} {'kl+':>6} {'kl-':>6}")
+          f"{'a_area':>6} {'recon':>8} {'exo_rec':>8} {'kl+':>6} {'kl-':>6} {'act':>6}")
 
     class Budget(Exception):
         pass
@@ -89,17 +92,21 @@ def main() -> None:
     def report(update: int, metrics: dict[str, float]) -> None:
         scores = separation_scores(agent, env, args.eval_episodes, seed=10_000 + args.seed,
                                    policy="random", zero_actions=args.zero_actions)
+        fresh = collect_episodes(env, args.eval_episodes, 10_000 + args.seed)
+        for episode in fresh if args.zero_actions else ():
+            episode["action"][:] = 0.0
+        actions = action_information(agent, fresh, seed=args.seed)
         minutes = (time.perf_counter() - start) / 60
         exo_rec = metrics.get("wm/exo_rec", metrics.get("wm/exo_rec_unweighted", float("nan")))
         curve.append({"updates": update, "minutes": minutes, **scores,
                       "recon": metrics["wm/recon"], "exo_rec": exo_rec,
                       "endo_kl": metrics["wm/endo/kl_value"],
-                      "exo_kl": metrics["wm/exo/kl_value"]})
+                      "exo_kl": metrics["wm/exo/kl_value"], **actions})
         print(f"{update:7d} {minutes:6.2f} {scores['mask_iou']:6.3f} {scores['soft_iou']:6.3f} "
               f"{scores.get('distractor_iou', float('nan')):6.3f} {scores['mask_area']:6.3f} "
               f"{scores['agent_area']:6.3f} {metrics['wm/recon']:8.2f} "
               f"{exo_rec:8.2f} {metrics['wm/endo/kl_value']:6.2f} "
-              f"{metrics['wm/exo/kl_value']:6.2f}", flush=True)
+              f"{metrics['wm/exo/kl_value']:6.2f} {actions['action_nats']:6.2f}", flush=True)
         if args.minutes and minutes >= args.minutes:
             raise Budget
 

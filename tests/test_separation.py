@@ -7,6 +7,7 @@ import torch
 from seex.agent import load_agent_config, make_agent
 from seex.analysis.separation import (
     EpisodeSet,
+    action_information,
     collect_episodes,
     fit_world_model,
     score_masks,
@@ -139,4 +140,18 @@ def test_separation_benchmark_runs_at_a_tiny_size(tmp_path):
     for row in curve:
         assert 0.0 <= row["mask_iou"] <= 1.0 and 0.0 <= row["distractor_iou"] <= 1.0
         assert 0.04 < row["agent_area"] < 0.09
+        assert row["action_nats"] == pytest.approx(row["endo_kl_shuffled"] - row["endo_kl"])
     assert strip.stat().st_size > 0
+
+
+def test_action_information_is_zero_when_the_actions_carry_none(toy):
+    torch.manual_seed(0)
+    agent = make_agent(load_agent_config("debug", "seex", "toy"), 2)
+    episodes = collect_episodes(toy, 2, seed=0)
+    taken = action_information(agent, episodes, seed=0)
+    assert taken["endo_kl"] > 0 and taken["endo_kl_shuffled"] > 0
+    assert taken["endo_kl"] != taken["endo_kl_shuffled"]  # the prior reads the actions
+    for episode in episodes:
+        episode["action"][:] = 0.5  # the same action at every step: shuffling changes nothing
+    constant = action_information(agent, episodes, seed=0)
+    assert constant["action_nats"] == 0.0

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from seex.nets.distributions import categorical_kl
 from seex.world_model.data import Batch
 
 TRAIN_KEYS = ("image", "action", "reward", "is_first", "is_terminal")
@@ -198,3 +199,36 @@ def separation_scores(agent: Any, env: Any, episodes: int, seed: int,
     keys = [k for k in TRUTH_KEYS if k in rollouts[0]]
     truth = {k: np.concatenate([e[k] for e in rollouts]) for k in keys}
     return score_masks(masks, truth)
+
+
+@torch.no_grad()
+def action_information(agent: Any, episodes: list[dict[str, np.ndarray]],
+                       seed: int = 0) -> dict[str, float]:
+    """How much the endogenous prior relies on the actions, in nats per step.
+
+    The mean ``KL(post⁺ ‖ prior⁺)`` over the episodes with the actions as taken
+    (``endo_kl``) and with the same actions shuffled in time (``endo_kl_shuffled``); their
+    difference ``action_nats`` is what the actions tell the endogenous branch about the next
+    observation (0 for a prior that ignores them). Both variants use the same sampling noise
+    (the global RNG is left as it was). No ground truth is read.
+    """
+    rng = np.random.default_rng(seed)
+    endo = agent.world_model.endo
+    cuda = [agent.device] if agent.device.type == "cuda" else []
+    values: dict[str, list[float]] = {"endo_kl": [], "endo_kl_shuffled": []}
+    for episode in episodes:
+        batch = episode_batch(episode)
+        shuffled = {**batch, "action": batch["action"].clone()}
+        order = torch.from_numpy(rng.permutation(batch["action"].shape[1] - 1) + 1)
+        shuffled["action"][0, 1:] = batch["action"][0, order]
+        noise = int(rng.integers(2**31))
+        for key, variant in (("endo_kl", batch), ("endo_kl_shuffled", shuffled)):
+            # the same sampling noise for both variants: only the actions differ
+            with torch.random.fork_rng(devices=cuda), agent.autocast():
+                torch.manual_seed(noise)
+                observed = endo.observe(agent.prepare(variant))
+            kl = categorical_kl(observed.post.logits.float(), observed.prior.logits.float())
+            values[key].append(float(kl.mean()))
+    result = {key: float(np.mean(v)) for key, v in values.items()}
+    result["action_nats"] = result["endo_kl_shuffled"] - result["endo_kl"]
+    return result

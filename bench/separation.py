@@ -31,7 +31,7 @@ from seex.analysis.separation import (
     fit_world_model,
     separation_scores,
 )
-from seex.envs import make_env
+from seex.envs import domain_of, make_env
 
 
 def parse() -> argparse.Namespace:
@@ -76,14 +76,14 @@ def main() -> None:
     args = parse()
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
-    config = load_agent_config(args.preset, "seex", "toy", args.overrides)
+    config = load_agent_config(args.preset, "seex", domain_of(args.task), args.overrides)
     env = make_env(args.task, distractors=args.distractors, seed=args.seed)
     data = EpisodeSet(collect_episodes(env, args.episodes, args.seed), seed=args.seed)
     agent = make_agent(config, env.action_space.shape[0], args.device)
     start, curve = time.perf_counter(), []
     label = "zero-action control" if args.zero_actions else "actions"
     print(f"# {args.task}/{args.distractors} preset={args.preset} {label} {args.overrides}")
-    print(f"{'updates':>7} {'min':>6} {'iou':>6} {'soft':>6} {'distr':>6} {'m_area':>6} "
+    print(f"{'updates':>7} {'min':>6} {'iou':>6} {'soft':>6} {'distr':>6} {'obj':>6} {'m_area':>6} "
           f"{'a_area':>6} {'recon':>8} {'exo_rec':>8} {'kl+':>6} {'kl-':>6} {'act':>6}")
 
     class Budget(Exception):
@@ -103,7 +103,8 @@ def main() -> None:
                       "endo_kl": metrics["wm/endo/kl_value"],
                       "exo_kl": metrics["wm/exo/kl_value"], **actions})
         print(f"{update:7d} {minutes:6.2f} {scores['mask_iou']:6.3f} {scores['soft_iou']:6.3f} "
-              f"{scores.get('distractor_iou', float('nan')):6.3f} {scores['mask_area']:6.3f} "
+              f"{scores.get('distractor_iou', float('nan')):6.3f} "
+              f"{scores.get('objects_iou', float('nan')):6.3f} {scores['mask_area']:6.3f} "
               f"{scores['agent_area']:6.3f} {metrics['wm/recon']:8.2f} "
               f"{exo_rec:8.2f} {metrics['wm/endo/kl_value']:6.2f} "
               f"{metrics['wm/exo/kl_value']:6.2f} {actions['action_nats']:6.2f}", flush=True)

@@ -34,6 +34,8 @@ def test_score_masks_golden():
     assert scores["agent_area"] == pytest.approx(96 / (2 * 4096))
     assert scores["mask_area"] == pytest.approx(96 / (2 * 4096))
     assert scores["distractor_iou"] == 0.0
+    # agent ∪ look-alike: 32 + 64 + 2·16 px; intersections as for the agent
+    assert scores["objects_iou"] == pytest.approx(64 / (128 + 32))
 
 
 def test_all_ones_mask_scores_the_agent_area():
@@ -68,7 +70,8 @@ def test_separation_scores_of_an_untrained_agent(toy, policy):
     torch.manual_seed(0)
     agent = make_agent(load_agent_config("debug", "seex", "toy"), 2)
     scores = separation_scores(agent, toy, episodes=1, seed=0, policy=policy)
-    assert set(scores) == {"mask_iou", "soft_iou", "agent_area", "mask_area", "distractor_iou"}
+    assert set(scores) == {"mask_iou", "soft_iou", "agent_area", "mask_area", "distractor_iou",
+                           "objects_iou"}
     assert all(0.0 <= v <= 1.0 for v in scores.values())
     assert 0.04 < scores["agent_area"] < 0.09  # toy_reach's agent covers ≈ 6 % of the image
 

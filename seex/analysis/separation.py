@@ -11,7 +11,9 @@ evaluation (nothing in training reads them):
 * ``agent_area``: mean fraction of agent pixels (the IoU an all-ones mask would score);
 * ``mask_area``: mean fraction of pixels with ``m̄ > 0.5``;
 * ``distractor_iou``: IoU of the binary mask with ``info["distractor_mask"]`` (the look-alike
-  object of ``toy_reach``), when the environment provides one.
+  object of ``toy_reach``), when the environment provides one, and ``objects_iou``: its IoU
+  with agent ∪ look-alike (high when the mask splits what moves from the background without
+  telling the agent from the look-alike).
 
 Intersections and unions are pooled over every frame of every episode (so frames where the
 agent is small weigh less, and no frame is undefined).
@@ -167,6 +169,9 @@ def score_masks(mask: np.ndarray, truth: dict[str, np.ndarray]) -> dict[str, flo
               "agent_area": float(agent.mean()), "mask_area": float(binary.mean())}
     if "distractor_mask" in truth:
         scores["distractor_iou"] = _iou(binary, truth["distractor_mask"])
+        # both discs: a mask that splits "what moves" from the background without telling
+        # the agent from its look-alike scores high here and ≈ ½ on mask_iou
+        scores["objects_iou"] = _iou(binary, agent | truth["distractor_mask"])
     return scores
 
 
@@ -188,7 +193,8 @@ def separation_scores(agent: Any, env: Any, episodes: int, seed: int,
         zero_actions: show the model zero actions (the control of ``bench/separation.py``).
 
     Returns:
-        ``{"mask_iou", "soft_iou", "agent_area", "mask_area"[, "distractor_iou"]}``.
+        ``{"mask_iou", "soft_iou", "agent_area", "mask_area"[, "distractor_iou",
+        "objects_iou"]}``.
     """
     if policy not in ("agent", "random"):
         raise ValueError(f"policy must be 'agent' or 'random', got {policy!r}")

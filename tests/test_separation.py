@@ -82,17 +82,20 @@ def test_separation_needs_the_separated_world_model(toy):
         separation_scores(agent, toy, episodes=1, seed=0)
 
 
-# The learning test of the issue. Measured on this design (README "Separation"): the mask learns
-# the moving objects, but it does not tell the agent from its look-alike — the zero-action
-# control separates the same way — so the assertions are expected to fail (strict: an
-# unexpected pass fails too, so a fix is noticed). The control runs only once the real run
-# passes. Budget: ≈ 4.5 minutes per run on 2 cores (400 updates: past the Exo-Rec ramp).
-UPDATES = 400
+# The learning tests of the issue (README "Separation"). One SeeX world model is trained on
+# toy_reach with the exogenous information bottleneck (``ablation=exo_bottleneck``: the paper's
+# App. B eq. 12 with β = 30 on the exo KL; with the paper's KL weights of 1 the mask falls to 0
+# everywhere). Measured on it: the mask takes the two moving discs and leaves the video to the
+# exo branch, but it does not tell the agent from its look-alike (the endo prior has learned
+# next to nothing from the actions, `action_information`) — so the agent-only criteria are a
+# strict xfail: an unexpected pass fails, so a fix is noticed. ≈ 5 minutes on 2 cores.
+UPDATES = 800
+BOTTLENECK = ["world_model.exo_kl_scale=30"]
 
 
 def _trained_scores(env, data, zero_actions: bool) -> dict[str, float]:
     torch.manual_seed(0)
-    agent = make_agent(load_agent_config("small", "seex", "toy"), 2)
+    agent = make_agent(load_agent_config("small", "seex", "toy", BOTTLENECK), 2)
     fit_world_model(agent, data, UPDATES, zero_actions=zero_actions)
     return separation_scores(agent, env, episodes=3, seed=1000, policy="random",
                              zero_actions=zero_actions)
@@ -103,22 +106,38 @@ def _separates(scores: dict[str, float]) -> bool:
             and scores["distractor_iou"] <= 0.2)
 
 
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="SeeX's loss does not separate the agent from an "
-                   "action-independent look-alike within minutes of CPU training; see README")
-def test_mask_picks_the_agent_and_not_the_look_alike_because_of_the_actions():
+@pytest.fixture(scope="module")
+def bottleneck_run():
     from seex.envs import make_env
 
     torch.set_num_threads(2)
     try:
         env = make_env("toy_reach", distractors="driving", seed=0)
         data = EpisodeSet(collect_episodes(env, 30, seed=0), seed=0)
-        real = _trained_scores(env, data, zero_actions=False)
-        assert _separates(real), real
-        control = _trained_scores(env, data, zero_actions=True)
-        assert not _separates(control), control
+        yield env, data, _trained_scores(env, data, zero_actions=False)
     finally:
         torch.set_num_threads(1)
+
+
+@pytest.mark.slow
+def test_mask_takes_the_moving_objects_and_leaves_the_video(bottleneck_run):
+    scores = bottleneck_run[2]
+    assert scores["objects_iou"] >= 0.5, scores
+    assert scores["mask_area"] <= 0.25, scores  # the video background stays with s-
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="measured: the mask takes the look-alike as well as "
+                   "the agent (README 'Separation')")
+def test_mask_picks_the_agent_and_not_the_look_alike_because_of_the_actions(bottleneck_run):
+    env, data, real = bottleneck_run
+    assert _separates(real), real
+    torch.set_num_threads(2)
+    try:
+        control = _trained_scores(env, data, zero_actions=True)
+    finally:
+        torch.set_num_threads(1)
+    assert not _separates(control), control
 
 
 def test_separation_benchmark_runs_at_a_tiny_size(tmp_path):

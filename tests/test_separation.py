@@ -83,19 +83,17 @@ def test_separation_needs_the_separated_world_model(toy):
 
 
 # The learning tests of the issue (README "Separation"). One SeeX world model is trained on
-# toy_reach with the exogenous information bottleneck (``ablation=exo_bottleneck``: the paper's
-# App. B eq. 12 with β = 30 on the exo KL; with the paper's KL weights of 1 the mask falls to 0
-# everywhere). Measured on it: the mask takes the two moving discs and leaves the video to the
-# exo branch, but it does not tell the agent from its look-alike (the endo prior has learned
-# next to nothing from the actions, `action_information`) — so the agent-only criteria are a
-# strict xfail: an unexpected pass fails, so a fix is noticed. ≈ 5 minutes on 2 cores.
-UPDATES = 800
-BOTTLENECK = ["world_model.exo_kl_scale=30"]
+# toy_reach at the small preset (the paper's losses and KL weights, Exo-Rec ramped in over
+# updates 200-400). Measured on it: the mask takes the two moving discs and leaves the video to
+# the exo branch, but it does not yet tell the agent from its look-alike (the endo prior has
+# only begun to use the actions, `action_information`) — so the agent-only criteria are a
+# strict xfail: an unexpected pass fails, so a fix is noticed. ≈ 5-6 minutes on 2 cores.
+UPDATES = 900
 
 
 def _trained_scores(env, data, zero_actions: bool) -> dict[str, float]:
     torch.manual_seed(0)
-    agent = make_agent(load_agent_config("small", "seex", "toy", BOTTLENECK), 2)
+    agent = make_agent(load_agent_config("small", "seex", "toy"), 2)
     fit_world_model(agent, data, UPDATES, zero_actions=zero_actions)
     return separation_scores(agent, env, episodes=3, seed=1000, policy="random",
                              zero_actions=zero_actions)
@@ -107,21 +105,21 @@ def _separates(scores: dict[str, float]) -> bool:
 
 
 @pytest.fixture(scope="module")
-def bottleneck_run():
+def small_run():
     from seex.envs import make_env
 
     torch.set_num_threads(2)
     try:
         env = make_env("toy_reach", distractors="driving", seed=0)
-        data = EpisodeSet(collect_episodes(env, 30, seed=0), seed=0)
+        data = EpisodeSet(collect_episodes(env, 40, seed=0), seed=0)  # as bench/separation.py
         yield env, data, _trained_scores(env, data, zero_actions=False)
     finally:
         torch.set_num_threads(1)
 
 
 @pytest.mark.slow
-def test_mask_takes_the_moving_objects_and_leaves_the_video(bottleneck_run):
-    scores = bottleneck_run[2]
+def test_mask_takes_the_moving_objects_and_leaves_the_video(small_run):
+    scores = small_run[2]
     assert scores["objects_iou"] >= 0.5, scores
     assert scores["mask_area"] <= 0.25, scores  # the video background stays with s-
 
@@ -129,8 +127,8 @@ def test_mask_takes_the_moving_objects_and_leaves_the_video(bottleneck_run):
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="measured: the mask takes the look-alike as well as "
                    "the agent (README 'Separation')")
-def test_mask_picks_the_agent_and_not_the_look_alike_because_of_the_actions(bottleneck_run):
-    env, data, real = bottleneck_run
+def test_mask_picks_the_agent_and_not_the_look_alike_because_of_the_actions(small_run):
+    env, data, real = small_run
     assert _separates(real), real
     torch.set_num_threads(2)
     try:

@@ -26,7 +26,6 @@ CLAIMS = {
     "pda": {"augment.pretrain": True},
     "fda": {"augment.finetune": True},
     "pda_fda": {"augment.pretrain": True, "augment.finetune": True},
-    "exo_bottleneck": {"agent.world_model.exo_kl_scale": 30.0},
 }
 
 

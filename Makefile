@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 GL_PKGS := libegl1 libgl1 libgles2 libgl1-mesa-dri libosmesa6
 
-.PHONY: setup gl test test-fast demo lint bench clean
+.PHONY: setup gl test test-fast demo lint bench bench-separation clean
 
 setup: gl $(STAMP)
 
@@ -39,17 +39,26 @@ demo: setup
 # Slow (the paper-preset updates take a while on a CPU); not part of `make test`.
 UPDATE_AGENTS := seex dreamer seex:extrinsic plan2explore seex@intrinsic.heads=10
 BENCH_DEVICE  ?= cpu
+# The README's figures were taken with one torch thread (the other core was busy).
+BENCH_THREADS ?= 1
 # The first pipeline that logged its speed (issue 7's baseline), measured beside this code.
 PIPELINE_BASELINE := 4876446
 
 bench: setup
 	$(BIN)/python bench/envs.py
 	$(BIN)/python bench/collect.py --task walker_walk --workers 1 2 --render fast
-	$(BIN)/python bench/pipeline.py --baseline-commit $(PIPELINE_BASELINE) --render fast
-	$(BIN)/python bench/update.py --presets small --agents $(UPDATE_AGENTS) --device $(BENCH_DEVICE)
+	$(BIN)/python bench/pipeline.py --baseline-commit $(PIPELINE_BASELINE) --render fast \
+	  --threads $(BENCH_THREADS)
+	$(BIN)/python bench/update.py --presets small --agents $(UPDATE_AGENTS) --device $(BENCH_DEVICE) \
+	  --threads $(BENCH_THREADS)
 	$(BIN)/python bench/update.py --presets paper --agents $(UPDATE_AGENTS) --device $(BENCH_DEVICE) \
-	  --repeats 1 --merge
+	  --threads $(BENCH_THREADS) --repeats 1 --warmup 1 --merge
 	$(BIN)/python bench/knn.py
+
+# The separation curve of the README (about 20 minutes on one thread).
+bench-separation: setup
+	$(BIN)/python bench/separation.py --threads 1 --updates 900 --eval-every 150 \
+	  --out bench/results/separation_toy_small.json --strip docs/img/separation-toy.png
 
 lint: setup
 	$(BIN)/ruff check seex tests bench

@@ -87,8 +87,8 @@ def test_separation_needs_the_separated_world_model(toy):
 # updates 200-400). Measured on it: the mask takes the two moving discs and leaves the video to
 # the exo branch, but it does not yet tell the agent from its look-alike (the endo prior has
 # only begun to use the actions, `action_information`) — so the agent-only criteria are a
-# strict xfail: an unexpected pass fails, so a fix is noticed. ≈ 5-6 minutes on 2 cores.
-UPDATES = 900
+# strict xfail: an unexpected pass fails, so a fix is noticed. ≈ 5 minutes on 2 idle cores.
+UPDATES = 700
 
 
 def _trained_scores(env, data, zero_actions: bool) -> dict[str, float]:

@@ -53,6 +53,9 @@ bench: setup
 	  --threads $(BENCH_THREADS)
 	$(BIN)/python bench/update.py --presets paper --agents $(UPDATE_AGENTS) --device $(BENCH_DEVICE) \
 	  --threads $(BENCH_THREADS) --repeats 1 --warmup 1 --merge
+	$(BIN)/python bench/update.py --presets paper --agents seex dreamer plan2explore \
+	  --device $(BENCH_DEVICE) --threads 2 --repeats 1 --warmup 1 \
+	  --out bench/results/update_paper_2threads.json
 	$(BIN)/python bench/knn.py
 
 # The separation curve of the README (about 20 minutes on one thread).

@@ -16,6 +16,7 @@ head starts fresh, as for every method, in fine-tuning).
 
 from __future__ import annotations
 
+import abc
 from typing import TYPE_CHECKING
 
 from torch import Tensor, nn
@@ -31,7 +32,7 @@ if TYPE_CHECKING:
     from seex.world_model.data import Batch
 
 
-class ReplayLabelled(nn.Module):
+class ReplayLabelled(nn.Module, abc.ABC):
     """Base of :class:`~seex.intrinsic.icm.ICM` and :class:`~seex.intrinsic.rnd.RND`.
 
     Subclasses build their networks in ``__init__`` before calling :meth:`finish` (which makes
@@ -57,9 +58,9 @@ class ReplayLabelled(nn.Module):
         """``{"intrinsic": ...}`` for checkpoints."""
         return {"intrinsic": self.optimizer}
 
+    @abc.abstractmethod
     def labels(self, data: Batch, output: WorldModelOutput) -> tuple[Tensor, Tensor, Tensor]:
         """``(labels [B, T] detached, valid [B, T] float, model loss scalar)``."""
-        raise NotImplementedError
 
     def update(self, data: Batch, output: WorldModelOutput) -> dict[str, Tensor]:
         """Train the method's model and the reward head on the labels of this batch."""

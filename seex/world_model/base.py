@@ -7,6 +7,7 @@ Subclasses say how images are reconstructed (:meth:`WorldModel.image_losses`).
 
 from __future__ import annotations
 
+import abc
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
@@ -23,7 +24,7 @@ if TYPE_CHECKING:
     from seex.world_model.data import Batch
 
 
-class WorldModel(nn.Module):
+class WorldModel(nn.Module, abc.ABC):
     """Base of :class:`DreamerWorldModel` and :class:`SeparatedWorldModel`.
 
     Subclasses set ``self.endo`` (and ``self.exo``) and implement :meth:`image_losses` and
@@ -50,11 +51,11 @@ class WorldModel(nn.Module):
         """Run every branch over the batch: ``{name: Observed [B, T]}``."""
         return {name: self.branch(name).observe(data) for name in self.branches}
 
+    @abc.abstractmethod
     def image_losses(self, data: Batch, observed: dict[str, Observed],
                      update: int) -> tuple[dict[str, Tensor], dict[str, float],
                                            dict[str, Tensor]]:
         """Image terms: ``(losses, scales, metrics)``; implemented by subclasses."""
-        raise NotImplementedError
 
     def loss(self, data: Batch, use_reward: bool, update: int = 0) -> WorldModelOutput:
         """All loss terms of the world model on a batch.
@@ -133,6 +134,6 @@ class WorldModel(nn.Module):
         size = self.endo.feat_size
         return size + self.branch("exo").feat_size if both else size
 
+    @abc.abstractmethod
     def reconstruct(self, data: Batch) -> dict[str, Tensor]:
         """Images ``[B, T, 3, 64, 64]`` decoded from the posteriors; by subclasses."""
-        raise NotImplementedError

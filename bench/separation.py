@@ -29,9 +29,14 @@ from seex.analysis.separation import (
     collect_episodes,
     episode_batch,
     fit_world_model,
-    separation_scores,
+    region_errors,
+    score_rollouts,
 )
 from seex.envs import domain_of, make_env
+
+# printed region errors (½ Σ (X - o)² per frame): endo/exo image on the agent / look-alike
+REGION_COLUMNS = {"err_endo_agent": "e+ag", "err_exo_agent": "e-ag",
+                  "err_endo_lookalike": "e+la", "err_exo_lookalike": "e-la"}
 
 
 def parse() -> argparse.Namespace:
@@ -41,7 +46,8 @@ def parse() -> argparse.Namespace:
     parser.add_argument("--task", default="toy_reach", help="environment task")
     parser.add_argument("--distractors", default="driving", help="background source")
     parser.add_argument("--minutes", type=float, default=0.0, help="wall-clock budget (0 = none)")
-    parser.add_argument("--updates", type=int, default=2000, help="maximum updates")
+    parser.add_argument("--updates", type=int, default=2000,
+                        help="maximum updates (with --resume: further updates)")
     parser.add_argument("--episodes", type=int, default=40, help="training episodes collected")
     parser.add_argument("--eval-every", type=int, default=100, help="updates between scores")
     parser.add_argument("--eval-episodes", type=int, default=3, help="fresh episodes per score")
@@ -52,6 +58,8 @@ def parse() -> argparse.Namespace:
     parser.add_argument("--out", default="", help="JSON file for the curve (default: none)")
     parser.add_argument("--strip", default="", help="PNG of obs/recon/endo/exo/mask at the end")
     parser.add_argument("--checkpoint", default="", help="save the agent's state dict here")
+    parser.add_argument("--resume", default="", help="start from a --checkpoint file (same "
+                        "sizes; overrides of loss weights and schedules may differ)")
     parser.add_argument("overrides", nargs="*", help="agent config overrides key=value")
     return parser.parse_args()
 
@@ -78,36 +86,45 @@ def main() -> None:
     torch.manual_seed(args.seed)
     config = load_agent_config(args.preset, "seex", domain_of(args.task), args.overrides)
     env = make_env(args.task, distractors=args.distractors, seed=args.seed)
-    data = EpisodeSet(collect_episodes(env, args.episodes, args.seed), seed=args.seed)
     agent = make_agent(config, env.action_space.shape[0], args.device)
+    if args.resume:  # module weights, optimisers and the update counter (the schedules' clock)
+        agent.load_state_dict(torch.load(args.resume, map_location=args.device))
+    done = int(agent.updates)
+    episodes = collect_episodes(env, args.episodes, args.seed)  # the same data when resumed
+    data = EpisodeSet(episodes, seed=args.seed + done)  # but not the same chunks again
     start, curve = time.perf_counter(), []
     label = "zero-action control" if args.zero_actions else "actions"
-    print(f"# {args.task}/{args.distractors} preset={args.preset} {label} {args.overrides}")
+    print(f"# {args.task}/{args.distractors} preset={args.preset} {label} {args.overrides}"
+          + (f" resumed at update {done} from {args.resume}" if args.resume else ""))
     print(f"{'updates':>7} {'min':>6} {'iou':>6} {'soft':>6} {'distr':>6} {'obj':>6} {'m_area':>6} "
-          f"{'a_area':>6} {'recon':>8} {'exo_rec':>8} {'kl+':>6} {'kl-':>6} {'act':>6}")
+          f"{'a_area':>6} {'recon':>8} {'exo_rec':>8} {'kl+':>6} {'kl-':>6} {'act':>6} "
+          + " ".join(f"{REGION_COLUMNS[k]:>5}" for k in REGION_COLUMNS))
 
     class Budget(Exception):
         pass
 
     def report(update: int, metrics: dict[str, float]) -> None:
-        scores = separation_scores(agent, env, args.eval_episodes, seed=10_000 + args.seed,
-                                   policy="random", zero_actions=args.zero_actions)
+        update += done
         fresh = collect_episodes(env, args.eval_episodes, 10_000 + args.seed)
         for episode in fresh if args.zero_actions else ():
             episode["action"][:] = 0.0
+        scores = score_rollouts(agent, fresh)
         actions = action_information(agent, fresh, seed=args.seed)
+        regions = region_errors(agent, fresh)
         minutes = (time.perf_counter() - start) / 60
         exo_rec = metrics.get("wm/exo_rec", metrics.get("wm/exo_rec_unweighted", float("nan")))
         curve.append({"updates": update, "minutes": minutes, **scores,
                       "recon": metrics["wm/recon"], "exo_rec": exo_rec,
                       "endo_kl": metrics["wm/endo/kl_value"],
-                      "exo_kl": metrics["wm/exo/kl_value"], **actions})
+                      "exo_kl": metrics["wm/exo/kl_value"], **actions, **regions})
         print(f"{update:7d} {minutes:6.2f} {scores['mask_iou']:6.3f} {scores['soft_iou']:6.3f} "
               f"{scores.get('distractor_iou', float('nan')):6.3f} "
               f"{scores.get('objects_iou', float('nan')):6.3f} {scores['mask_area']:6.3f} "
               f"{scores['agent_area']:6.3f} {metrics['wm/recon']:8.2f} "
               f"{exo_rec:8.2f} {metrics['wm/endo/kl_value']:6.2f} "
-              f"{metrics['wm/exo/kl_value']:6.2f} {actions['action_nats']:6.2f}", flush=True)
+              f"{metrics['wm/exo/kl_value']:6.2f} {actions['action_nats']:6.2f} "
+              + " ".join(f"{regions.get(k, float('nan')):5.1f}" for k in REGION_COLUMNS),
+              flush=True)
         if args.minutes and minutes >= args.minutes:
             raise Budget
 

@@ -9,8 +9,11 @@ from seex.analysis.separation import (
     EpisodeSet,
     action_information,
     collect_episodes,
+    episode_batch,
     fit_world_model,
+    region_errors,
     score_masks,
+    score_rollouts,
     separation_scores,
 )
 
@@ -162,6 +165,52 @@ def test_separation_benchmark_runs_at_a_tiny_size(tmp_path):
         assert 0.04 < row["agent_area"] < 0.09
         assert row["action_nats"] == pytest.approx(row["endo_kl_shuffled"] - row["endo_kl"])
     assert strip.stat().st_size > 0
+    assert all(row["err_exo_agent"] > 0 and 0 <= row["mask_agent"] <= 1 for row in curve)
+
+    # --resume continues the checkpoint's clock (the schedules'), with different loss weights
+    checkpoint = tmp_path / "agent.pt"
+    common = [sys.executable, str(root / "bench" / "separation.py"), "--preset", "debug",
+              "--episodes", "2", "--eval-every", "2", "--eval-episodes", "1", "--threads", "1"]
+    first = subprocess.run(common + ["--updates", "4", "--checkpoint", str(checkpoint)],
+                           cwd=root, env=env, capture_output=True, text=True, timeout=120)
+    assert first.returncode == 0, first.stdout + first.stderr
+    resumed = subprocess.run(
+        common + ["--updates", "2", "--resume", str(checkpoint), "--out", str(out),
+                  "world_model.endo_kl_scale=3", "world_model.kl_delay=0"],
+        cwd=root, env=env, capture_output=True, text=True, timeout=120)
+    assert resumed.returncode == 0, resumed.stdout + resumed.stderr
+    assert [row["updates"] for row in json.loads(out.read_text())["curve"]] == [6]
+    assert "resumed at update 4" in resumed.stdout
+
+
+def test_region_errors_split_each_image_loss_by_region(toy):
+    torch.manual_seed(0)
+    agent = make_agent(load_agent_config("debug", "seex", "toy"), 2)
+    episodes = collect_episodes(toy, 2, seed=0)
+    torch.manual_seed(1)
+    errors = region_errors(agent, episodes)
+    torch.manual_seed(1)  # the same posterior samples, the whole image at once
+    totals = {"endo": 0.0, "exo": 0.0, "recon": 0.0}
+    frames = 0
+    for episode in episodes:
+        data = agent.prepare(episode_batch(episode))
+        with torch.no_grad(), agent.autocast():
+            wm = agent.world_model
+            parts = wm.decode_parts(wm.observe(data))
+        for image in totals:
+            totals[image] += float(0.5 * (parts[image].float() - data.image).square().sum())
+        frames += data.image.shape[1]
+    for image, total in totals.items():
+        split = sum(errors[f"err_{image}_{r}"] for r in ("agent", "lookalike", "rest"))
+        assert split == pytest.approx(total / frames, rel=1e-4)
+    masks = [errors[f"mask_{r}"] for r in ("agent", "lookalike", "rest")]
+    assert all(0.0 < m < 1.0 for m in masks)
+    # the look-alike region excludes the agent's pixels (it is drawn below the agent)
+    assert errors["err_recon_lookalike"] < errors["err_recon_rest"]
+    torch.manual_seed(2)
+    given = score_rollouts(agent, episodes)
+    torch.manual_seed(2)  # the same episodes, collected inside
+    assert given == separation_scores(agent, toy, 2, seed=0, policy="random")
 
 
 def test_action_information_is_zero_when_the_actions_carry_none(toy):

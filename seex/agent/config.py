@@ -65,6 +65,11 @@ class WorldModelConfig:
         0, "SeeX: updates before the separation pressures start (Exo-Rec α = 0, KL weights 1)")
     separation_ramp: int = _field(
         0, "SeeX: updates over which α and the KL weights then ramp linearly to their values")
+    kl_delay: int | None = _field(
+        None, "SeeX: updates before the KL weights start ramping from 1 to endo_kl_scale / "
+        "exo_kl_scale; null = separation_delay (the KL weights follow Exo-Rec's schedule)")
+    kl_ramp: int | None = _field(
+        None, "SeeX: updates of that KL ramp; null = separation_ramp")
     mask_squash: str = _field(
         "sigmoid", "final mask m from the 1×1 conv of the two masks: 'sigmoid' of its 3 "
         "outputs, or 'softmax' over endo/exo of its 6 outputs (same function class)")

@@ -201,10 +201,60 @@ def separation_scores(agent: Any, env: Any, episodes: int, seed: int,
     if not hasattr(agent.world_model, "mixer"):
         raise ValueError("separation needs the separated world model (agent name 'seex')")
     rollouts = collect_episodes(env, episodes, seed, agent if policy == "agent" else None)
+    return score_rollouts(agent, rollouts, zero_actions)
+
+
+def score_rollouts(agent: Any, rollouts: list[dict[str, np.ndarray]],
+                   zero_actions: bool = False) -> dict[str, float]:
+    """:func:`score_masks` of the world model's masks over episodes already collected."""
     masks = np.concatenate([episode_masks(agent, e, zero_actions) for e in rollouts])
     keys = [k for k in TRUTH_KEYS if k in rollouts[0]]
     truth = {k: np.concatenate([e[k] for e in rollouts]) for k in keys}
     return score_masks(masks, truth)
+
+
+@torch.no_grad()
+def region_errors(agent: Any, rollouts: list[dict[str, np.ndarray]],
+                  zero_actions: bool = False) -> dict[str, float]:
+    """Which branch draws what: per-frame squared errors of each image, split by region.
+
+    For every region ``R`` (``agent``: ``info["agent_mask"]``; ``lookalike``:
+    ``info["distractor_mask"]`` when present; ``rest``: every other pixel) and every image
+    ``X`` (``endo`` ô⁺, ``exo`` ô⁻, ``recon`` the mixed ô), ``err_<X>_<R>`` is the mean over
+    frames of ``½ Σ_{pixels ∈ R, channels} (X - o)²`` — the region's share of ``-ln N(o; X, 1)``
+    — and ``mask_<R>`` is the mean of ``m̄`` over the region's pixels. A branch that draws a
+    region has a small error there; the mask should follow the lower one. Evaluation only: the
+    ground truth is read here, never in training.
+    """
+    sums: dict[str, float] = {}
+    frames = 0
+    for episode in rollouts:
+        batch = episode_batch(episode)
+        if zero_actions:
+            batch["action"].zero_()
+        data: Batch = agent.prepare(batch)
+        world_model = agent.world_model
+        with agent.autocast():
+            parts = world_model.decode_parts(world_model.observe(data))
+        target = data.image[0].float()
+        regions = {"agent": torch.from_numpy(episode["agent_mask"])}
+        if "distractor_mask" in episode:
+            regions["lookalike"] = torch.from_numpy(episode["distractor_mask"])
+        regions["rest"] = ~torch.stack(list(regions.values())).any(0)
+        mask = parts["mask"][0].float().mean(1).cpu()
+        for image in ("endo", "exo", "recon"):
+            error = 0.5 * (parts[image][0].float() - target).square().sum(1).cpu()
+            for name, region in regions.items():
+                key = f"err_{image}_{name}"
+                sums[key] = sums.get(key, 0.0) + float(error[region].sum())
+        for name, region in regions.items():
+            sums[f"mask_{name}"] = sums.get(f"mask_{name}", 0.0) + float(mask[region].sum())
+            sums[f"pixels_{name}"] = sums.get(f"pixels_{name}", 0.0) + float(region.sum())
+        frames += len(target)
+    result = {k: v / frames for k, v in sums.items() if k.startswith("err_")}
+    for name in [k[len("pixels_"):] for k in sums if k.startswith("pixels_")]:
+        result[f"mask_{name}"] = sums[f"mask_{name}"] / max(sums[f"pixels_{name}"], 1.0)
+    return result
 
 
 @torch.no_grad()

@@ -236,8 +236,12 @@ class SeparatedWorldModel(WorldModel):
                                    self.config.separation_ramp)
 
     def kl_scales(self, update: int) -> dict[str, float]:
-        """Both KL weights, ramping from 1 to ``endo_kl_scale`` / ``exo_kl_scale``."""
-        progress = self.progress(update)
+        """Both KL weights, ramping from 1 to ``endo_kl_scale`` / ``exo_kl_scale`` (on the
+        separation schedule, or on their own if ``kl_delay`` / ``kl_ramp`` are set)."""
+        config = self.config
+        delay = config.separation_delay if config.kl_delay is None else config.kl_delay
+        ramp = config.separation_ramp if config.kl_ramp is None else config.kl_ramp
+        progress = separation_schedule(update, delay, ramp)
         return {name: 1.0 + (scale - 1.0) * progress
                 for name, scale in (("endo", self.config.endo_kl_scale),
                                     ("exo", self.config.exo_kl_scale))}

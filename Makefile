@@ -57,6 +57,7 @@ bench: setup
 	  --device $(BENCH_DEVICE) --threads 2 --repeats 1 --warmup 1 \
 	  --out bench/results/update_paper_2threads.json
 	$(BIN)/python bench/knn.py
+	$(BIN)/python bench/mix.py --threads $(BENCH_THREADS)
 
 # The separation curve of the README (about 20 minutes on one thread).
 bench-separation: setup

@@ -147,3 +147,10 @@ def test_knn_reports_time_memory_and_equality_with_dense(tmp_path):
     assert positive(data["seconds"]) and positive(data["dense_matrix_mb"])
     assert finite(data["peak_extra_mb"]) and data["peak_extra_mb"] >= 0
     assert data["max_abs_error_vs_dense"] < 1e-4
+
+
+def test_mix_times_the_four_layouts_of_the_mask_contraction(tmp_path):
+    data = run_bench("mix.py", tmp_path / "mix.json", "--frames", "4", "--repeats", "2")
+    assert set(data["ms_forward_backward"]) == {"bmm", "matmul", "einsum", "conv2d"}
+    assert all(positive(v) for v in data["ms_forward_backward"].values())
+    assert data["over_bmm"]["bmm"] == 1.0 and all(positive(v) for v in data["over_bmm"].values())

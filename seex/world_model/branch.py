@@ -58,7 +58,8 @@ class Branch(nn.Module):
         out = self.decoder(feat)
         if not self.mask:
             return out, None
-        return out[..., :3, :, :], out[..., 3:, :, :]
+        image, mask = out.split(3, dim=-3)  # backward: one cat (slices: two zero-filled copies)
+        return image, mask
 
     def kl(self, observed: Observed) -> tuple[Tensor, Tensor]:
         """Balanced KL loss with free nats and the mean KL of this branch (scalars)."""

@@ -101,10 +101,13 @@ def _mix_logits(endo: Tensor, exo: Tensor, weight: Tensor, bias: Tensor) -> Tens
 
 
 def _channel_matmul(weight: Tensor, x: Tensor) -> Tensor:
-    """``weight [O, C]`` applied over the channel dim of ``x [..., C, H, W]`` (a batched
-    matmul on ``[M, C, H·W]``: ~4× faster than ``einsum`` or ``conv2d`` here)."""
+    """``weight [O, C]`` applied over the channel dim of ``x [..., C, H, W]``: one ``bmm`` of
+    the weight, expanded without a copy, with ``[M, C, H·W]``. ``torch.matmul`` with the 2-D
+    weight folds ``x`` into ``[M·H·W, C]`` (a transposed copy and a slow ``[N, 3] @ [3, 3]``
+    GEMM), several times slower on a CPU, like ``einsum`` and ``conv2d`` (``bench/mix.py``)."""
     flat = x.reshape(-1, x.shape[-3], x.shape[-2] * x.shape[-1])
-    return torch.matmul(weight, flat).reshape(*x.shape[:-3], weight.shape[0], *x.shape[-2:])
+    out = torch.bmm(weight.expand(flat.shape[0], *weight.shape), flat)
+    return out.reshape(*x.shape[:-3], weight.shape[0], *x.shape[-2:])
 
 
 def mixed_image_losses(target: Tensor, endo: Tensor, exo: Tensor, endo_logits: Tensor,

@@ -172,7 +172,8 @@ def test_reward_head_reads_the_endogenous_features():
     assert model.reward.inputs == model.endo.feat_size
 
 
-def test_fused_mixed_losses_match_autograd_values_and_gradients():
+@pytest.mark.parametrize("chunk", [32, 4, 1])  # 6 frames: one block; 4 + 2; one per block
+def test_fused_mixed_losses_match_autograd_values_and_gradients(chunk):
     from seex.world_model.separated import mixed_image_losses
 
     torch.manual_seed(0)
@@ -191,7 +192,7 @@ def test_fused_mixed_losses_match_autograd_values_and_gradients():
         return (0.5 * (target - recon).square().sum() / 6,
                 0.5 * (target - exo).square().sum() / 6, mask)
 
-    fused = mixed_image_losses(target, *inputs, mixer)
+    fused = mixed_image_losses(target, *inputs, mixer, chunk=chunk)
     expected = reference(*inputs)
     for a, b in zip(fused, expected, strict=True):
         torch.testing.assert_close(a, b.detach())

@@ -110,8 +110,14 @@ def _channel_matmul(weight: Tensor, x: Tensor) -> Tensor:
     return out.reshape(*x.shape[:-3], weight.shape[0], *x.shape[-2:])
 
 
+MIX_CHUNK = 32
+"""Frames per block of the fused mask mix: each block's ~10 temporaries (32 × 3 × 64 × 64 fp32,
+1.5 MiB each) stay in a core's cache instead of streaming full-batch tensors through memory."""
+
+
 def mixed_image_losses(target: Tensor, endo: Tensor, exo: Tensor, endo_logits: Tensor,
-                       exo_logits: Tensor, mixer: MaskMixer) -> tuple[Tensor, Tensor, Tensor]:
+                       exo_logits: Tensor, mixer: MaskMixer,
+                       chunk: int = MIX_CHUNK) -> tuple[Tensor, Tensor, Tensor]:
     """Both image terms of SeeX from the decoder outputs.
 
     Args:
@@ -119,16 +125,18 @@ def mixed_image_losses(target: Tensor, endo: Tensor, exo: Tensor, endo_logits: T
         endo: endo image ``ô⁺``; exo: exo image ``ô⁻``; endo_logits / exo_logits: the
             branches' mask logits; all ``[..., 3, 64, 64]``.
         mixer: the mask-mixing model.
+        chunk: frames per block of the fused sigmoid mix (:data:`MIX_CHUNK`).
 
     Returns:
         ``(recon, exo_rec, mask)``: mean over frames of ``-ln N(o; m ⊙ ô⁺ + (1 - m) ⊙ ô⁻, 1)``
         and of ``-ln N(o; ô⁻, 1)`` (without constants), and the mask ``m`` (no gradient). The
-        sigmoid mixer uses a fused forward/backward (same values and gradients as autograd's,
-        ``tests/test_world_model.py``), which keeps SeeX's update within 1.8× of Dreamer's.
+        sigmoid mixer uses a fused forward/backward computed block by block over the frames
+        (same values and gradients as autograd's, ``tests/test_world_model.py``): it saves only
+        the mask for the backward pass, which recomputes the rest per block.
     """
     if mixer.squash == "sigmoid":
         return _SigmoidMixLosses.apply(_wide(target), endo, exo, endo_logits, exo_logits,
-                                       mixer.conv.weight.flatten(1), mixer.conv.bias)
+                                       mixer.conv.weight.flatten(1), mixer.conv.bias, chunk)
     mask = mixer(endo_logits, exo_logits)
     exo = exo.float()
     recon = exo + mask * (endo.float() - exo)
@@ -136,47 +144,68 @@ def mixed_image_losses(target: Tensor, endo: Tensor, exo: Tensor, endo_logits: T
             mask.detach())
 
 
+def _frames(*images: Tensor) -> list[Tensor]:
+    """Images ``[..., 3, H, W]`` as ``[M, 3, H·W]`` views (M frames)."""
+    return [x.reshape(-1, x.shape[-3], x.shape[-2] * x.shape[-1]) for x in images]
+
+
 class _SigmoidMixLosses(torch.autograd.Function):
     """Fused forward/backward of the sigmoid mask mix and both image losses (see
-    :func:`mixed_image_losses`): a dozen passes over the images instead of autograd's ~40."""
+    :func:`mixed_image_losses`), in blocks of ``chunk`` frames computed in at least fp32."""
 
     @staticmethod
-    def forward(ctx, target, endo, exo, endo_logits, exo_logits, weight, bias):
+    def forward(ctx, target, endo, exo, endo_logits, exo_logits, weight, bias, chunk):
+        flat = _frames(target, endo, exo, endo_logits, exo_logits)
+        weight, bias = _wide(weight), _wide(bias)[:, None]
+        mask = torch.empty(flat[0].shape, dtype=flat[0].dtype, device=target.device)
+        recon = target.new_zeros(())
+        exo_rec = target.new_zeros(())
+        for start in range(0, len(mask), chunk):
+            o, e, x, el, xl = (v[start:start + chunk] for v in flat)
+            m = mask[start:start + chunk]
+            logits = torch.baddbmm(bias, weight[:, :3].expand(len(o), 3, 3), _wide(el))
+            torch.sigmoid(logits.baddbmm_(weight[:, 3:].expand(len(o), 3, 3), _wide(xl)), out=m)
+            x = _wide(x)
+            exo_error = x - o
+            recon_error = torch.addcmul(exo_error, m, _wide(e) - x)  # m ⊙ ô⁺ + (1-m) ⊙ ô⁻ - o
+            recon += recon_error.square().sum()
+            exo_rec += exo_error.square().sum()
         frames = target[..., 0, 0, 0].numel()
-        endo_f, exo_f = _wide(endo), _wide(exo)
-        mask = torch.sigmoid(_mix_logits(endo_logits, exo_logits, weight, bias))
-        gap = endo_f - exo_f
-        exo_error = exo_f - target
-        recon_error = torch.addcmul(exo_error, mask, gap)  # m ⊙ ô⁺ + (1 - m) ⊙ ô⁻ - o
-        recon = 0.5 * recon_error.square().sum() / frames
-        exo_rec = 0.5 * exo_error.square().sum() / frames
-        ctx.save_for_backward(endo_logits, exo_logits, weight, mask, gap, exo_error,
-                              recon_error)
-        ctx.frames, ctx.dtypes = frames, (endo.dtype, exo.dtype)
+        ctx.save_for_backward(target, endo, exo, endo_logits, exo_logits, weight, mask)
+        ctx.chunk = chunk
         ctx.mark_non_differentiable(mask)
-        return recon, exo_rec, mask
+        return 0.5 * recon / frames, 0.5 * exo_rec / frames, mask.reshape(target.shape)
 
     @staticmethod
     def backward(ctx, grad_recon, grad_exo_rec, grad_mask):
-        endo_logits, exo_logits, weight, mask, gap, exo_error, recon_error = ctx.saved_tensors
-        grad_error = recon_error.mul_(grad_recon / ctx.frames)  # d loss / d recon
-        grad_endo = mask * grad_error
-        grad_exo = (grad_error - grad_endo).add_(exo_error * (grad_exo_rec / ctx.frames))
-        grad_logits = gap.mul_(grad_error).mul_(mask).mul_(1.0 - mask)  # through σ'
-        weight = _wide(weight)
-        grad_endo_logits = _channel_matmul(weight[:, :3].T, grad_logits)
-        grad_exo_logits = _channel_matmul(weight[:, 3:].T, grad_logits)
-        flat = grad_logits.reshape(-1, 3, grad_logits.shape[-2] * grad_logits.shape[-1])
-
-        def outer(logits: Tensor) -> Tensor:  # Σ over frames and pixels of dlogits ⊗ logits
-            inputs = _wide(logits).reshape(flat.shape)
-            return torch.matmul(flat, inputs.transpose(1, 2)).sum(0)
-
-        grad_weight = torch.cat([outer(endo_logits), outer(exo_logits)], 1)
-        grad_bias = flat.sum((0, 2))
-        return (None, grad_endo.to(ctx.dtypes[0]), grad_exo.to(ctx.dtypes[1]),
-                grad_endo_logits.to(endo_logits.dtype), grad_exo_logits.to(exo_logits.dtype),
-                grad_weight, grad_bias)
+        target, endo, exo, endo_logits, exo_logits, weight, mask = ctx.saved_tensors
+        frames = target[..., 0, 0, 0].numel()
+        scale_recon, scale_exo = grad_recon / frames, grad_exo_rec / frames
+        flat = _frames(target, endo, exo, endo_logits, exo_logits)
+        grads = [torch.empty_like(v) for v in flat[1:]]  # in the inputs' dtypes
+        grad_weight = torch.zeros_like(weight)
+        grad_bias = torch.zeros_like(weight[:, 0])
+        for start in range(0, len(mask), ctx.chunk):
+            block = slice(start, start + ctx.chunk)
+            o, e, x, el, xl = (v[block] for v in flat)
+            m = mask[block]
+            x = _wide(x)
+            exo_error = x - o
+            gap = _wide(e) - x
+            grad_error = torch.addcmul(exo_error, m, gap).mul_(scale_recon)  # d loss / d ô
+            grad_endo = m * grad_error
+            grads[0][block] = grad_endo
+            grad_logits = gap.mul_(grad_error).mul_(m).mul_(1.0 - m)  # through σ'
+            grads[1][block] = grad_error.sub_(grad_endo).add_(exo_error.mul_(scale_exo))
+            for i, (logits, columns) in enumerate(((el, slice(0, 3)), (xl, slice(3, 6)))):
+                part = weight[:, columns].T.expand(len(o), 3, 3)
+                grads[2 + i][block] = torch.bmm(part, grad_logits)
+                outer = torch.bmm(grad_logits, _wide(logits).transpose(1, 2))
+                grad_weight[:, columns] += outer.sum(0)  # Σ over frames, pixels: dl ⊗ logits
+            grad_bias += grad_logits.sum((0, 2))
+        grads = [g.reshape(v.shape) for g, v in zip(grads, (endo, exo, endo_logits, exo_logits),
+                                                    strict=True)]
+        return (None, *grads, grad_weight, grad_bias, None)
 
 
 def separation_schedule(update: int, delay: int, ramp: int) -> float:

@@ -203,3 +203,40 @@ def test_fused_mixed_losses_match_autograd_values_and_gradients(chunk):
                                          params)
     for a, b in zip(grads, expected_grads, strict=True):
         torch.testing.assert_close(a, b)
+
+
+def test_fused_mix_under_bf16_autocast_computes_in_fp32():
+    """The agent calls the fused mix inside ``torch.autocast(bf16)`` with bf16 decoder outputs:
+    it must run (autocast would turn its matmuls into bf16 ones) and give the fp32 numbers of
+    those bf16 inputs, with gradients in the inputs' dtype."""
+    from seex.world_model.separated import mixed_image_losses
+
+    torch.manual_seed(0)
+    mixer = MaskMixer("sigmoid")
+    with torch.no_grad():
+        mixer.conv.weight.add_(0.3 * torch.randn_like(mixer.conv.weight))
+    target = torch.rand(2, 3, 3, 64, 64) - 0.5
+    inputs = [torch.randn(2, 3, 3, 64, 64).bfloat16().requires_grad_() for _ in range(4)]
+    with torch.autocast("cpu", torch.bfloat16):
+        mixed = mixed_image_losses(target, *inputs, mixer)
+    grads = torch.autograd.grad(mixed[0] + mixed[1], inputs)
+    wide = [x.detach().float().requires_grad_() for x in inputs]
+    expected = mixed_image_losses(target, *wide, mixer)
+    expected_grads = torch.autograd.grad(expected[0] + expected[1], wide)
+    for a, b in zip(mixed, expected, strict=True):
+        torch.testing.assert_close(a, b.detach())
+    assert mixed[2].dtype == torch.float32
+    for a, b in zip(grads, expected_grads, strict=True):
+        assert a.dtype == torch.bfloat16
+        torch.testing.assert_close(a.float(), b.bfloat16().float())
+
+
+@pytest.mark.parametrize("name", ["seex", "dreamer"])
+def test_a_bf16_world_model_update_runs_and_is_finite(name):
+    from seex.agent import make_agent
+
+    torch.manual_seed(0)
+    agent = make_agent(load_agent_config("debug", name, "toy", ["precision=bf16"]), ACTIONS)
+    metrics = agent.train(fake_batch(), reward="extrinsic", world_model_only=True)
+    assert metrics["wm/recon"] > 0 and all(torch.isfinite(torch.tensor(v))
+                                           for v in metrics.values())

@@ -135,8 +135,9 @@ def mixed_image_losses(target: Tensor, endo: Tensor, exo: Tensor, endo_logits: T
         the mask for the backward pass, which recomputes the rest per block.
     """
     if mixer.squash == "sigmoid":
-        return _SigmoidMixLosses.apply(_wide(target), endo, exo, endo_logits, exo_logits,
-                                       mixer.conv.weight.flatten(1), mixer.conv.bias, chunk)
+        with torch.autocast(target.device.type, enabled=False):  # its own dtypes (≥ fp32)
+            return _SigmoidMixLosses.apply(_wide(target), endo, exo, endo_logits, exo_logits,
+                                           mixer.conv.weight.flatten(1), mixer.conv.bias, chunk)
     mask = mixer(endo_logits, exo_logits)
     exo = exo.float()
     recon = exo + mask * (endo.float() - exo)

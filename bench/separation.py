@@ -5,12 +5,20 @@ object + video background), trains only SeeX's world model on uniformly sampled 
 every ``--eval-every`` updates scores the learned mask on fresh episodes
 (``seex.analysis.separation``) and prints ``act``: the nats per step by which the actions
 sharpen the endogenous prior (its KL with the actions shuffled in time minus with them as
-taken). ``--zero-actions`` is the control: the same run with the actions hidden from the model
-(all zeros), which must not separate the agent.
+taken) and which branch draws what (``seex.analysis.separation.region_errors``): ``e+ag`` /
+``e-ag`` the endo / exo image's error on the agent's pixels, ``e+la`` / ``e-la`` on the
+look-alike's (½ Σ (x̂ - o)² per frame; the JSON has every region and the mask's mean on each).
+``--zero-actions`` is the control: the same run with the actions hidden from the model (all
+zeros), which must not separate the agent. ``--checkpoint`` saves the agent at the end and
+``--resume`` continues from such a file (weights, optimisers and the update counter that drives
+the schedules), so that later phases can be tried from one trained model.
 
     python bench/separation.py --preset small --minutes 30
     python bench/separation.py --preset small --updates 1500 --zero-actions
     python bench/separation.py --updates 800 world_model.exo_rec_scale=3  # any agent override
+    python bench/separation.py --updates 1200 --checkpoint a.pt
+    python bench/separation.py --updates 600 --resume a.pt world_model.endo_kl_scale=30 \
+        world_model.exo_kl_scale=30 world_model.kl_delay=1200 world_model.kl_ramp=200
 """
 
 from __future__ import annotations

@@ -53,6 +53,8 @@ def parse() -> argparse.Namespace:
     parser.add_argument("--preset", default="small", help="agent preset (debug|small|paper)")
     parser.add_argument("--task", default="toy_reach", help="environment task")
     parser.add_argument("--distractors", default="driving", help="background source")
+    parser.add_argument("--lookalike", default="", help="toy_reach: look-alike path "
+                        "(lissajous|random; default: the environment's)")
     parser.add_argument("--minutes", type=float, default=0.0, help="wall-clock budget (0 = none)")
     parser.add_argument("--updates", type=int, default=2000,
                         help="maximum updates (with --resume: further updates)")
@@ -93,7 +95,8 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
     config = load_agent_config(args.preset, "seex", domain_of(args.task), args.overrides)
-    env = make_env(args.task, distractors=args.distractors, seed=args.seed)
+    options = {"lookalike": args.lookalike} if args.lookalike else {}
+    env = make_env(args.task, distractors=args.distractors, seed=args.seed, **options)
     agent = make_agent(config, env.action_space.shape[0], args.device)
     if args.resume:  # module weights, optimisers and the update counter (the schedules' clock)
         agent.load_state_dict(torch.load(args.resume, map_location=args.device))

@@ -55,7 +55,7 @@ def make_env(task: str, distractors="driving", seed: int = 0, render: str = "pap
         seed: seed of the first episode.
         render: ``"paper"`` (stock shadows and multisampling) or ``"fast"`` (both off, same
             geometry). Ignored by ``toy_reach``.
-        **kwargs: task-specific options (``toy_reach``: ``goal``, ``episode_steps``).
+        **kwargs: task-specific options (``toy_reach``: ``goal``, ``episode_steps``, ``lookalike``).
 
     Returns:
         A ``gymnasium.Env`` with ``obs["image"]`` uint8 (64, 64, 3) and ``info["agent_mask"]``

@@ -74,6 +74,29 @@ class Lissajous:
         return IMAGE_SIZE / 2 + self.amplitude * np.sin(angle)
 
 
+class RandomWalk:
+    """The ``lookalike="random"`` path: moved like the agent under a uniform random policy —
+    ``SPEED`` × U[-1, 1]² px per step, clipped to the canvas — by its own generator, never by
+    the actions. Under the random policy the two discs then have the same motion statistics and
+    only the actions tell them apart; unlike a Lissajous curve, the path cannot be predicted
+    from its past."""
+
+    def __init__(self, rng: np.random.Generator, steps: int):
+        position = rng.uniform(_LOW, _HIGH, 2)
+        path = [position]
+        for move in rng.uniform(-1.0, 1.0, (steps, 2)):
+            position = np.clip(position + SPEED * move, _LOW, _HIGH)
+            path.append(position)
+        self.path = np.stack(path)
+
+    def position(self, step: int) -> np.ndarray:
+        """Centre (x, y) in pixels at agent step ``step``."""
+        return self.path[step]
+
+
+LOOKALIKES = {"lissajous": Lissajous, "random": RandomWalk}
+
+
 def disc(centre: np.ndarray, radius: float) -> np.ndarray:
     """Boolean (64, 64) image of the pixels whose centres lie within ``radius`` of ``centre``."""
     return (_XX - centre[0]) ** 2 + (_YY - centre[1]) ** 2 <= radius**2
@@ -106,14 +129,20 @@ class ToyReach(gym.Env):
         seed: seed of the first episode (later episodes continue the generator).
         goal: ``"fixed"`` (at GOAL) or ``"random"`` (drawn per episode).
         episode_steps: agent steps per episode.
+        lookalike: the look-alike's path: ``"lissajous"`` (smooth, predictable from its past)
+            or ``"random"`` (a random walk like the agent's under a random policy).
     """
 
     metadata = {"render_modes": []}
 
     def __init__(self, source=None, seed: int = 0, goal: str = "fixed",
-                 episode_steps: int = EPISODE_STEPS):
+                 episode_steps: int = EPISODE_STEPS, lookalike: str = "lissajous"):
         if goal not in ("fixed", "random"):
             raise EnvConfigError(f"unknown goal mode {goal!r}; valid: 'fixed', 'random'")
+        if lookalike not in LOOKALIKES:
+            raise EnvConfigError(f"unknown look-alike path {lookalike!r}; valid: "
+                                 f"{', '.join(map(repr, LOOKALIKES))}")
+        self.lookalike = lookalike
         self.source, self.goal_mode, self.episode_steps = source, goal, int(episode_steps)
         self.action_space = action_space(2)
         self.observation_space = observation_space()
@@ -133,7 +162,8 @@ class ToyReach(gym.Env):
         agent_rng, path_rng, goal_rng, video_rng = (
             np.random.default_rng(s) for s in np.random.SeedSequence(episode_seed).spawn(4))
         self._agent = agent_rng.uniform(_LOW, _HIGH, 2)
-        self._path = Lissajous(path_rng)
+        self._path = (Lissajous(path_rng) if self.lookalike == "lissajous"
+                      else RandomWalk(path_rng, self.episode_steps))
         if self.goal_mode == "random":
             self._goal = goal_rng.uniform(_LOW, _HIGH, 2)
         if self.source is not None:

@@ -145,3 +145,30 @@ def test_passes_gymnasium_env_checker():
     from gymnasium.utils.env_checker import check_env
 
     check_env(make_env("toy_reach", distractors="random", seed=0), skip_render_check=True)
+
+
+def test_random_walk_lookalike_moves_like_the_agent_and_ignores_the_actions():
+    from seex.envs.errors import EnvConfigError
+    from seex.envs.toy import SPEED
+
+    env = make_env("toy_reach", distractors="driving", seed=0, lookalike="random")
+    rng = np.random.default_rng(0)
+    paths = []
+    for actions in (rng.uniform(-1, 1, (60, 2)), np.zeros((60, 2))):
+        env.reset(seed=3)
+        path = [env.step(a.astype(np.float32))[4]["distractor_state"] for a in actions]
+        paths.append(np.array(path) * 64)
+    np.testing.assert_array_equal(paths[0], paths[1])  # the actions never move it
+    steps = np.abs(np.diff(paths[0], axis=0))
+    assert steps.max() <= SPEED + 1e-4 and steps.mean() > 0.3 * SPEED  # agent-like speed
+    # not a smooth curve: its increments are uncorrelated (a Lissajous path's are ≈ 1)
+    moves = np.diff(paths[0], axis=0)
+    lag = [np.corrcoef(moves[:-1, i], moves[1:, i])[0, 1] for i in range(2)]
+    assert max(abs(c) for c in lag) < 0.4
+    smooth = make_env("toy_reach", distractors="none", seed=0)
+    smooth.reset(seed=3)
+    curve = np.diff([smooth.step(np.zeros(2, np.float32))[4]["distractor_state"]
+                     for _ in range(60)], axis=0)
+    assert min(np.corrcoef(curve[:-1, i], curve[1:, i])[0, 1] for i in range(2)) > 0.9
+    with pytest.raises(EnvConfigError, match="unknown look-alike path 'spiral'.*'random'"):
+        make_env("toy_reach", distractors="none", seed=0, lookalike="spiral")

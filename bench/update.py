@@ -28,12 +28,14 @@ APS) get a ``skill`` entry in the batch as the training loop stores it (resample
     python bench/update.py --presets small --agents seex,dreamer     # commas work too
     python bench/update.py --presets small --agents all seex@intrinsic.heads=10
     python bench/update.py --presets paper --repeats 1 --merge  # keep the other presets' rows
+    python bench/update.py --presets small --rounds 3  # agents in turn, medians over rounds
 
 Writes ``bench/results/update.json``:
 ``{"machine": ..., "results": {PRESET: {AGENT: {"ms_per_update", "ms_world_model",
 "ms_intrinsic", "ms_intrinsic_reward", "ms_behavior", "peak_mb", ...}}},
 "seex_over_dreamer": {PRESET: ratio}, "intrinsic_k10_over_k5": {PRESET: ratio}, ...}``
-(one top-level entry per ratio of :data:`RATIOS`, with the presets that had both agents).
+(one top-level entry per ratio of :data:`RATIOS`, with the presets that had both agents; with
+``--rounds N > 1`` also ``<ratio>_rounds``: that ratio in each round, sorted).
 ``ms_intrinsic_reward`` (the forward pass of the intrinsic reward in imagination) is part of
 ``ms_behavior``; the other phases add up to ``ms_per_update`` but for the metrics' sync.
 
@@ -76,6 +78,10 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--device", default="cpu", help="torch device")
     parser.add_argument("--repeats", type=int, default=5, help="timed updates (median)")
     parser.add_argument("--warmup", type=int, default=2, help="untimed updates first")
+    parser.add_argument("--rounds", type=int, default=1,
+                        help="measure every agent this many times in turn (a fresh agent each "
+                             "round) and report per-agent medians over rounds: robust to the "
+                             "machine's speed drifting while the agents are timed one by one")
     parser.add_argument("--threads", type=int, default=2, help="torch CPU threads")
     parser.add_argument("--out", default="bench/results/update.json", help="JSON output")
     parser.add_argument("--merge", action="store_true",
@@ -241,22 +247,44 @@ def main(argv: list[str] | None = None) -> None:
     results = previous_results(out, where) if args.merge else {}
     print(f"{'preset':<7}{'agent':<26}{'ms/update':>10}{'wm':>9}{'intr':>8}{'reward':>8}"
           f"{'behav':>9}{'peak MB':>9}")
+    spread: dict[str, dict[str, list[float]]] = {label: {} for label in RATIOS}
     for preset in args.presets:
-        results[preset] = {}
-        for spec in args.agents:
-            row = measure(preset, spec, args)
-            results[preset][spec] = row
-            print(f"{preset:<7}{spec:<26}{row['ms_per_update']:>10.0f}"
-                  f"{row['ms_world_model']:>9.0f}{row['ms_intrinsic']:>8.0f}"
-                  f"{row['ms_intrinsic_reward']:>8.0f}{row['ms_behavior']:>9.0f}"
-                  f"{row['peak_mb']:>9.0f}", flush=True)
+        rounds: list[dict[str, dict]] = []
+        for index in range(args.rounds):
+            rounds.append({})
+            for spec in args.agents:
+                row = measure(preset, spec, args)
+                rounds[-1][spec] = row
+                label = spec if args.rounds == 1 else f"{spec} [{index + 1}/{args.rounds}]"
+                print(f"{preset:<7}{label:<26}{row['ms_per_update']:>10.0f}"
+                      f"{row['ms_world_model']:>9.0f}{row['ms_intrinsic']:>8.0f}"
+                      f"{row['ms_intrinsic_reward']:>8.0f}{row['ms_behavior']:>9.0f}"
+                      f"{row['peak_mb']:>9.0f}", flush=True)
+        results[preset] = {spec: combine([r[spec] for r in rounds]) for spec in args.agents}
+        for label, by_preset in ratios({str(i): r for i, r in enumerate(rounds)}).items():
+            if by_preset:
+                spread[label][preset] = sorted(by_preset.values())
     measured = ratios(results)
     for label, by_preset in measured.items():
         for preset, ratio in by_preset.items():
-            print(f"{preset:<7}{label} = {ratio:.2f}x")
+            values = spread[label].get(preset, [])
+            rounds_note = (f" (rounds {values[0]:.2f}-{values[-1]:.2f})"
+                           if len(values) > 1 else "")
+            print(f"{preset:<7}{label} = {ratio:.2f}x{rounds_note}")
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"machine": where, "results": results, **measured},
+    extra = {f"{label}_rounds": v for label, v in spread.items() if args.rounds > 1 and v}
+    out.write_text(json.dumps({"machine": where, "results": results, **measured, **extra},
                               indent=1) + "\n")
+
+
+def combine(rows: list[dict]) -> dict:
+    """One row from the rounds of one agent: median of each time, the highest peak."""
+    row = dict(rows[0])
+    for key in [k for k in row if k.startswith("ms_")]:
+        row[key] = statistics.median(r[key] for r in rows)
+    row["peak_mb"] = max(r["peak_mb"] for r in rows)
+    row["rounds"] = len(rows)
+    return row
 
 
 if __name__ == "__main__":

@@ -154,3 +154,15 @@ def test_mix_times_the_four_layouts_of_the_mask_contraction(tmp_path):
     assert set(data["ms_forward_backward"]) == {"bmm", "matmul", "einsum", "conv2d"}
     assert all(positive(v) for v in data["ms_forward_backward"].values())
     assert data["over_bmm"]["bmm"] == 1.0 and all(positive(v) for v in data["over_bmm"].values())
+
+
+def test_update_rounds_take_medians_and_report_each_rounds_ratio(tmp_path):
+    data = run_bench("update.py", tmp_path / "update.json", "--presets", "debug", "--agents",
+                     "seex", "dreamer", "--repeats", "1", "--warmup", "1", "--threads", "1",
+                     "--rounds", "2")
+    rows = data["results"]["debug"]
+    assert rows["seex"]["rounds"] == rows["dreamer"]["rounds"] == 2
+    spread = data["seex_over_dreamer_rounds"]["debug"]
+    assert len(spread) == 2 and spread == sorted(spread) and all(positive(r) for r in spread)
+    seex, dreamer = rows["seex"]["ms_per_update"], rows["dreamer"]["ms_per_update"]
+    assert data["seex_over_dreamer"]["debug"] == pytest.approx(seex / dreamer)

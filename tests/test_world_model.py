@@ -240,3 +240,35 @@ def test_a_bf16_world_model_update_runs_and_is_finite(name):
     metrics = agent.train(fake_batch(), reward="extrinsic", world_model_only=True)
     assert metrics["wm/recon"] > 0 and all(torch.isfinite(torch.tensor(v))
                                            for v in metrics.values())
+
+
+def test_inverse_dynamics_head_is_off_by_default_and_trains_only_the_endo_branch():
+    """``world_model.inverse_scale`` (beyond the paper): absent at 0; when on, ``wm/inverse``
+    is a scaled loss whose gradient reaches the endo encoder, never the exo branch, and the
+    action of a pair that crosses an episode start is not read."""
+    plain = world_model("seex")
+    assert not hasattr(plain, "inverse")
+    data = prepare_batch(fake_batch(), ACTIONS, torch.device("cpu"))
+    assert "wm/inverse" not in plain.loss(data, use_reward=False).losses
+
+    torch.manual_seed(0)
+    model = world_model("seex", "world_model.inverse_scale=2.5")
+    output = model.loss(data, use_reward=False)
+    assert output.scales["wm/inverse"] == 2.5 and torch.isfinite(output.losses["wm/inverse"])
+    model.zero_grad()
+    output.losses["wm/inverse"].backward()
+    endo = [p.grad for p in model.endo.encoder.parameters()]
+    exo = [p.grad for p in model.exo.parameters()]
+    assert any(g is not None and g.abs().sum() > 0 for g in endo)
+    assert all(g is None or g.abs().sum() == 0 for g in exo)
+
+    batch = fake_batch()
+    batch["is_first"][:, 3] = True  # an episode starts at step 3
+    data = prepare_batch(batch, ACTIONS, torch.device("cpu"))
+    other = prepare_batch({**batch, "action": batch["action"].clone()}, ACTIONS,
+                          torch.device("cpu"))
+    other.action[:, 3] += 5.0  # the action "before" a first step is never a transition
+    feat = model.observe(data)["endo"].post.feat().detach()
+    assert model.inverse_loss(data, feat) == model.inverse_loss(other, feat)
+    other.action[:, 4] += 5.0
+    assert model.inverse_loss(data, feat) < model.inverse_loss(other, feat)

@@ -74,6 +74,10 @@ class WorldModelConfig:
         "sigmoid", "final mask m from the 1×1 conv of the two masks: 'sigmoid' of its 3 "
         "outputs, or 'softmax' over endo/exo of its 6 outputs (same function class)")
     image_scale: float = _field(1.0, "weight of the (mixed) image reconstruction loss")
+    inverse_scale: float = _field(
+        0.0, "beyond the paper: weight of an inverse-dynamics head that predicts a_{t-1} from "
+        "[s+_{t-1}, s+_t] (wm/inverse; it pulls what the actions move into s+); 0 = off, as in "
+        "the paper")
     reward_scale: float = _field(1.0, "weight of the reward loss (when a reward is learned)")
     reward_layers: int = _field(4, "hidden layers of the reward head")
     reward_units: int = _field(400, "hidden width of the reward head")

@@ -42,6 +42,9 @@ class WorldModel(nn.Module, abc.ABC):
         self.config = config
         self.endo = endo
         self.reward = MLP(endo.feat_size, 1, config.reward_layers, config.reward_units)
+        if config.inverse_scale > 0:  # an extension, off by default (not in the paper)
+            self.inverse = MLP(2 * endo.feat_size, endo.rssm.action_size, config.reward_layers,
+                               config.reward_units)
 
     def branch(self, name: str) -> Branch:
         """The branch called ``name`` (``"endo"`` or ``"exo"``)."""
@@ -77,6 +80,9 @@ class WorldModel(nn.Module, abc.ABC):
             predicted = self.reward(observed["endo"].post.feat()).squeeze(-1)
             losses["wm/reward"] = 0.5 * (predicted.float() - data.reward).square().mean()
             scales["wm/reward"] = self.config.reward_scale
+        if self.config.inverse_scale > 0:
+            losses["wm/inverse"] = self.inverse_loss(data, observed["endo"].post.feat())
+            scales["wm/inverse"] = self.config.inverse_scale
         if set(losses) != set(scales):
             raise RuntimeError(f"loss keys {sorted(losses)} differ from scales {sorted(scales)}")
         for key in [key for key, scale in scales.items() if scale == 0]:
@@ -86,6 +92,17 @@ class WorldModel(nn.Module, abc.ABC):
             del scales[key]
         total = sum(scales[key] * value for key, value in losses.items())
         return WorldModelOutput(observed, losses, scales, total, metrics)
+
+    def inverse_loss(self, data: Batch, feat: Tensor) -> Tensor:
+        """``wm/inverse``: ``½ ‖â_{t-1} - a_{t-1}‖²`` with ``â_{t-1} = I([s⁺_{t-1}, s⁺_t])``,
+        averaged over the transitions inside episodes (a pair whose second step starts an
+        episode has no action). Its gradient reaches the endogenous posterior: s⁺ must hold
+        whatever the actions changed between two frames."""
+        pairs = torch.cat([feat[:, :-1], feat[:, 1:]], -1)
+        predicted = self.inverse(pairs).float()
+        inside = (~data.is_first[:, 1:]).float()
+        error = 0.5 * (predicted - data.action[:, 1:]).square().sum(-1)
+        return (error * inside).sum() / inside.sum().clamp(min=1.0)
 
     def kl_scales(self, update: int) -> dict[str, float]:
         """Weight of each branch's KL term at this update."""

@@ -127,7 +127,8 @@ def main() -> None:
         curve.append({"updates": update, "minutes": minutes, **scores,
                       "recon": metrics["wm/recon"], "exo_rec": exo_rec,
                       "endo_kl": metrics["wm/endo/kl_value"],
-                      "exo_kl": metrics["wm/exo/kl_value"], **actions, **regions})
+                      "exo_kl": metrics["wm/exo/kl_value"], **actions, **regions,
+                      **({"inverse": metrics["wm/inverse"]} if "wm/inverse" in metrics else {})})
         print(f"{update:7d} {minutes:6.2f} {scores['mask_iou']:6.3f} {scores['soft_iou']:6.3f} "
               f"{scores.get('distractor_iou', float('nan')):6.3f} "
               f"{scores.get('objects_iou', float('nan')):6.3f} {scores['mask_area']:6.3f} "

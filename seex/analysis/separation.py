@@ -146,16 +146,23 @@ def episode_batch(episode: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
 
 
 @torch.no_grad()
-def episode_masks(agent: Any, episode: dict[str, np.ndarray],
-                  zero_actions: bool = False) -> np.ndarray:
-    """The world model's final mask, channel-averaged, over one episode ``[L + 1, 64, 64]``."""
+def episode_parts(agent: Any, episode: dict[str, np.ndarray],
+                  zero_actions: bool = False) -> tuple[Batch, dict[str, torch.Tensor]]:
+    """One episode through the world model's posteriors: the prepared batch and
+    :meth:`decode_parts` (``endo``, ``exo``, ``mask``, ``recon``), each ``[1, L + 1, ...]``."""
     batch = episode_batch(episode)
     if zero_actions:
         batch["action"].zero_()
     data: Batch = agent.prepare(batch)
     world_model = agent.world_model
     with agent.autocast():
-        parts = world_model.decode_parts(world_model.observe(data))
+        return data, world_model.decode_parts(world_model.observe(data))
+
+
+def episode_masks(agent: Any, episode: dict[str, np.ndarray],
+                  zero_actions: bool = False) -> np.ndarray:
+    """The world model's final mask, channel-averaged, over one episode ``[L + 1, 64, 64]``."""
+    parts = episode_parts(agent, episode, zero_actions)[1]
     return parts["mask"][0].float().mean(1).cpu().numpy()
 
 
@@ -229,13 +236,7 @@ def region_errors(agent: Any, rollouts: list[dict[str, np.ndarray]],
     sums: dict[str, float] = {}
     frames = 0
     for episode in rollouts:
-        batch = episode_batch(episode)
-        if zero_actions:
-            batch["action"].zero_()
-        data: Batch = agent.prepare(batch)
-        world_model = agent.world_model
-        with agent.autocast():
-            parts = world_model.decode_parts(world_model.observe(data))
+        data, parts = episode_parts(agent, episode, zero_actions)
         target = data.image[0].float()
         regions = {"agent": torch.from_numpy(episode["agent_mask"])}
         if "distractor_mask" in episode:

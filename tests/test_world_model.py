@@ -272,3 +272,20 @@ def test_inverse_dynamics_head_is_off_by_default_and_trains_only_the_endo_branch
     assert model.inverse_loss(data, feat) == model.inverse_loss(other, feat)
     other.action[:, 4] += 5.0
     assert model.inverse_loss(data, feat) < model.inverse_loss(other, feat)
+
+
+def test_kl_weights_follow_the_separation_schedule_unless_given_their_own():
+    shared = world_model("seex", "world_model.separation_delay=200",
+                         "world_model.separation_ramp=200", "world_model.endo_kl_scale=30",
+                         "world_model.exo_kl_scale=5")
+    assert shared.kl_scales(100) == {"endo": 1.0, "exo": 1.0}
+    assert shared.kl_scales(299) == pytest.approx({"endo": 1 + 29 * 0.5, "exo": 1 + 4 * 0.5})
+    assert shared.kl_scales(10_000) == {"endo": 30.0, "exo": 5.0}
+    own = world_model("seex", "world_model.separation_delay=200",
+                      "world_model.separation_ramp=200", "world_model.endo_kl_scale=30",
+                      "world_model.exo_kl_scale=5", "world_model.kl_delay=1000",
+                      "world_model.kl_ramp=100")
+    assert own.kl_scales(500) == {"endo": 1.0, "exo": 1.0}  # Exo-Rec is on, the KL not yet
+    assert own.progress(500) == 1.0
+    assert own.kl_scales(1049) == pytest.approx({"endo": 1 + 29 * 0.5, "exo": 1 + 4 * 0.5})
+    assert own.kl_scales(1100) == {"endo": 30.0, "exo": 5.0}

@@ -205,7 +205,8 @@ def test_region_errors_split_each_image_loss_by_region(toy):
         assert split == pytest.approx(total / frames, rel=1e-4)
     masks = [errors[f"mask_{r}"] for r in ("agent", "lookalike", "rest")]
     assert all(0.0 < m < 1.0 for m in masks)
-    # the look-alike region excludes the agent's pixels (it is drawn below the agent)
+    # an untrained model errs everywhere: the look-alike's ≈ 6 % of the pixels weigh less
+    # than the ≈ 88 % of the rest
     assert errors["err_recon_lookalike"] < errors["err_recon_rest"]
     torch.manual_seed(2)
     given = score_rollouts(agent, episodes)

@@ -94,7 +94,7 @@ class RandomWalk:
         return self.path[step]
 
 
-LOOKALIKES = {"lissajous": Lissajous, "random": RandomWalk}
+LOOKALIKES = ("lissajous", "random")
 
 
 def disc(centre: np.ndarray, radius: float) -> np.ndarray:

@@ -93,7 +93,7 @@ def _wide(x: Tensor) -> Tensor:
 
 def _mix_logits(endo: Tensor, exo: Tensor, weight: Tensor, bias: Tensor) -> Tensor:
     """The 1×1 conv ``[..., 3+3, H, W] → [..., O, H, W]`` as two channel contractions: the same
-    numbers as ``conv2d``, about 5× faster on a CPU for six channels, and no concatenation."""
+    numbers as ``conv2d``, several times faster on a CPU (``bench/mix.py``), no concatenation."""
     weight = _wide(weight)
     logits = _channel_matmul(weight[:, :3], _wide(endo))
     logits = logits + _channel_matmul(weight[:, 3:], _wide(exo))
@@ -157,22 +157,22 @@ class _SigmoidMixLosses(torch.autograd.Function):
     @staticmethod
     def forward(ctx, target, endo, exo, endo_logits, exo_logits, weight, bias, chunk):
         flat = _frames(target, endo, exo, endo_logits, exo_logits)
-        weight, bias = _wide(weight), _wide(bias)[:, None]
         mask = torch.empty(flat[0].shape, dtype=flat[0].dtype, device=target.device)
         recon = target.new_zeros(())
         exo_rec = target.new_zeros(())
         for start in range(0, len(mask), chunk):
             o, e, x, el, xl = (v[start:start + chunk] for v in flat)
             m = mask[start:start + chunk]
-            logits = torch.baddbmm(bias, weight[:, :3].expand(len(o), 3, 3), _wide(el))
-            torch.sigmoid(logits.baddbmm_(weight[:, 3:].expand(len(o), 3, 3), _wide(xl)), out=m)
+            # [n, 3, H·W] blocks: the mixer's logits with the bias on the channel dim
+            torch.sigmoid(_mix_logits(el[..., None], xl[..., None], weight, bias)[..., 0],
+                          out=m)
             x = _wide(x)
             exo_error = x - o
             recon_error = torch.addcmul(exo_error, m, _wide(e) - x)  # m ⊙ ô⁺ + (1-m) ⊙ ô⁻ - o
             recon += recon_error.square().sum()
             exo_rec += exo_error.square().sum()
         frames = target[..., 0, 0, 0].numel()
-        ctx.save_for_backward(target, endo, exo, endo_logits, exo_logits, weight, mask)
+        ctx.save_for_backward(target, endo, exo, endo_logits, exo_logits, _wide(weight), mask)
         ctx.chunk = chunk
         ctx.mark_non_differentiable(mask)
         return 0.5 * recon / frames, 0.5 * exo_rec / frames, mask.reshape(target.shape)

@@ -166,3 +166,13 @@ def test_update_rounds_take_medians_and_report_each_rounds_ratio(tmp_path):
     assert len(spread) == 2 and spread == sorted(spread) and all(positive(r) for r in spread)
     seex, dreamer = rows["seex"]["ms_per_update"], rows["dreamer"]["ms_per_update"]
     assert data["seex_over_dreamer"]["debug"] == pytest.approx(seex / dreamer)
+
+
+def test_decoder_bench_times_both_bias_placements(tmp_path):
+    data = run_bench("decoder.py", tmp_path / "decoder.json", "--preset", "debug", "--frames",
+                     "4", "--repeats", "2")
+    rows = data["forward_backward"]
+    assert set(rows) == {"3ch_fp32", "3ch_bf16", "6ch_fp32", "6ch_bf16"}
+    for row in rows.values():
+        assert positive(row["ms_seex"]) and positive(row["ms_sequential"])
+        assert row["sequential_over_seex"] == pytest.approx(row["ms_sequential"] / row["ms_seex"])

@@ -153,3 +153,54 @@ def test_decoder_first_layer_equals_its_transposed_conv():
     x = torch.randn(7, decoder.width)
     reference = decoder.net[0](x.reshape(7, decoder.width, 1, 1))
     torch.testing.assert_close(decoder.first_layer(x), reference, rtol=1e-5, atol=1e-5)
+
+
+def test_channel_bias_equals_the_broadcast_add_in_values_and_gradients():
+    from seex.nets.conv import channel_bias
+
+    torch.manual_seed(0)
+    x = torch.randn(4, 5, 6, 7, requires_grad=True)
+    bias = torch.randn(5, requires_grad=True)
+    grad = torch.randn(4, 5, 6, 7)
+    out = channel_bias(x, bias)
+    torch.testing.assert_close(out, x + bias[:, None, None])
+    got = torch.autograd.grad(out, (x, bias), grad)
+    expected = torch.autograd.grad(x + bias[:, None, None], (x, bias), grad)
+    for a, b in zip(got, expected, strict=True):
+        torch.testing.assert_close(a, b)
+    # bf16 activations, fp32 bias: output in bf16, bias gradient an fp32 sum of the bf16 grad
+    low = x.detach().bfloat16().requires_grad_()
+    out = channel_bias(low, bias)
+    assert out.dtype == torch.bfloat16
+    grad_x, grad_bias = torch.autograd.grad(out, (low, bias), grad.bfloat16())
+    assert grad_x.dtype == torch.bfloat16 and grad_bias.dtype == torch.float32
+    torch.testing.assert_close(grad_bias, grad.bfloat16().float().sum((0, 2, 3)))
+
+
+def test_decoder_adds_the_bias_after_its_convs_only_in_reduced_precision(monkeypatch):
+    from seex.nets import conv
+
+    calls = []
+    original = conv.channel_bias
+    monkeypatch.setattr(conv, "channel_bias", lambda x, b: calls.append(x.dtype) or original(x, b))
+    torch.manual_seed(0)
+    decoder = ConvDecoder(10, depth=4, outputs=6)
+    feat = torch.randn(5, 10)
+
+    def sequential():  # every layer a PyTorch module, the bias inside each conv
+        x = decoder.first_layer(decoder.linear(feat).reshape(-1, decoder.width))
+        return decoder.net[1:](x)
+
+    torch.testing.assert_close(decoder(feat), sequential())
+    assert calls == []  # fp32: the bias stays inside the conv (faster there)
+    with torch.autocast("cpu", torch.bfloat16):
+        out = decoder(feat)
+        reference = sequential()
+    assert calls == [torch.bfloat16] * 3  # the three convs after the first layer
+    assert out.dtype == torch.bfloat16
+    torch.testing.assert_close(out.float(), reference.float(), rtol=2e-2, atol=2e-2)
+    params = [p for name, p in decoder.named_parameters() if "bias" in name]
+    got = torch.autograd.grad(out.float().square().sum(), params)
+    expected = torch.autograd.grad(reference.float().square().sum(), params)
+    for a, b in zip(got, expected, strict=True):
+        torch.testing.assert_close(a, b, rtol=3e-2, atol=3e-2)

@@ -87,7 +87,14 @@ class ConvDecoder(nn.Module):
         x = self.first_layer(self.linear(feat).reshape(-1, self.width))
         if self.channels_last:
             x = x.contiguous(memory_format=torch.channels_last)
-        return self.net[1:](x).reshape(*lead, self.outputs, 64, 64)
+        separate_bias = _reduced_precision_cpu(x)
+        for module in self.net[1:]:
+            if separate_bias and isinstance(module, nn.ConvTranspose2d):
+                x = nn.functional.conv_transpose2d(x, module.weight, None, module.stride)
+                x = channel_bias(x, module.bias)
+            else:
+                x = module(x)
+        return x.reshape(*lead, self.outputs, 64, 64)
 
     def first_layer(self, x: Tensor) -> Tensor:
         """The first transposed conv on its ``1 × 1`` input, ``[N, 32·depth]`` → ``[N, 4·depth,
@@ -97,3 +104,34 @@ class ConvDecoder(nn.Module):
         weight = layer.weight.flatten(1)  # [in, out · 5 · 5]
         out = nn.functional.linear(x, weight.T).unflatten(-1, layer.weight.shape[1:])
         return out + layer.bias[:, None, None].to(out.dtype)
+
+
+def _reduced_precision_cpu(x: Tensor) -> bool:
+    """Whether convs on ``x`` run in bf16/fp16 on a CPU (the input's dtype or autocast)."""
+    return x.device.type == "cpu" and (x.dtype in (torch.bfloat16, torch.float16)
+                                       or torch.is_autocast_enabled("cpu"))
+
+
+def channel_bias(x: Tensor, bias: Tensor) -> Tensor:
+    """``x [N, C, H, W] + bias [C]`` in ``x``'s dtype, the bias gradient summed per channel in
+    fp32 over contiguous rows.
+
+    The decoder's transposed convs add their bias this way when they run in bf16 on a CPU:
+    there oneDNN's backward spends about as long on the bias gradient as on the input and
+    weight gradients together (the ``small`` decoder: 1.15× faster this way, ``bench/decoder.py``).
+    In fp32 the bias inside the conv is faster (0.9–0.96×) and is kept."""
+    return _ChannelBias.apply(x, bias)
+
+
+class _ChannelBias(torch.autograd.Function):
+    """Forward and backward of :func:`channel_bias`."""
+
+    @staticmethod
+    def forward(ctx, x: Tensor, bias: Tensor) -> Tensor:
+        ctx.bias_dtype = bias.dtype
+        return x + bias.to(x.dtype)[:, None, None]
+
+    @staticmethod
+    def backward(ctx, grad: Tensor) -> tuple[Tensor, Tensor]:
+        rows = grad.reshape(*grad.shape[:2], -1)  # [N, C, H·W]
+        return grad, rows.sum(-1, dtype=torch.float32).sum(0).to(ctx.bias_dtype)

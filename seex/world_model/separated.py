@@ -110,9 +110,10 @@ def _channel_matmul(weight: Tensor, x: Tensor) -> Tensor:
     return out.reshape(*x.shape[:-3], weight.shape[0], *x.shape[-2:])
 
 
-MIX_CHUNK = 32
-"""Frames per block of the fused mask mix: each block's ~10 temporaries (32 × 3 × 64 × 64 fp32,
-1.5 MiB each) stay in a core's cache instead of streaming full-batch tensors through memory."""
+MIX_CHUNK = 8
+"""Frames per block of the fused mask mix: each block's temporaries (8 × 3 × 64 × 64 fp32,
+384 KiB each) stay in a core's cache instead of streaming full-batch tensors through memory
+(8 was measured faster than 32, 64 and the whole batch at the ``small`` preset)."""
 
 
 def mixed_image_losses(target: Tensor, endo: Tensor, exo: Tensor, endo_logits: Tensor,
@@ -130,9 +131,11 @@ def mixed_image_losses(target: Tensor, endo: Tensor, exo: Tensor, endo_logits: T
     Returns:
         ``(recon, exo_rec, mask)``: mean over frames of ``-ln N(o; m ⊙ ô⁺ + (1 - m) ⊙ ô⁻, 1)``
         and of ``-ln N(o; ô⁻, 1)`` (without constants), and the mask ``m`` (no gradient). The
-        sigmoid mixer uses a fused forward/backward computed block by block over the frames
-        (same values and gradients as autograd's, ``tests/test_world_model.py``): it saves only
-        the mask for the backward pass, which recomputes the rest per block.
+        sigmoid mixer is one fused function computed block by block over the frames (same
+        values and gradients as autograd's, ``tests/test_world_model.py``): both losses are
+        sums of squares, so their gradients per unit of upstream gradient are known in the
+        forward pass, where every intermediate is at hand in cache; the backward pass only
+        scales them.
     """
     if mixer.squash == "sigmoid":
         with torch.autocast(target.device.type, enabled=False):  # its own dtypes (≥ fp32)
@@ -151,62 +154,75 @@ def _frames(*images: Tensor) -> list[Tensor]:
 
 
 class _SigmoidMixLosses(torch.autograd.Function):
-    """Fused forward/backward of the sigmoid mask mix and both image losses (see
-    :func:`mixed_image_losses`), in blocks of ``chunk`` frames computed in at least fp32."""
+    """Fused sigmoid mask mix and both image losses (see :func:`mixed_image_losses`), in blocks
+    of ``chunk`` frames computed in at least fp32.
+
+    With ``r = m ⊙ ô⁺ + (1 - m) ⊙ ô⁻ - o``, ``d = ô⁻ - o``, ``m = σ(W⁺ l⁺ + W⁻ l⁻ + b)`` per
+    pixel, ``recon = Σ r² / 2N`` and ``exo_rec = Σ d² / 2N``, the forward pass stores (times N)
+    ``∂recon/∂ô⁺ = m r``, ``∂recon/∂ô⁻ = (1 - m) r``, ``∂exo_rec/∂ô⁻ = d``,
+    ``∂recon/∂l^± = W^±ᵀ g`` with ``g = r ⊙ (ô⁺ - ô⁻) ⊙ m ⊙ (1 - m)``, and the mixer's
+    ``Σ g l^±ᵀ`` and ``Σ g``; backward multiplies them by the upstream gradients.
+    """
 
     @staticmethod
     def forward(ctx, target, endo, exo, endo_logits, exo_logits, weight, bias, chunk):
-        flat = _frames(target, endo, exo, endo_logits, exo_logits)
-        mask = torch.empty(flat[0].shape, dtype=flat[0].dtype, device=target.device)
-        recon = target.new_zeros(())
-        exo_rec = target.new_zeros(())
+        o_all, e_all, x_all, el_all, xl_all = _frames(target, endo, exo, endo_logits,
+                                                      exo_logits)
+        wide = o_all.dtype  # fp32, or fp64
+        weight, bias = weight.to(wide), bias.to(wide)
+        plus, minus = weight[:, :3], weight[:, 3:]
+        mask = torch.empty(o_all.shape, dtype=wide, device=o_all.device)
+        # per unit of upstream gradient, times N: recon w.r.t. ô⁺, ô⁻, l⁺, l⁻; exo_rec w.r.t. ô⁻
+        parts = [torch.empty_like(mask) for _ in range(5)]
+        d_endo, d_exo, d_endo_logits, d_exo_logits, d_exo_rec = parts
+        d_weight = torch.zeros_like(weight)
+        d_bias = torch.zeros_like(bias)
+        recon = o_all.new_zeros(())
+        exo_rec = o_all.new_zeros(())
         for start in range(0, len(mask), chunk):
-            o, e, x, el, xl = (v[start:start + chunk] for v in flat)
-            m = mask[start:start + chunk]
-            # [n, 3, H·W] blocks: the mixer's logits with the bias on the channel dim
-            torch.sigmoid(_mix_logits(el[..., None], xl[..., None], weight, bias)[..., 0],
-                          out=m)
-            x = _wide(x)
-            exo_error = x - o
-            recon_error = torch.addcmul(exo_error, m, _wide(e) - x)  # m ⊙ ô⁺ + (1-m) ⊙ ô⁻ - o
-            recon += recon_error.square().sum()
-            exo_rec += exo_error.square().sum()
+            block = slice(start, start + chunk)
+            o = o_all[block]
+            n = len(o)
+            el, xl = el_all[block].to(wide), xl_all[block].to(wide)
+            m = mask[block]
+            logits = torch.baddbmm(bias[:, None].expand(n, 3, 1), plus.expand(n, 3, 3), el)
+            torch.sigmoid(logits.baddbmm_(minus.expand(n, 3, 3), xl), out=m)
+            x = x_all[block].to(wide, memory_format=torch.contiguous_format, copy=True)
+            gap = e_all[block].to(wide, memory_format=torch.contiguous_format,
+                                  copy=True).sub_(x)  # ô⁺ - ô⁻
+            exo_error = x.sub_(o)  # d = ô⁻ - o
+            error = torch.addcmul(exo_error, m, gap)  # r
+            recon += torch.dot(error.view(-1), error.view(-1))
+            exo_rec += torch.dot(exo_error.view(-1), exo_error.view(-1))
+            d_exo_rec[block] = exo_error
+            endo_part = torch.mul(m, error, out=d_endo[block])  # m r
+            torch.sub(error, endo_part, out=d_exo[block])  # (1 - m) r
+            grad = gap.mul_(endo_part).mul_(1.0 - m)  # g = r (ô⁺ - ô⁻) m (1 - m)
+            torch.bmm(plus.T.expand(n, 3, 3), grad, out=d_endo_logits[block])
+            torch.bmm(minus.T.expand(n, 3, 3), grad, out=d_exo_logits[block])
+            d_weight[:, :3] += torch.bmm(grad, el.transpose(1, 2)).sum(0)
+            d_weight[:, 3:] += torch.bmm(grad, xl.transpose(1, 2)).sum(0)
+            d_bias += grad.sum((0, 2))
         frames = target[..., 0, 0, 0].numel()
-        ctx.save_for_backward(target, endo, exo, endo_logits, exo_logits, _wide(weight), mask)
-        ctx.chunk = chunk
+        ctx.save_for_backward(*parts, d_weight, d_bias)
+        ctx.frames = frames
+        ctx.inputs = [(x.shape, x.dtype) for x in (endo, exo, endo_logits, exo_logits)]
         ctx.mark_non_differentiable(mask)
         return 0.5 * recon / frames, 0.5 * exo_rec / frames, mask.reshape(target.shape)
 
     @staticmethod
     def backward(ctx, grad_recon, grad_exo_rec, grad_mask):
-        target, endo, exo, endo_logits, exo_logits, weight, mask = ctx.saved_tensors
-        frames = target[..., 0, 0, 0].numel()
-        scale_recon, scale_exo = grad_recon / frames, grad_exo_rec / frames
-        flat = _frames(target, endo, exo, endo_logits, exo_logits)
-        grads = [torch.empty_like(v) for v in flat[1:]]  # in the inputs' dtypes
-        grad_weight = torch.zeros_like(weight)
-        grad_bias = torch.zeros_like(weight[:, 0])
-        for start in range(0, len(mask), ctx.chunk):
-            block = slice(start, start + ctx.chunk)
-            o, e, x, el, xl = (v[block] for v in flat)
-            m = mask[block]
-            x = _wide(x)
-            exo_error = x - o
-            gap = _wide(e) - x
-            grad_error = torch.addcmul(exo_error, m, gap).mul_(scale_recon)  # d loss / d ô
-            grad_endo = m * grad_error
-            grads[0][block] = grad_endo
-            grad_logits = gap.mul_(grad_error).mul_(m).mul_(1.0 - m)  # through σ'
-            grads[1][block] = grad_error.sub_(grad_endo).add_(exo_error.mul_(scale_exo))
-            for i, (logits, columns) in enumerate(((el, slice(0, 3)), (xl, slice(3, 6)))):
-                part = weight[:, columns].T.expand(len(o), 3, 3)
-                grads[2 + i][block] = torch.bmm(part, grad_logits)
-                outer = torch.bmm(grad_logits, _wide(logits).transpose(1, 2))
-                grad_weight[:, columns] += outer.sum(0)  # Σ over frames, pixels: dl ⊗ logits
-            grad_bias += grad_logits.sum((0, 2))
-        grads = [g.reshape(v.shape) for g, v in zip(grads, (endo, exo, endo_logits, exo_logits),
-                                                    strict=True)]
-        return (None, *grads, grad_weight, grad_bias, None)
+        d_endo, d_exo, d_endo_logits, d_exo_logits, d_exo_rec, d_weight, d_bias = (
+            ctx.saved_tensors)
+        recon, exo_rec = grad_recon / ctx.frames, grad_exo_rec / ctx.frames
+        grads = [torch.empty(shape, dtype=dtype, device=d_endo.device)  # the inputs' dtypes
+                 for shape, dtype in ctx.inputs]
+        # each written with one rounding to its dtype
+        torch.mul(d_endo.view(grads[0].shape), recon, out=grads[0])
+        torch.addcmul(d_exo * recon, d_exo_rec, exo_rec, out=grads[1].view(d_exo.shape))
+        torch.mul(d_endo_logits.view(grads[2].shape), recon, out=grads[2])
+        torch.mul(d_exo_logits.view(grads[3].shape), recon, out=grads[3])
+        return (None, *grads, d_weight * recon, d_bias * recon, None)
 
 
 def separation_schedule(update: int, delay: int, ramp: int) -> float:

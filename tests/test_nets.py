@@ -204,3 +204,38 @@ def test_decoder_adds_the_bias_after_its_convs_only_in_reduced_precision(monkeyp
     expected = torch.autograd.grad(reference.float().square().sum(), params)
     for a, b in zip(got, expected, strict=True):
         torch.testing.assert_close(a, b, rtol=3e-2, atol=3e-2)
+
+
+def test_optimizer_uses_fused_adam_with_the_numbers_of_the_per_tensor_loop():
+    from seex.nets.optim import Optimizer
+
+    torch.manual_seed(0)
+    nets = [MLP(4, 3, 2, 8), MLP(4, 3, 2, 8)]
+    nets[1].load_state_dict(nets[0].state_dict())
+    fused = Optimizer("a", nets[0].parameters(), lr=1e-2, eps=1e-5, clip=0.5, weight_decay=1e-3)
+    assert fused.adam.defaults["fused"]
+    loop = Optimizer("b", nets[1].parameters(), lr=1e-2, eps=1e-5, clip=0.5, weight_decay=1e-3)
+    loop.adam = torch.optim.Adam(loop.parameters, lr=1e-2, eps=1e-5, weight_decay=1e-3,
+                                 foreach=False)
+    start = [p.detach().clone() for p in nets[0].parameters()]
+    x = torch.randn(16, 4)
+    for _ in range(5):
+        for net, optimizer in zip(nets, (fused, loop), strict=True):
+            optimizer.step(net(x).square().mean())
+    for a, b in zip(nets[0].parameters(), nets[1].parameters(), strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
+    assert all((a != b).all() for a, b in zip(nets[0].parameters(), start, strict=True))
+
+
+def test_optimizer_state_from_the_per_tensor_loop_loads_and_keeps_the_fused_kernel():
+    from seex.nets.optim import Optimizer
+
+    net = MLP(4, 3, 2, 8)
+    old = torch.optim.Adam(net.parameters(), lr=1e-2, foreach=False)  # a snapshot's optimiser
+    net(torch.randn(5, 4)).sum().backward()
+    old.step()
+    optimizer = Optimizer("a", net.parameters(), lr=1e-2, eps=1e-5, clip=1.0, weight_decay=0)
+    optimizer.load_state_dict({"adam": old.state_dict()})
+    assert all(group["fused"] for group in optimizer.adam.param_groups)
+    optimizer.step(net(torch.randn(5, 4)).sum())
+    assert all(state["step"] == 2 for state in optimizer.adam.state.values())

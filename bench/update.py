@@ -1,9 +1,10 @@
 """Milliseconds per update of every agent, split into parts, and their ratios (not a test).
 
-For each preset and agent, builds the agent, warms up, then times full updates
-(``Agent.train`` itself, its three phases timed from outside) on a synthetic replay batch of
-the preset's size, and reports the median over repeats, the peak memory, and ratios measured
-in the same process:
+For each preset, builds every agent, warms each up, then times full updates (``Agent.train``
+itself, its three phases timed from outside) on a synthetic replay batch of the preset's size,
+the agents taking turns update by update (the machine's speed drifts by ±15 % over a minute
+here; timed one after the other, two agents' ratio swung by 0.3×). Reports per agent the median
+over repeats, the peak memory, and ratios measured in the same process:
 
 * ``seex_over_dreamer``: SeeX's pre-training update (``reward="intrinsic"``: separated world
   model + disagreement heads + behaviour on their reward) over Dreamer's update (one-branch world
@@ -28,7 +29,7 @@ APS) get a ``skill`` entry in the batch as the training loop stores it (resample
     python bench/update.py --presets small --agents seex,dreamer     # commas work too
     python bench/update.py --presets small --agents all seex@intrinsic.heads=10
     python bench/update.py --presets paper --repeats 1 --merge  # keep the other presets' rows
-    python bench/update.py --presets small --rounds 3  # agents in turn, medians over rounds
+    python bench/update.py --presets small --rounds 3  # fresh agents 3 times, medians
 
 Writes ``bench/results/update.json``:
 ``{"machine": ..., "results": {PRESET: {AGENT: {"ms_per_update", "ms_world_model",
@@ -39,8 +40,9 @@ Writes ``bench/results/update.json``:
 ``ms_intrinsic_reward`` (the forward pass of the intrinsic reward in imagination) is part of
 ``ms_behavior``; the other phases add up to ``ms_per_update`` but for the metrics' sync.
 
-Peak memory is measured per agent in this one process (``bench/peak.py``): on CPU the peak
-resident set ``VmHWM``, reset before each agent (``malloc_trim(0)``, then ``5`` written to
+Peak memory is measured per agent, alone, before the timed rounds (built, ``--warmup`` + 1
+updates, deleted), in this one process (``bench/peak.py``): on CPU the peak resident set
+``VmHWM``, reset before each agent (``malloc_trim(0)``, then ``5`` written to
 ``/proc/self/clear_refs``) and read after its updates, so it includes the process's baseline
 (torch itself, a few hundred MiB) plus that agent, its batch and its updates, and nothing that
 ran before; on CUDA it is the allocator's peak for that agent.
@@ -79,9 +81,8 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--repeats", type=int, default=5, help="timed updates (median)")
     parser.add_argument("--warmup", type=int, default=2, help="untimed updates first")
     parser.add_argument("--rounds", type=int, default=1,
-                        help="measure every agent this many times in turn (a fresh agent each "
-                             "round) and report per-agent medians over rounds: robust to the "
-                             "machine's speed drifting while the agents are timed one by one")
+                        help="time the agents this many times, fresh agents each round, and "
+                             "report per-agent medians over rounds and each round's ratios")
     parser.add_argument("--threads", type=int, default=2, help="torch CPU threads")
     parser.add_argument("--out", default="bench/results/update.json", help="JSON output")
     parser.add_argument("--merge", action="store_true",
@@ -176,27 +177,54 @@ def timed_update(agent, batch: dict[str, torch.Tensor], reward: str) -> dict[str
     return {name: 1000 * watch.seconds.get(name, 0.0) for name in names}
 
 
-def measure(preset: str, spec: str, args: argparse.Namespace) -> dict:
-    """Median phase times and peak memory of one agent spec at one preset."""
+def build(preset: str, spec: str, args: argparse.Namespace):
+    """``(agent, batch, reward, config, overrides)`` of one agent spec at one preset."""
     name, reward, overrides = parse_spec(spec)
-    source = peak.reset(args.device)
     config = load_agent_config(preset, name, "walker", [*args.overrides, *overrides])
     torch.manual_seed(0)
     agent = make_agent(config, ACTIONS, args.device)
     reward = reward or ("extrinsic" if agent.intrinsic is None else "intrinsic")
     batch = synthetic_batch(agent, config.batch_size, config.batch_length)
-    for _ in range(args.warmup):
+    return agent, batch, reward, config, overrides
+
+
+def peak_memory(preset: str, spec: str, args: argparse.Namespace) -> tuple[float, str]:
+    """Peak memory (MiB) of one agent alone: built, its warm-up updates and one more."""
+    source = peak.reset(args.device)
+    agent, batch, reward, *_ = build(preset, spec, args)
+    for _ in range(args.warmup + 1):
         timed_update(agent, batch, reward)
-    runs = [timed_update(agent, batch, reward) for _ in range(args.repeats)]
-    median = {key: statistics.median(run[key] for run in runs) for key in runs[0]}
-    row = {"ms_per_update": median["total"],
-           **{f"ms_{key}": value for key, value in median.items() if key != "total"},
-           "peak_mb": peak.peak_mb(args.device), "peak_source": source,
-           "precision": config.precision, "batch": [config.batch_size, config.batch_length],
-           "reward": reward, "overrides": overrides, "repeats": args.repeats,
-           "warmup": args.warmup}
+    mb = peak.peak_mb(args.device)
     del agent, batch
-    return row
+    return mb, source
+
+
+def measure_round(preset: str, specs: list[str], args: argparse.Namespace,
+                  peaks: dict[str, tuple[float, str]]) -> dict[str, dict]:
+    """One round: every agent built and warmed up, then their timed updates in turn (agent 1,
+    agent 2, …, agent 1, …) so that the machine's drift hits every agent alike; median phase
+    times per agent, with the peak memory measured for it alone (``peaks``)."""
+    built = {spec: build(preset, spec, args) for spec in specs}
+    for agent, batch, reward, *_ in built.values():
+        for _ in range(args.warmup):
+            timed_update(agent, batch, reward)
+    runs: dict[str, list[dict]] = {spec: [] for spec in specs}
+    for _ in range(args.repeats):
+        for spec, (agent, batch, reward, *_) in built.items():
+            runs[spec].append(timed_update(agent, batch, reward))
+    rows = {}
+    for spec, (_, _, reward, config, overrides) in built.items():
+        median = {key: statistics.median(run[key] for run in runs[spec])
+                  for key in runs[spec][0]}
+        rows[spec] = {
+            "ms_per_update": median["total"],
+            **{f"ms_{key}": value for key, value in median.items() if key != "total"},
+            "peak_mb": peaks[spec][0], "peak_source": peaks[spec][1],
+            "precision": config.precision, "batch": [config.batch_size, config.batch_length],
+            "reward": reward, "overrides": overrides, "repeats": args.repeats,
+            "warmup": args.warmup}
+    del built
+    return rows
 
 
 RATIOS = {  # name: (numerator, denominator, the timings compared)
@@ -249,12 +277,11 @@ def main(argv: list[str] | None = None) -> None:
           f"{'behav':>9}{'peak MB':>9}")
     spread: dict[str, dict[str, list[float]]] = {label: {} for label in RATIOS}
     for preset in args.presets:
+        peaks = {spec: peak_memory(preset, spec, args) for spec in args.agents}
         rounds: list[dict[str, dict]] = []
         for index in range(args.rounds):
-            rounds.append({})
-            for spec in args.agents:
-                row = measure(preset, spec, args)
-                rounds[-1][spec] = row
+            rounds.append(measure_round(preset, args.agents, args, peaks))
+            for spec, row in rounds[-1].items():
                 label = spec if args.rounds == 1 else f"{spec} [{index + 1}/{args.rounds}]"
                 print(f"{preset:<7}{label:<26}{row['ms_per_update']:>10.0f}"
                       f"{row['ms_world_model']:>9.0f}{row['ms_intrinsic']:>8.0f}"

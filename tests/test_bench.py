@@ -176,3 +176,24 @@ def test_decoder_bench_times_both_bias_placements(tmp_path):
     for row in rows.values():
         assert positive(row["ms_seex"]) and positive(row["ms_sequential"])
         assert row["sequential_over_seex"] == pytest.approx(row["ms_sequential"] / row["ms_seex"])
+
+
+def test_update_round_times_the_agents_in_turn(monkeypatch):
+    update = bench_module("update")
+    order = []
+    timed = update.timed_update
+
+    def recording(agent, batch, reward):
+        order.append(id(agent))
+        return timed(agent, batch, reward)
+
+    monkeypatch.setattr(update, "timed_update", recording)
+    args = update.parse(["--presets", "debug", "--agents", "seex,dreamer", "--repeats", "3",
+                         "--warmup", "1", "--threads", "1"])
+    rows = update.measure_round("debug", args.agents, args, {"seex": (1.0, "x"),
+                                                             "dreamer": (2.0, "x")})
+    first, second = order[0], order[1]
+    assert first != second
+    assert order == [first, second] + [first, second] * 3  # warm-ups, then alternating
+    assert rows["seex"]["peak_mb"] == 1.0 and rows["dreamer"]["peak_mb"] == 2.0
+    assert rows["seex"]["repeats"] == 3 and positive(rows["dreamer"]["ms_per_update"])

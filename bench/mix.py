@@ -14,12 +14,19 @@ contraction is laid out. Times forward + backward (the world model's update does
 All four give the same numbers (checked here); the ratios are each one's time over ``bmm``'s,
 measured in this one process.
 
+Then the whole mix with both image losses, forward + backward into the four decoder outputs,
+as the world model computes it (``seex.world_model.separated.mixed_image_losses``: one fused
+function in blocks of ``MIX_CHUNK`` frames) against the same losses as plain autograd ops
+(the mixer module, ``m ⊙ ô⁺ + (1 - m) ⊙ ô⁻``, two Gaussian NLLs), with bf16 decoder outputs
+(as under autocast) and fp32 ones; the ratio is autograd's time over the fused one's.
+
     python bench/mix.py --frames 256 --threads 1
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import statistics
 import time
@@ -28,7 +35,8 @@ from pathlib import Path
 import torch
 import torch.nn.functional as F
 
-from seex.world_model.separated import _channel_matmul
+from seex.nets.distributions import gaussian_nll
+from seex.world_model.separated import MaskMixer, _channel_matmul, mixed_image_losses
 
 
 def variants() -> dict:
@@ -46,6 +54,39 @@ def variants() -> dict:
             "einsum": by(lambda w, x: torch.einsum("oc,mchw->mohw", w, x)),
             "conv2d": lambda endo, exo, w, b: F.conv2d(torch.cat([endo, exo], 1),
                                                        w[:, :, None, None], b)}
+
+
+def autograd_losses(target, endo, exo, endo_logits, exo_logits, mixer):
+    """Both image losses of SeeX as plain autograd ops (the fused function's reference)."""
+    mask = mixer(endo_logits, exo_logits)
+    exo = exo.float()
+    recon = exo + mask * (endo.float() - exo)
+    return gaussian_nll(target, recon, 3).mean(), gaussian_nll(target, exo, 3).mean()
+
+
+def time_losses(frames: int, repeats: int) -> dict[str, float]:
+    """ms of forward + backward of both losses, fused and autograd, bf16 and fp32 inputs."""
+    torch.manual_seed(0)
+    mixer = MaskMixer("sigmoid")
+    target = torch.rand(frames, 3, 64, 64) - 0.5
+    ms = {}
+    for dtype in (torch.bfloat16, torch.float32):
+        inputs = [torch.randn(frames, 3, 64, 64).to(dtype).requires_grad_() for _ in range(4)]
+        paths = {"fused": functools.partial(mixed_image_losses, target, *inputs, mixer),
+                 "autograd": functools.partial(autograd_losses, target, *inputs, mixer)}
+        values = {name: [float(v.detach()) for v in path()[:2]] for name, path in paths.items()}
+        assert all(abs(a - b) <= 1e-4 * abs(b) for a, b in zip(*values.values(), strict=True))
+        times = {name: [] for name in paths}
+        for _ in range(repeats + 1):  # the paths take turns; the first pass is a warm-up
+            for name, path in paths.items():
+                start = time.perf_counter()
+                recon, exo_rec = path()[:2]
+                torch.autograd.grad(recon + exo_rec, inputs)
+                times[name].append((time.perf_counter() - start) * 1e3)
+        precision = "bf16" if dtype == torch.bfloat16 else "fp32"
+        for name, values in times.items():
+            ms[f"{name}_{precision}"] = statistics.median(values[1:])
+    return ms
 
 
 def main() -> None:
@@ -82,6 +123,15 @@ def main() -> None:
               "over_bmm": {name: value / ms["bmm"] for name, value in ms.items()}}
     for name, value in ms.items():
         print(f"{name:>7}: {value:7.2f} ms forward+backward  ({result['over_bmm'][name]:.2f}× bmm)")
+    losses = time_losses(args.frames, args.repeats)
+    result["losses_ms_forward_backward"] = losses
+    result["losses_autograd_over_fused"] = {
+        precision: losses[f"autograd_{precision}"] / losses[f"fused_{precision}"]
+        for precision in ("bf16", "fp32")}
+    for precision, ratio in result["losses_autograd_over_fused"].items():
+        print(f"mix + both losses, {precision} decoder outputs: fused "
+              f"{losses[f'fused_{precision}']:.1f} ms, autograd "
+              f"{losses[f'autograd_{precision}']:.1f} ms ({ratio:.2f}×)")
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=1))
 

@@ -154,6 +154,12 @@ def test_mix_times_the_four_layouts_of_the_mask_contraction(tmp_path):
     assert set(data["ms_forward_backward"]) == {"bmm", "matmul", "einsum", "conv2d"}
     assert all(positive(v) for v in data["ms_forward_backward"].values())
     assert data["over_bmm"]["bmm"] == 1.0 and all(positive(v) for v in data["over_bmm"].values())
+    losses = data["losses_ms_forward_backward"]
+    assert set(losses) == {f"{path}_{precision}" for path in ("fused", "autograd")
+                           for precision in ("bf16", "fp32")}
+    assert all(positive(v) for v in losses.values())
+    assert data["losses_autograd_over_fused"]["bf16"] == pytest.approx(
+        losses["autograd_bf16"] / losses["fused_bf16"])
 
 
 def test_update_rounds_take_medians_and_report_each_rounds_ratio(tmp_path):

@@ -208,7 +208,7 @@ def test_fused_mixed_losses_match_autograd_values_and_gradients(chunk):
 def test_fused_mix_under_bf16_autocast_computes_in_fp32():
     """The agent calls the fused mix inside ``torch.autocast(bf16)`` with bf16 decoder outputs:
     it must run (autocast would turn its matmuls into bf16 ones) and give the fp32 numbers of
-    those bf16 inputs, with gradients in the inputs' dtype."""
+    those bf16 inputs, with gradients in the inputs' dtype (to within two bf16 roundings)."""
     from seex.world_model.separated import mixed_image_losses
 
     torch.manual_seed(0)
@@ -228,7 +228,9 @@ def test_fused_mix_under_bf16_autocast_computes_in_fp32():
     assert mixed[2].dtype == torch.float32
     for a, b in zip(grads, expected_grads, strict=True):
         assert a.dtype == torch.bfloat16
-        torch.testing.assert_close(a.float(), b.bfloat16().float())
+        # stored per unit of upstream gradient in bf16, then scaled (and, for ô⁻, the two
+        # losses' parts summed) in bf16: a few roundings of terms up to the gradient's size
+        torch.testing.assert_close(a.float(), b, rtol=2**-7, atol=2**-7 * b.abs().max().item())
 
 
 @pytest.mark.parametrize("name", ["seex", "dreamer"])

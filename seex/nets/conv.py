@@ -113,8 +113,8 @@ def _reduced_precision_cpu(x: Tensor) -> bool:
 
 
 def channel_bias(x: Tensor, bias: Tensor) -> Tensor:
-    """``x [N, C, H, W] + bias [C]`` in ``x``'s dtype, the bias gradient summed per channel in
-    fp32 over contiguous rows.
+    """``x [N, C, H, W] + bias [C]`` in ``x``'s dtype, the bias gradient summed over contiguous
+    rows ``[N, C, H·W]`` first.
 
     The decoder's transposed convs add their bias this way when they run in bf16 on a CPU:
     there oneDNN's backward spends about as long on the bias gradient as on the input and
@@ -134,4 +134,6 @@ class _ChannelBias(torch.autograd.Function):
     @staticmethod
     def backward(ctx, grad: Tensor) -> tuple[Tensor, Tensor]:
         rows = grad.reshape(*grad.shape[:2], -1)  # [N, C, H·W]
-        return grad, rows.sum(-1, dtype=torch.float32).sum(0).to(ctx.bias_dtype)
+        # sums of contiguous rows in grad's dtype (bf16: 8× faster than asking for an fp32
+        # result, with the relative error of oneDNN's own bf16 bias gradient, ~2e-3)
+        return grad, rows.sum(-1).to(ctx.bias_dtype).sum(0)

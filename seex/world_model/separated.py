@@ -161,7 +161,12 @@ class _SigmoidMixLosses(torch.autograd.Function):
     pixel, ``recon = Σ r² / 2N`` and ``exo_rec = Σ d² / 2N``, the forward pass stores (times N)
     ``∂recon/∂ô⁺ = m r``, ``∂recon/∂ô⁻ = (1 - m) r``, ``∂exo_rec/∂ô⁻ = d``,
     ``∂recon/∂l^± = W^±ᵀ g`` with ``g = r ⊙ (ô⁺ - ô⁻) ⊙ m ⊙ (1 - m)``, and the mixer's
-    ``Σ g l^±ᵀ`` and ``Σ g``; backward multiplies them by the upstream gradients.
+    ``Σ g l^±ᵀ`` and ``Σ g``; backward multiplies them by the upstream gradients. The four
+    image-sized ones are stored in the inputs' dtypes (bf16 under autocast: half the memory
+    traffic of fp32, within two bf16 roundings of the exact gradient); the block temporaries
+    are allocated once and reused. At the ``small`` preset (256 frames of bf16 decoder outputs,
+    one thread) forward + backward takes 41 ms, the same losses in autograd ops 93 ms
+    (``bench/mix.py``).
     """
 
     @staticmethod
@@ -172,57 +177,64 @@ class _SigmoidMixLosses(torch.autograd.Function):
         weight, bias = weight.to(wide), bias.to(wide)
         plus, minus = weight[:, :3], weight[:, 3:]
         mask = torch.empty(o_all.shape, dtype=wide, device=o_all.device)
-        # per unit of upstream gradient, times N: recon w.r.t. ô⁺, ô⁻, l⁺, l⁻; exo_rec w.r.t. ô⁻
-        parts = [torch.empty_like(mask) for _ in range(5)]
+        # per unit of upstream gradient, times N, in the inputs' dtypes: recon w.r.t. ô⁺, ô⁻,
+        # l⁺, l⁻, and exo_rec w.r.t. ô⁻
+        parts = [torch.empty(o_all.shape, dtype=x.dtype, device=o_all.device)
+                 for x in (e_all, x_all, el_all, xl_all, x_all)]
         d_endo, d_exo, d_endo_logits, d_exo_logits, d_exo_rec = parts
         d_weight = torch.zeros_like(weight)
         d_bias = torch.zeros_like(bias)
         recon = o_all.new_zeros(())
         exo_rec = o_all.new_zeros(())
+        # block buffers, reused (fresh full-size temporaries cost page faults on every block)
+        el, xl, x, gap, error, part = (torch.empty((chunk, *o_all.shape[1:]), dtype=wide,
+                                                   device=o_all.device) for _ in range(6))
         for start in range(0, len(mask), chunk):
             block = slice(start, start + chunk)
-            o = o_all[block]
+            o, m = o_all[block], mask[block]
             n = len(o)
-            el, xl = el_all[block].to(wide), xl_all[block].to(wide)
-            m = mask[block]
-            logits = torch.baddbmm(bias[:, None].expand(n, 3, 1), plus.expand(n, 3, 3), el)
-            torch.sigmoid(logits.baddbmm_(minus.expand(n, 3, 3), xl), out=m)
-            x = x_all[block].to(wide, memory_format=torch.contiguous_format, copy=True)
-            gap = e_all[block].to(wide, memory_format=torch.contiguous_format,
-                                  copy=True).sub_(x)  # ô⁺ - ô⁻
-            exo_error = x.sub_(o)  # d = ô⁻ - o
-            error = torch.addcmul(exo_error, m, gap)  # r
-            recon += torch.dot(error.view(-1), error.view(-1))
+            el_, xl_, x_, gap_, error_, part_ = (v[:n] for v in (el, xl, x, gap, error, part))
+            el_.copy_(el_all[block])
+            xl_.copy_(xl_all[block])
+            torch.baddbmm(bias[:, None].expand(n, 3, 1), plus.expand(n, 3, 3), el_, out=m)
+            m.baddbmm_(minus.expand(n, 3, 3), xl_).sigmoid_()
+            x_.copy_(x_all[block])
+            gap_.copy_(e_all[block]).sub_(x_)  # ô⁺ - ô⁻
+            exo_error = x_.sub_(o)  # d = ô⁻ - o
+            torch.addcmul(exo_error, m, gap_, out=error_)  # r
+            recon += torch.dot(error_.view(-1), error_.view(-1))
             exo_rec += torch.dot(exo_error.view(-1), exo_error.view(-1))
             d_exo_rec[block] = exo_error
-            endo_part = torch.mul(m, error, out=d_endo[block])  # m r
-            torch.sub(error, endo_part, out=d_exo[block])  # (1 - m) r
-            grad = gap.mul_(endo_part).mul_(1.0 - m)  # g = r (ô⁺ - ô⁻) m (1 - m)
-            torch.bmm(plus.T.expand(n, 3, 3), grad, out=d_endo_logits[block])
-            torch.bmm(minus.T.expand(n, 3, 3), grad, out=d_exo_logits[block])
-            d_weight[:, :3] += torch.bmm(grad, el.transpose(1, 2)).sum(0)
-            d_weight[:, 3:] += torch.bmm(grad, xl.transpose(1, 2)).sum(0)
+            torch.mul(m, error_, out=part_)  # m r
+            d_endo[block] = part_
+            d_exo[block] = error_.sub_(part_)  # (1 - m) r
+            grad = gap_.mul_(m).mul_(error_)  # g = (ô⁺ - ô⁻) m (1 - m) r
+            torch.bmm(plus.T.expand(n, 3, 3), grad, out=part_)
+            d_endo_logits[block] = part_
+            torch.bmm(minus.T.expand(n, 3, 3), grad, out=part_)
+            d_exo_logits[block] = part_
+            d_weight[:, :3] += torch.bmm(grad, el_.transpose(1, 2)).sum(0)
+            d_weight[:, 3:] += torch.bmm(grad, xl_.transpose(1, 2)).sum(0)
             d_bias += grad.sum((0, 2))
         frames = target[..., 0, 0, 0].numel()
         ctx.save_for_backward(*parts, d_weight, d_bias)
         ctx.frames = frames
-        ctx.inputs = [(x.shape, x.dtype) for x in (endo, exo, endo_logits, exo_logits)]
+        ctx.shapes = [x.shape for x in (endo, exo, endo_logits, exo_logits)]
         ctx.mark_non_differentiable(mask)
+        ctx.set_materialize_grads(False)  # no zero-filled gradient for the unused mask
         return 0.5 * recon / frames, 0.5 * exo_rec / frames, mask.reshape(target.shape)
 
     @staticmethod
     def backward(ctx, grad_recon, grad_exo_rec, grad_mask):
         d_endo, d_exo, d_endo_logits, d_exo_logits, d_exo_rec, d_weight, d_bias = (
             ctx.saved_tensors)
-        recon, exo_rec = grad_recon / ctx.frames, grad_exo_rec / ctx.frames
-        grads = [torch.empty(shape, dtype=dtype, device=d_endo.device)  # the inputs' dtypes
-                 for shape, dtype in ctx.inputs]
-        # each written with one rounding to its dtype
-        torch.mul(d_endo.view(grads[0].shape), recon, out=grads[0])
-        torch.addcmul(d_exo * recon, d_exo_rec, exo_rec, out=grads[1].view(d_exo.shape))
-        torch.mul(d_endo_logits.view(grads[2].shape), recon, out=grads[2])
-        torch.mul(d_exo_logits.view(grads[3].shape), recon, out=grads[3])
-        return (None, *grads, d_weight * recon, d_bias * recon, None)
+        zero = d_weight.new_zeros(())
+        recon = zero if grad_recon is None else grad_recon / ctx.frames
+        exo_rec = zero if grad_exo_rec is None else grad_exo_rec / ctx.frames
+        grads = (d_endo * recon, torch.addcmul(d_exo * recon, d_exo_rec, exo_rec),
+                 d_endo_logits * recon, d_exo_logits * recon)
+        return (None, *(g.view(shape) for g, shape in zip(grads, ctx.shapes, strict=True)),
+                d_weight * recon, d_bias * recon, None)
 
 
 def separation_schedule(update: int, delay: int, ramp: int) -> float:

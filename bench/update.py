@@ -40,7 +40,7 @@ Writes ``bench/results/update.json``:
 ``ms_intrinsic_reward`` (the forward pass of the intrinsic reward in imagination) is part of
 ``ms_behavior``; the other phases add up to ``ms_per_update`` but for the metrics' sync.
 
-Peak memory is measured per agent, alone, before the timed rounds (built, ``--warmup`` + 1
+Peak memory is measured per agent, alone, before the timed rounds (built, ``max(1, --warmup)``
 updates, deleted), in this one process (``bench/peak.py``): on CPU the peak resident set
 ``VmHWM``, reset before each agent (``malloc_trim(0)``, then ``5`` written to
 ``/proc/self/clear_refs``) and read after its updates, so it includes the process's baseline
@@ -189,10 +189,10 @@ def build(preset: str, spec: str, args: argparse.Namespace):
 
 
 def peak_memory(preset: str, spec: str, args: argparse.Namespace) -> tuple[float, str]:
-    """Peak memory (MiB) of one agent alone: built, its warm-up updates and one more."""
+    """Peak memory (MiB) of one agent alone: built and ``max(1, --warmup)`` updates."""
     source = peak.reset(args.device)
     agent, batch, reward, *_ = build(preset, spec, args)
-    for _ in range(args.warmup + 1):
+    for _ in range(max(1, args.warmup)):
         timed_update(agent, batch, reward)
     mb = peak.peak_mb(args.device)
     del agent, batch

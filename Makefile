@@ -53,7 +53,7 @@ bench: setup
 	  --threads $(BENCH_THREADS) --rounds 3
 	$(BIN)/python bench/update.py --presets paper --agents $(UPDATE_AGENTS) --device $(BENCH_DEVICE) \
 	  --threads $(BENCH_THREADS) --repeats 1 --warmup 1 --merge
-	$(BIN)/python bench/update.py --presets paper --agents seex dreamer plan2explore \
+	$(BIN)/python bench/update.py --presets paper --agents seex dreamer seex:extrinsic plan2explore \
 	  --device $(BENCH_DEVICE) --threads 2 --repeats 1 --warmup 1 --rounds 2 \
 	  --out bench/results/update_paper_2threads.json
 	$(BIN)/python bench/knn.py

@@ -31,6 +31,7 @@ from seex.behavior import ActorCritic
 from seex.behavior.actor_critic import with_skill
 from seex.errors import SeexError
 from seex.intrinsic.skills import Skills
+from seex.memory import retain_freed_memory
 from seex.nets.optim import Optimizer
 from seex.rssm import RSSM
 from seex.types import WorldModelOutput, check_shape
@@ -54,12 +55,16 @@ def agent_names() -> tuple[str, ...]:
 
 
 def make_agent(config: AgentConfig, action_dim: int, device: str | torch.device = "cpu"):
-    """Build the agent described by ``config`` for ``action_dim``-dimensional actions."""
+    """Build the agent described by ``config`` for ``action_dim``-dimensional actions (on a
+    CPU, first :func:`seex.memory.retain_freed_memory`)."""
     if config.name not in agent_names():
         raise SeexError(f"unknown agent {config.name!r}; valid: {list(agent_names())}")
     if action_dim <= 0:
         raise SeexError(f"action_dim must be positive, got {action_dim}")
-    return Agent(config, action_dim, torch.device(device))
+    device = torch.device(device)
+    if device.type == "cpu":
+        retain_freed_memory()  # no fresh zeroed pages for each update's activations
+    return Agent(config, action_dim, device)
 
 
 def build_world_model(config: AgentConfig, action_size: int) -> WorldModel:

@@ -187,8 +187,9 @@ class _SigmoidMixLosses(torch.autograd.Function):
         recon = o_all.new_zeros(())
         exo_rec = o_all.new_zeros(())
         # block buffers, reused (fresh full-size temporaries cost page faults on every block)
-        el, xl, x, gap, error, part = (torch.empty((chunk, *o_all.shape[1:]), dtype=wide,
-                                                   device=o_all.device) for _ in range(6))
+        size = (min(chunk, len(mask)), *o_all.shape[1:])
+        el, xl, x, gap, error, part = (torch.empty(size, dtype=wide, device=o_all.device)
+                                       for _ in range(6))
         for start in range(0, len(mask), chunk):
             block = slice(start, start + chunk)
             o, m = o_all[block], mask[block]

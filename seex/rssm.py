@@ -78,16 +78,22 @@ class RSSM(nn.Module):
         return State(deter=torch.zeros(batch, self.deter, device=device), stoch=zeros,
                      logits=zeros.clone())
 
-    def _stochastic(self, deter: Tensor, head: nn.Module, x: Tensor) -> State:
+    def _stochastic(self, deter: Tensor, head: nn.Module, x: Tensor,
+                    uniform: Tensor | None = None) -> State:
         logits = head(x).reshape(*x.shape[:-1], self.stoch, self.classes)
         logits = categorical_logits(logits.float(), self.unimix)
-        return State(deter=deter, stoch=sample_one_hot(logits), logits=logits)
+        return State(deter=deter, stoch=sample_one_hot(logits, uniform), logits=logits)
 
     def img_step(self, prev: State, action: Tensor | None) -> State:
         """Prior step ``p(s_t | s_{t-1}, a_{t-1})``: ``[...]`` state and ``[..., A]`` → ``[...]``.
 
         ``action`` must be ``None`` (or have size 0) for an action-free RSSM.
         """
+        deter = self._transition(prev, action)
+        return self._stochastic(deter, self.prior_head, deter)
+
+    def _transition(self, prev: State, action: Tensor | None) -> Tensor:
+        """The deterministic part of the prior step: ``h_t`` ``[..., D]``."""
         x = prev.stoch.flatten(-2)
         if self.action_size:
             if action is None:
@@ -97,13 +103,16 @@ class RSSM(nn.Module):
         elif action is not None and action.shape[-1] != 0:
             raise ValueError("action-free RSSM (action_size=0) got an action of shape "
                              f"{tuple(action.shape)}")
-        deter = self.gru(self.transition_in(x), prev.deter)
-        return self._stochastic(deter, self.prior_head, deter)
+        return self.gru(self.transition_in(x), prev.deter)
 
     def obs_step(self, prior: State, embed: Tensor) -> State:
         """Posterior ``q(s_t | h_t, e_t)`` from the prior's deter and the embedding ``[..., E]``."""
-        x = torch.cat([prior.deter, embed.to(prior.deter.dtype)], -1)
-        return self._stochastic(prior.deter, self.post_head, x)
+        return self._stochastic(prior.deter, self.post_head,
+                                self._posterior_input(prior.deter, embed))
+
+    @staticmethod
+    def _posterior_input(deter: Tensor, embed: Tensor) -> Tensor:
+        return torch.cat([deter, embed.to(deter.dtype)], -1)
 
     def observe(self, embed: Tensor, action: Tensor | None, is_first: Tensor,
                 start: State | None = None) -> tuple[State, State]:
@@ -124,15 +133,22 @@ class RSSM(nn.Module):
         if action is not None and self.action_size:
             check_shape("action", action, (batch, length, self.action_size))
         prev = start if start is not None else self.initial(batch, embed.device)
-        posts, priors = [], []
+        posts, noise = [], []
+        shape = (batch, self.stoch, self.classes)
         for t in range(length):
             prev = self.reset(prev, is_first[:, t])
             step_action = action[:, t] if self.action_size else None
-            prior = self.img_step(prev, step_action)
-            prev = self.obs_step(prior, embed[:, t])
+            deter = self._transition(prev, step_action)
+            # the prior's noise is drawn here, before the posterior's, as a step-by-step
+            # img_step + obs_step would: the same random stream
+            noise.append(torch.rand(shape, device=embed.device))
+            x = self._posterior_input(deter, embed[:, t])
+            prev = self._stochastic(deter, self.post_head, x)
             posts.append(prev)
-            priors.append(prior)
-        return State.stack(posts, 1), State.stack(priors, 1)
+        post = State.stack(posts, 1)
+        # the prior head once for all steps (only the posterior's sample feeds the next step)
+        prior = self._stochastic(post.deter, self.prior_head, post.deter, torch.stack(noise, 1))
+        return post, prior
 
     @staticmethod
     def reset(state: State, is_first: Tensor) -> State:

@@ -30,13 +30,15 @@ def categorical_logits(logits: Tensor, unimix: float) -> Tensor:
     return probs.log()
 
 
-def sample_one_hot(logits: Tensor) -> Tensor:
+def sample_one_hot(logits: Tensor, uniform: Tensor | None = None) -> Tensor:
     """One-hot sample ``[..., S, C]`` with straight-through gradients to the probabilities.
 
-    Sampling uses the Gumbel-max trick (one argmax, cheaper than ``torch.multinomial``).
+    Sampling uses the Gumbel-max trick (one argmax, cheaper than ``torch.multinomial``) on
+    uniform noise ``[..., S, C]``: ``uniform`` if given (drawn earlier, e.g. to keep the order
+    of the random stream), else ``torch.rand_like`` of the probabilities.
     """
     probs = logits.float().softmax(-1)
-    uniform = torch.rand_like(probs).clamp_(1e-20, 1.0)
+    uniform = (torch.rand_like(probs) if uniform is None else uniform).clamp(1e-20, 1.0)
     index = (probs.log() - (-uniform.log()).log()).argmax(-1)
     sample = nn.functional.one_hot(index, probs.shape[-1]).to(probs.dtype)
     return sample + probs - probs.detach()

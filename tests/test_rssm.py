@@ -105,3 +105,25 @@ def test_kl_balancing_splits_the_gradient_08_02():
     categorical_kl(reference_post, reference_prior).mean().backward()
     torch.testing.assert_close(prior.grad, 0.8 * reference_prior.grad)
     torch.testing.assert_close(post.grad, 0.2 * reference_post.grad)
+
+
+@pytest.mark.parametrize("action_size", [2, 0])
+def test_observe_equals_img_step_then_obs_step_with_the_same_random_stream(action_size):
+    """observe runs the prior head once after its loop; step by step (img_step, then obs_step,
+    as when acting) must give the same priors, posteriors and samples from the same seed."""
+    rssm = make(action_size)
+    embed, action, is_first = sequence(action_size=action_size)
+    is_first[1, 3] = True  # a reset inside the sequence
+    torch.manual_seed(3)
+    post, prior = rssm.observe(embed, action if action_size else None, is_first)
+    torch.manual_seed(3)
+    state, posts, priors = rssm.initial(2, "cpu"), [], []
+    for t in range(embed.shape[1]):
+        state = rssm.reset(state, is_first[:, t])
+        priors.append(rssm.img_step(state, action[:, t] if action_size else None))
+        state = rssm.obs_step(priors[-1], embed[:, t])
+        posts.append(state)
+    for got, steps in ((post, posts), (prior, priors)):
+        for field in ("deter", "stoch", "logits"):
+            expected = torch.stack([getattr(s, field) for s in steps], 1)
+            torch.testing.assert_close(getattr(got, field), expected)

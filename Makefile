@@ -52,12 +52,10 @@ bench: setup
 	$(BIN)/python bench/update.py --presets small --agents $(UPDATE_AGENTS) --device $(BENCH_DEVICE) \
 	  --threads $(BENCH_THREADS) --rounds 3
 	$(BIN)/python bench/update.py --presets paper --agents $(UPDATE_AGENTS) --device $(BENCH_DEVICE) \
-	  --threads $(BENCH_THREADS) --repeats 1 --warmup 1 --merge
-	$(BIN)/python bench/update.py --presets paper --agents seex dreamer seex:extrinsic plan2explore \
-	  --device $(BENCH_DEVICE) --threads 2 --repeats 1 --warmup 1 --rounds 2 \
-	  --out bench/results/update_paper_2threads.json
+	  --threads 2 --repeats 1 --warmup 1 --rounds 2 --out bench/results/update_paper_2threads.json
 	$(BIN)/python bench/knn.py
 	$(BIN)/python bench/mix.py --threads $(BENCH_THREADS)
+	$(BIN)/python bench/decoder.py --threads $(BENCH_THREADS)
 
 # The separation curve of the README (about 10 minutes on one thread).
 bench-separation: setup

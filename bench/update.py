@@ -40,12 +40,10 @@ Writes ``bench/results/update.json``:
 ``ms_intrinsic_reward`` (the forward pass of the intrinsic reward in imagination) is part of
 ``ms_behavior``; the other phases add up to ``ms_per_update`` but for the metrics' sync.
 
-Peak memory is measured per agent, alone, before the timed rounds (built, ``max(1, --warmup)``
-updates, deleted), in this one process (``bench/peak.py``): on CPU the peak resident set
-``VmHWM``, reset before each agent (``malloc_trim(0)``, then ``5`` written to
-``/proc/self/clear_refs``) and read after its updates, so it includes the process's baseline
-(torch itself, a few hundred MiB) plus that agent, its batch and its updates, and nothing that
-ran before; on CUDA it is the allocator's peak for that agent.
+Peak memory is measured per agent, alone, in a fresh process of its own before the timed rounds
+(built, ``max(1, --warmup)`` updates; ``bench/peak.py``): on CPU the peak resident set
+``VmHWM``, so it includes the process's baseline (torch itself, a few hundred MiB) plus that
+agent, its batch and its updates; on CUDA it is the allocator's peak for that agent.
 """
 
 from __future__ import annotations
@@ -54,6 +52,7 @@ import argparse
 import contextlib
 import functools
 import json
+import multiprocessing
 import platform
 import statistics
 import time
@@ -189,14 +188,22 @@ def build(preset: str, spec: str, args: argparse.Namespace):
 
 
 def peak_memory(preset: str, spec: str, args: argparse.Namespace) -> tuple[float, str]:
-    """Peak memory (MiB) of one agent alone: built and ``max(1, --warmup)`` updates."""
+    """Peak memory (MiB) of one agent in a fresh process of its own (spawned): the agent built
+    and ``max(1, --warmup)`` updates, as in a training process. In this process the heap kept
+    from the agents before (``seex.memory``) would count towards the next one."""
+    context = multiprocessing.get_context("spawn")
+    with context.Pool(1) as pool:
+        return pool.apply(_peak_here, (preset, spec, args))
+
+
+def _peak_here(preset: str, spec: str, args: argparse.Namespace) -> tuple[float, str]:
+    """:func:`peak_memory`'s child: build, update, read the process's peak."""
+    torch.set_num_threads(args.threads)
     source = peak.reset(args.device)
     agent, batch, reward, *_ = build(preset, spec, args)
     for _ in range(max(1, args.warmup)):
         timed_update(agent, batch, reward)
-    mb = peak.peak_mb(args.device)
-    del agent, batch
-    return mb, source
+    return peak.peak_mb(args.device), source
 
 
 def measure_round(preset: str, specs: list[str], args: argparse.Namespace,

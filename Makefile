@@ -39,7 +39,7 @@ demo: setup
 # Slow (the paper-preset updates take a while on a CPU); not part of `make test`.
 UPDATE_AGENTS := seex dreamer seex:extrinsic plan2explore seex@intrinsic.heads=10
 BENCH_DEVICE  ?= cpu
-# The README's figures were taken with one torch thread (the other core was busy).
+# One torch thread for the small preset and the micro-benchmarks; the paper preset uses both cores.
 BENCH_THREADS ?= 1
 # The first pipeline that logged its speed (issue 7's baseline), measured beside this code.
 PIPELINE_BASELINE := 4876446
@@ -53,6 +53,12 @@ bench: setup
 	  --threads $(BENCH_THREADS) --rounds 3
 	$(BIN)/python bench/update.py --presets paper --agents $(UPDATE_AGENTS) --device $(BENCH_DEVICE) \
 	  --threads 2 --repeats 1 --warmup 1 --rounds 2 --out bench/results/update_paper_2threads.json
+	SEEX_GLIBC_DEFAULTS=1 $(BIN)/python bench/update.py --presets small --agents seex dreamer \
+	  seex:extrinsic --device $(BENCH_DEVICE) --threads $(BENCH_THREADS) --rounds 3 \
+	  --out bench/results/update_glibc_defaults.json
+	SEEX_GLIBC_DEFAULTS=1 $(BIN)/python bench/update.py --presets paper --agents seex dreamer \
+	  seex:extrinsic plan2explore --device $(BENCH_DEVICE) --threads 2 --repeats 1 --warmup 1 \
+	  --rounds 2 --out bench/results/update_paper_2threads_glibc_defaults.json
 	$(BIN)/python bench/knn.py
 	$(BIN)/python bench/mix.py --threads $(BENCH_THREADS)
 	$(BIN)/python bench/decoder.py --threads $(BENCH_THREADS)

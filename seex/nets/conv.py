@@ -118,8 +118,9 @@ def channel_bias(x: Tensor, bias: Tensor) -> Tensor:
 
     The decoder's transposed convs add their bias this way when they run in bf16 on a CPU:
     there oneDNN's backward spends about as long on the bias gradient as on the input and
-    weight gradients together (the ``small`` decoder: 1.15× faster this way, ``bench/decoder.py``).
-    In fp32 the bias inside the conv is faster (0.9–0.96×) and is kept."""
+    weight gradients together (the ``small`` decoder forward + backward: 1.26× faster this way
+    with 6 output channels, 1.16× with 3, ``bench/decoder.py``). In fp32 this way was measured
+    slower, and the bias stays inside the conv."""
     return _ChannelBias.apply(x, bias)
 
 

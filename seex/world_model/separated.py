@@ -165,7 +165,7 @@ class _SigmoidMixLosses(torch.autograd.Function):
     image-sized ones are stored in the inputs' dtypes (bf16 under autocast: half the memory
     traffic of fp32, within two bf16 roundings of the exact gradient); the block temporaries
     are allocated once and reused. At the ``small`` preset (256 frames of bf16 decoder outputs,
-    one thread) forward + backward takes 41 ms, the same losses in autograd ops 93 ms
+    one thread) forward + backward takes 45 ms, the same losses in autograd ops 104 ms
     (``bench/mix.py``).
     """
 

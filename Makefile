@@ -59,6 +59,7 @@ bench: setup
 	SEEX_GLIBC_DEFAULTS=1 $(BIN)/python bench/update.py --presets paper --agents seex dreamer \
 	  seex:extrinsic plan2explore --device $(BENCH_DEVICE) --threads 2 --repeats 1 --warmup 1 \
 	  --rounds 2 --out bench/results/update_paper_2threads_glibc_defaults.json
+	$(BIN)/python bench/faults.py --preset paper --agent seex --threads 2 batch_size=25
 	$(BIN)/python bench/knn.py
 	$(BIN)/python bench/mix.py --threads $(BENCH_THREADS)
 	$(BIN)/python bench/decoder.py --threads $(BENCH_THREADS)

@@ -203,3 +203,12 @@ def test_update_round_times_the_agents_in_turn(monkeypatch):
     assert order == [first, second] + [first, second] * 3  # warm-ups, then alternating
     assert rows["seex"]["peak_mb"] == 1.0 and rows["dreamer"]["peak_mb"] == 2.0
     assert rows["seex"]["repeats"] == 3 and positive(rows["dreamer"]["ms_per_update"])
+
+
+def test_faults_bench_compares_kept_memory_with_glibc_defaults(tmp_path):
+    data = run_bench("faults.py", tmp_path / "faults.json", "--preset", "debug", "--updates",
+                     "2", "--threads", "1")
+    assert set(data["results"]) == {"kept", "glibc_defaults"}
+    for row in data["results"].values():
+        assert len(row["faults"]) == len(row["seconds"]) == 2
+        assert all(positive(s) for s in row["seconds"]) and positive(row["peak_mb"])

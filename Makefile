@@ -64,7 +64,7 @@ bench: setup
 	$(BIN)/python bench/mix.py --threads $(BENCH_THREADS)
 	$(BIN)/python bench/decoder.py --threads $(BENCH_THREADS)
 
-# The separation curve of the README (about 10 minutes on one thread).
+# The separation curve of the README (about 7 minutes on one thread).
 bench-separation: setup
 	$(BIN)/python bench/separation.py --threads 1 --updates 900 --eval-every 150 \
 	  --out bench/results/separation_toy_small.json --strip docs/img/separation-toy.png

@@ -52,7 +52,7 @@ def main() -> None:
     parser.add_argument("--preset", default="paper", help="agent preset")
     parser.add_argument("--agent", default="seex", help="agent name")
     parser.add_argument("--reward", default="extrinsic", help="reward of the update")
-    parser.add_argument("--updates", type=int, default=2, help="measured updates")
+    parser.add_argument("--updates", type=int, default=4, help="measured updates")
     parser.add_argument("--threads", type=int, default=2, help="torch CPU threads")
     parser.add_argument("--out", default="bench/results/faults.json", help="JSON file")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)

@@ -3,11 +3,12 @@
 Every update of a world model allocates and frees the same activations, hundreds of MiB each
 at the ``paper`` preset. By default glibc serves blocks above its mmap threshold (at most
 32 MiB) with fresh ``mmap`` regions and unmaps them when freed, so each update touches
-gigabytes of new, zero-filled pages: about 1.2 million page faults an update for SeeX at the
-``paper`` sizes with a batch of 25 sequences. :func:`retain_freed_memory` makes glibc serve
-every block from its heap and never trim it, so from the second update on the same pages are
-reused (3 page faults). At ``paper`` on both cores SeeX's update goes from 25.4 to 12.6 s and
-Dreamer's from 7.5 to 6.2 s (``bench/update.py``, with and without ``SEEX_GLIBC_DEFAULTS=1``).
+gigabytes of new, zero-filled pages: about a million page faults an update for SeeX at the
+``paper`` sizes with a batch of 25 sequences (``bench/faults.py``). :func:`retain_freed_memory`
+makes glibc serve every block from its heap and never trim it, so the same pages are reused
+(from the third update on, 1 or 2 page faults). At ``paper`` on both cores SeeX's update goes
+from 25.4 to 12.6 s and Dreamer's from 7.5 to 6.2 s (``bench/update.py``, with and without
+``SEEX_GLIBC_DEFAULTS=1``).
 The cost: the process keeps its peak resident memory between updates, and the kept heap
 fragments (SeeX's peak at ``paper``: 5.7 → 7.4 GiB; at ``small`` no measurable change).
 

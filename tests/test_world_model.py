@@ -205,6 +205,25 @@ def test_fused_mixed_losses_match_autograd_values_and_gradients(chunk):
         torch.testing.assert_close(a, b)
 
 
+def test_fused_mix_differentiated_through_one_loss_alone():
+    """Exo-Rec weighted 0 is left out of the loss: the fused function then gets no gradient
+    for it (nor for the mask) and must give autograd's gradient of the mixed loss alone."""
+    from seex.world_model.separated import mixed_image_losses
+
+    torch.manual_seed(0)
+    mixer = MaskMixer("sigmoid").double()
+    target = torch.rand(5, 3, 64, 64, dtype=torch.float64) - 0.5
+    inputs = [torch.randn(5, 3, 64, 64, dtype=torch.float64, requires_grad=True)
+              for _ in range(4)]
+    fused = mixed_image_losses(target, *inputs, mixer, chunk=2)
+    got = torch.autograd.grad(fused[0], inputs)
+    mask = mixer(inputs[2], inputs[3])
+    recon = mask * inputs[0] + (1 - mask) * inputs[1]
+    expected = torch.autograd.grad(0.5 * (target - recon).square().sum() / 5, inputs)
+    for a, b in zip(got, expected, strict=True):
+        torch.testing.assert_close(a, b)
+
+
 def test_fused_mix_under_bf16_autocast_computes_in_fp32():
     """The agent calls the fused mix inside ``torch.autocast(bf16)`` with bf16 decoder outputs:
     it must run (autocast would turn its matmuls into bf16 ones) and give the fp32 numbers of

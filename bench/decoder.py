@@ -5,10 +5,9 @@ after it (:func:`seex.nets.conv.channel_bias`, gradient summed per channel over 
 The reference is the decoder's own ``nn.Sequential`` of ``ConvTranspose2d`` layers, whose
 oneDNN backward computes the bias gradient itself. Times forward + backward of the whole decoder
 (``[B·T]`` features → images, gradient into the features and every parameter) for a 3-channel
-(Dreamer) and a 6-channel (SeeX: image + mask logits) output, in
-fp32 (where seex keeps the bias inside: the ratio shows the noise) and under
-bf16 autocast, and checks both paths give the same images. Prints each ratio
-``sequential / seex`` measured in this one process.
+(Dreamer) and a 6-channel (SeeX: image + mask logits) output, in fp32 (where seex keeps the
+bias inside, so that ratio shows the noise) and under bf16 autocast, and checks that both
+paths give the same images. Prints each ratio ``sequential / seex`` measured in this process.
 
     python bench/decoder.py --preset small --threads 1
 """

@@ -4,8 +4,9 @@ The mask-mixing model applies a ``[3, 6]`` weight over the channels of both bran
 logits ``[M, 3, 64, 64]`` (``M = B·T`` frames). The FLOPs are trivial; what costs is how the
 contraction is laid out. Times forward + backward (the world model's update does both) of:
 
-* ``bmm``: what seex uses (``seex.world_model.separated._channel_matmul``): one batched matmul
-  of the weight, expanded without a copy, with ``[M, 3, H·W]``;
+* ``bmm``: what seex uses (``seex.world_model.separated._mix_logits``): one batched matmul
+  per branch (``baddbmm``, the bias in the first) of the weight half, expanded without a copy,
+  with ``[M, 3, H·W]``;
 * ``matmul``: ``torch.matmul(weight, x)`` with the 2-D weight, which folds ``x`` into
   ``[M·H·W, 3]`` (a transposed copy and an ``[N, 3] @ [3, 3]`` GEMM);
 * ``einsum``: ``einsum("oc,mchw->mohw")``;
@@ -17,8 +18,9 @@ measured in this one process.
 Then the whole mix with both image losses, forward + backward into the four decoder outputs,
 as the world model computes it (``seex.world_model.separated.mixed_image_losses``: one fused
 function in blocks of ``MIX_CHUNK`` frames) against the same losses as plain autograd ops
-(the mixer module, ``m ⊙ ô⁺ + (1 - m) ⊙ ô⁻``, two Gaussian NLLs), with bf16 decoder outputs
-(as under autocast) and fp32 ones; the ratio is autograd's time over the fused one's.
+(``autograd_image_losses``: the mixer module, ``m ⊙ ô⁺ + (1 - m) ⊙ ô⁻``, two Gaussian NLLs),
+with bf16 decoder outputs (as under autocast) and fp32 ones; the ratio is autograd's time over
+the fused one's.
 
     python bench/mix.py --frames 256 --threads 1
 """
@@ -35,8 +37,12 @@ from pathlib import Path
 import torch
 import torch.nn.functional as F
 
-from seex.nets.distributions import gaussian_nll
-from seex.world_model.separated import MaskMixer, _channel_matmul, mixed_image_losses
+from seex.world_model.separated import (
+    MaskMixer,
+    _mix_logits,
+    autograd_image_losses,
+    mixed_image_losses,
+)
 
 
 def variants() -> dict:
@@ -50,18 +56,10 @@ def variants() -> dict:
         flat = x.reshape(x.shape[0], 3, -1)
         return torch.matmul(w, flat).reshape(x.shape[0], w.shape[0], *x.shape[-2:])
 
-    return {"bmm": by(_channel_matmul), "matmul": by(matmul),
+    return {"bmm": _mix_logits, "matmul": by(matmul),
             "einsum": by(lambda w, x: torch.einsum("oc,mchw->mohw", w, x)),
             "conv2d": lambda endo, exo, w, b: F.conv2d(torch.cat([endo, exo], 1),
                                                        w[:, :, None, None], b)}
-
-
-def autograd_losses(target, endo, exo, endo_logits, exo_logits, mixer):
-    """Both image losses of SeeX as plain autograd ops (the fused function's reference)."""
-    mask = mixer(endo_logits, exo_logits)
-    exo = exo.float()
-    recon = exo + mask * (endo.float() - exo)
-    return gaussian_nll(target, recon, 3).mean(), gaussian_nll(target, exo, 3).mean()
 
 
 def time_losses(frames: int, repeats: int) -> dict[str, float]:
@@ -73,7 +71,7 @@ def time_losses(frames: int, repeats: int) -> dict[str, float]:
     for dtype in (torch.bfloat16, torch.float32):
         inputs = [torch.randn(frames, 3, 64, 64).to(dtype).requires_grad_() for _ in range(4)]
         paths = {"fused": functools.partial(mixed_image_losses, target, *inputs, mixer),
-                 "autograd": functools.partial(autograd_losses, target, *inputs, mixer)}
+                 "autograd": functools.partial(autograd_image_losses, target, *inputs, mixer)}
         values = {name: [float(v.detach()) for v in path()[:2]] for name, path in paths.items()}
         assert all(abs(a - b) <= 1e-4 * abs(b) for a, b in zip(*values.values(), strict=True))
         times = {name: [] for name in paths}

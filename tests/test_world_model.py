@@ -205,6 +205,21 @@ def test_fused_mixed_losses_match_autograd_values_and_gradients(chunk):
         torch.testing.assert_close(a, b)
 
 
+@pytest.mark.parametrize("squash", ["sigmoid", "softmax"])
+def test_mask_mixer_under_bf16_autocast_computes_in_fp32(squash):
+    """decode_parts (analysis, reconstructions) calls the mixer inside autocast with bf16
+    decoder outputs: the mask is the fp32 one of those inputs, as in training."""
+    torch.manual_seed(0)
+    mixer = MaskMixer(squash)
+    with torch.no_grad():
+        mixer.conv.weight.add_(0.3 * torch.randn_like(mixer.conv.weight))
+    logits = [torch.randn(2, 3, 3, 64, 64).bfloat16() for _ in range(2)]
+    with torch.autocast("cpu", torch.bfloat16):
+        mask = mixer(*logits)
+    assert mask.dtype == torch.float32
+    torch.testing.assert_close(mask, mixer(*(x.float() for x in logits)))
+
+
 def test_fused_mix_differentiated_through_one_loss_alone():
     """Exo-Rec weighted 0 is left out of the loss: the fused function then gets no gradient
     for it (nor for the mask) and must give autograd's gradient of the mixed loss alone."""

@@ -91,23 +91,48 @@ def _wide(x: Tensor) -> Tensor:
     return x if x.dtype == torch.float64 else x.float()
 
 
-def _mix_logits(endo: Tensor, exo: Tensor, weight: Tensor, bias: Tensor) -> Tensor:
-    """The 1×1 conv ``[..., 3+3, H, W] → [..., O, H, W]`` as two channel contractions: the same
-    numbers as ``conv2d``, several times faster on a CPU (``bench/mix.py``), no concatenation."""
-    weight = _wide(weight)
-    logits = _channel_matmul(weight[:, :3], _wide(endo))
-    logits = logits + _channel_matmul(weight[:, 3:], _wide(exo))
-    return logits + _wide(bias)[:, None, None]
+def _mix_logits(endo: Tensor, exo: Tensor, weight: Tensor, bias: Tensor,
+                out: Tensor | None = None) -> Tensor:
+    """The 1×1 conv ``[..., 3+3, H, W] → [..., O, H, W]`` as two channel contractions over
+    ``[M, 3, H·W]`` frames (one ``baddbmm`` with the bias, one in place, each of a weight half
+    expanded without a copy): the same numbers as ``conv2d``, several times faster on a CPU
+    (``bench/mix.py``), no concatenation; in at least fp32 also under autocast. ``out``: an
+    ``[M, O, H·W]`` buffer to write into."""
+    weight, bias = _wide(weight), _wide(bias)
+    endo_frames, exo_frames = _frames(_wide(endo), _wide(exo))
+    frames, outputs = len(endo_frames), weight.shape[0]
+    with torch.autocast(endo.device.type, enabled=False):  # in at least fp32, as the fused mix
+        logits = torch.baddbmm(bias[:, None].expand(frames, outputs, 1),
+                               weight[:, :3].expand(frames, outputs, 3), endo_frames, out=out)
+        logits.baddbmm_(weight[:, 3:].expand(frames, outputs, 3), exo_frames)
+    return logits.reshape(*endo.shape[:-3], outputs, *endo.shape[-2:])
 
 
-def _channel_matmul(weight: Tensor, x: Tensor) -> Tensor:
+def _channel_matmul(weight: Tensor, x: Tensor, out: Tensor | None = None) -> Tensor:
     """``weight [O, C]`` applied over the channel dim of ``x [..., C, H, W]``: one ``bmm`` of
-    the weight, expanded without a copy, with ``[M, C, H·W]``. ``torch.matmul`` with the 2-D
-    weight folds ``x`` into ``[M·H·W, C]`` (a transposed copy and a slow ``[N, 3] @ [3, 3]``
-    GEMM), several times slower on a CPU, like ``einsum`` and ``conv2d`` (``bench/mix.py``)."""
-    flat = x.reshape(-1, x.shape[-3], x.shape[-2] * x.shape[-1])
-    out = torch.bmm(weight.expand(flat.shape[0], *weight.shape), flat)
-    return out.reshape(*x.shape[:-3], weight.shape[0], *x.shape[-2:])
+    the weight, expanded without a copy, with ``[M, C, H·W]`` (into ``out`` if given).
+    ``torch.matmul`` with the 2-D weight folds ``x`` into ``[M·H·W, C]`` (a transposed copy
+    and a slow ``[N, 3] @ [3, 3]`` GEMM), several times slower on a CPU, like ``einsum`` and
+    ``conv2d`` (``bench/mix.py``)."""
+    flat = _frames(x)[0]
+    result = torch.bmm(weight.expand(len(flat), *weight.shape), flat, out=out)
+    return result.reshape(*x.shape[:-3], weight.shape[0], *x.shape[-2:])
+
+
+def mix_images(endo: Tensor, exo: Tensor, mask: Tensor) -> Tensor:
+    """``ô = m ⊙ ô⁺ + (1 - m) ⊙ ô⁻`` in at least fp32."""
+    exo = _wide(exo)
+    return exo + mask * (_wide(endo) - exo)
+
+
+def autograd_image_losses(target: Tensor, endo: Tensor, exo: Tensor, endo_logits: Tensor,
+                          exo_logits: Tensor, mixer: MaskMixer) -> tuple[Tensor, Tensor, Tensor]:
+    """:func:`mixed_image_losses` as plain autograd ops (the softmax mixer's path, and the
+    reference ``bench/mix.py`` times the fused function against)."""
+    mask = mixer(endo_logits, exo_logits)
+    recon = mix_images(endo, exo, mask)
+    return (gaussian_nll(target, recon, 3).mean(), gaussian_nll(target, _wide(exo), 3).mean(),
+            mask.detach())
 
 
 MIX_CHUNK = 8
@@ -141,11 +166,7 @@ def mixed_image_losses(target: Tensor, endo: Tensor, exo: Tensor, endo_logits: T
         with torch.autocast(target.device.type, enabled=False):  # its own dtypes (≥ fp32)
             return _SigmoidMixLosses.apply(_wide(target), endo, exo, endo_logits, exo_logits,
                                            mixer.conv.weight.flatten(1), mixer.conv.bias, chunk)
-    mask = mixer(endo_logits, exo_logits)
-    exo = exo.float()
-    recon = exo + mask * (endo.float() - exo)
-    return (gaussian_nll(target, recon, 3).mean(), gaussian_nll(target, exo, 3).mean(),
-            mask.detach())
+    return autograd_image_losses(target, endo, exo, endo_logits, exo_logits, mixer)
 
 
 def _frames(*images: Tensor) -> list[Tensor]:
@@ -165,7 +186,7 @@ class _SigmoidMixLosses(torch.autograd.Function):
     image-sized ones are stored in the inputs' dtypes (bf16 under autocast: half the memory
     traffic of fp32, within two bf16 roundings of the exact gradient); the block temporaries
     are allocated once and reused. At the ``small`` preset (256 frames of bf16 decoder outputs,
-    one thread) forward + backward takes 45 ms, the same losses in autograd ops 104 ms
+    one thread) forward + backward takes 43 ms, the same losses in autograd ops 108 ms
     (``bench/mix.py``).
     """
 
@@ -175,7 +196,7 @@ class _SigmoidMixLosses(torch.autograd.Function):
                                                       exo_logits)
         wide = o_all.dtype  # fp32, or fp64
         weight, bias = weight.to(wide), bias.to(wide)
-        plus, minus = weight[:, :3], weight[:, 3:]
+        plus_t, minus_t = weight[:, :3].T, weight[:, 3:].T  # W⁺ᵀ, W⁻ᵀ: for ∂/∂l⁺, ∂/∂l⁻
         mask = torch.empty(o_all.shape, dtype=wide, device=o_all.device)
         # per unit of upstream gradient, times N, in the inputs' dtypes: recon w.r.t. ô⁺, ô⁻,
         # l⁺, l⁻, and exo_rec w.r.t. ô⁻
@@ -197,8 +218,7 @@ class _SigmoidMixLosses(torch.autograd.Function):
             el_, xl_, x_, gap_, error_, part_ = (v[:n] for v in (el, xl, x, gap, error, part))
             el_.copy_(el_all[block])
             xl_.copy_(xl_all[block])
-            torch.baddbmm(bias[:, None].expand(n, 3, 1), plus.expand(n, 3, 3), el_, out=m)
-            m.baddbmm_(minus.expand(n, 3, 3), xl_).sigmoid_()
+            _mix_logits(el_[..., None], xl_[..., None], weight, bias, out=m).sigmoid_()
             x_.copy_(x_all[block])
             gap_.copy_(e_all[block]).sub_(x_)  # ô⁺ - ô⁻
             exo_error = x_.sub_(o)  # d = ô⁻ - o
@@ -210,10 +230,8 @@ class _SigmoidMixLosses(torch.autograd.Function):
             d_endo[block] = part_
             d_exo[block] = error_.sub_(part_)  # (1 - m) r
             grad = gap_.mul_(m).mul_(error_)  # g = (ô⁺ - ô⁻) m (1 - m) r
-            torch.bmm(plus.T.expand(n, 3, 3), grad, out=part_)
-            d_endo_logits[block] = part_
-            torch.bmm(minus.T.expand(n, 3, 3), grad, out=part_)
-            d_exo_logits[block] = part_
+            d_endo_logits[block] = _channel_matmul(plus_t, grad[..., None], out=part_)[..., 0]
+            d_exo_logits[block] = _channel_matmul(minus_t, grad[..., None], out=part_)[..., 0]
             d_weight[:, :3] += torch.bmm(grad, el_.transpose(1, 2)).sum(0)
             d_weight[:, 3:] += torch.bmm(grad, xl_.transpose(1, 2)).sum(0)
             d_bias += grad.sum((0, 2))
@@ -274,9 +292,8 @@ class SeparatedWorldModel(WorldModel):
         endo, endo_mask = self.endo.decode(observed["endo"].post.feat())
         exo, exo_mask = self.exo.decode(observed["exo"].post.feat())
         mask = self.mixer(endo_mask, exo_mask)
-        exo = exo.float()
-        recon = exo + mask * (endo.float() - exo)  # = m ⊙ ô⁺ + (1 - m) ⊙ ô⁻
-        return {"endo": endo, "exo": exo, "mask": mask, "recon": recon}
+        return {"endo": endo, "exo": exo.float(), "mask": mask,
+                "recon": mix_images(endo, exo, mask)}
 
     def image_losses(self, data: Batch, observed: dict[str, Observed],
                      update: int) -> tuple[dict[str, Tensor], dict[str, float],

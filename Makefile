@@ -63,6 +63,7 @@ bench: setup
 	$(BIN)/python bench/knn.py
 	$(BIN)/python bench/mix.py --threads $(BENCH_THREADS)
 	$(BIN)/python bench/decoder.py --threads $(BENCH_THREADS)
+	$(BIN)/python bench/disagreement.py --threads $(BENCH_THREADS)
 
 # The separation curve of the README (about 7 minutes on one thread).
 bench-separation: setup

@@ -162,6 +162,19 @@ def test_mix_times_the_four_layouts_of_the_mask_contraction(tmp_path):
         losses["autograd_bf16"] / losses["fused_bf16"])
 
 
+def test_disagreement_bench_times_the_three_variants_at_a_preset(tmp_path):
+    data = run_bench("disagreement.py", tmp_path / "disagreement.json", "--preset", "debug",
+                     "--states", "40", "--repeats", "2")
+    assert data["shape"][1] == 40 and data["shape"][0] == 5  # K of the preset, N as given
+    keys = {f"{name}_{precision}_{part}" for name in ("blocked", "whole", "var")
+            for precision in ("bf16", "fp32") for part in ("forward", "forward_backward")}
+    assert set(data["ms"]) == keys and all(positive(v) for v in data["ms"].values())
+    ratio = data["over_blocked"]["whole_over_blocked_bf16_forward_backward"]
+    assert ratio == pytest.approx(data["ms"]["whole_bf16_forward_backward"]
+                                  / data["ms"]["blocked_bf16_forward_backward"])
+    assert len(data["over_blocked"]) == 8
+
+
 def test_update_rounds_take_medians_and_report_each_rounds_ratio(tmp_path):
     data = run_bench("update.py", tmp_path / "update.json", "--presets", "debug", "--agents",
                      "seex", "dreamer", "--repeats", "1", "--warmup", "1", "--threads", "1",

@@ -5,6 +5,7 @@ import torch
 
 from seex.agent import load_agent_config, make_agent
 from seex.intrinsic import INTRINSIC, SEPARATED, Disagreement, disagreement
+from seex.intrinsic.disagreement import BLOCK_ELEMENTS
 from seex.types import Imagined
 from tests.test_world_model import ACTIONS, fake_batch
 
@@ -27,13 +28,14 @@ def test_disagreement_of_five_heads_golden():
     torch.testing.assert_close(disagreement(predictions), torch.tensor([[2.0]]))  # var(0..4)
 
 
+@pytest.mark.parametrize("block", [BLOCK_ELEMENTS, 5 * 7 * 5, 1])  # one, 5+5+2, 12 blocks
 @pytest.mark.parametrize("dtype", [torch.float32, torch.bfloat16])
-def test_disagreement_value_and_gradient_equal_torch_var(dtype):
+def test_disagreement_value_and_gradient_equal_torch_var(dtype, block):
     torch.manual_seed(0)
-    predictions = torch.randn(5, 4, 3, 7).to(dtype).requires_grad_()
+    predictions = torch.randn(5, 4, 3, 7).to(dtype).requires_grad_()  # 12 rows of 5 × 7
     weights = torch.randn(4, 3)
     before = predictions.detach().clone()
-    reward = disagreement(predictions)
+    reward = disagreement(predictions, block)
     torch.testing.assert_close(predictions.detach(), before, rtol=0, atol=0)  # not in place
     assert reward.dtype == torch.float32 and reward.shape == (4, 3)
     (reward * weights).sum().backward()

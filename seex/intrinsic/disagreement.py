@@ -37,35 +37,57 @@ if TYPE_CHECKING:
     from seex.world_model.data import Batch
 
 
-def disagreement(predictions: Tensor) -> Tensor:
+BLOCK_ELEMENTS = 1 << 17
+"""Elements of one block of :func:`disagreement`'s forward pass (``K × rows × E`` fp32, 512 KiB):
+it stays in a core's cache through the pass's five steps."""
+
+
+def disagreement(predictions: Tensor, block: int = BLOCK_ELEMENTS) -> Tensor:
     """Variance across heads averaged over dims: ``[K, ..., E]`` → ``[...]`` (fp32).
 
     ``mean_e mean_k (μ_k - μ̄)²`` with a hand-written gradient, ``2 (μ_k - μ̄) / (K E)`` times the
-    incoming one (the ``μ̄`` term of the chain rule sums to zero over ``k``): a few passes over
-    the ``[K, N, E]`` predictions instead of autograd's dozen, and only the centred predictions
-    (in the predictions' own, often bf16, dtype) are kept for the backward pass. ``torch.var``
-    gives the same numbers (``tests/test_intrinsic.py``).
+    incoming one (the ``μ̄`` term of the chain rule sums to zero over ``k``). The forward pass
+    goes through blocks of about ``block`` elements (all heads, some rows, all dims): each is
+    widened to fp32, centred, reduced and written back centred in the predictions' own (often
+    bf16) dtype for the backward pass while it is in cache: forward + backward 2.5× faster
+    than the same steps on the whole tensor with bf16 predictions at the ``small`` preset
+    (``bench/disagreement.py``). ``torch.var`` gives the same numbers
+    (``tests/test_intrinsic.py``).
     """
-    return _Disagreement.apply(predictions)
+    return _Disagreement.apply(predictions, block)
 
 
 class _Disagreement(torch.autograd.Function):
     @staticmethod
-    def forward(ctx, predictions: Tensor) -> Tensor:
-        # one copy (also for fp32 input), then in place: mixed-dtype ops are slow on CPU
-        centred = predictions.to(torch.float32, copy=True, memory_format=torch.contiguous_format)
-        centred.sub_(centred.mean(0))
-        heads, dims = centred.shape[0], centred.shape[-1]
-        reward = torch.linalg.vector_norm(centred, 2, dim=(0, -1)).square_().div_(heads * dims)
-        ctx.save_for_backward(centred.to(predictions.dtype))
-        return reward
+    def forward(ctx, predictions: Tensor, block: int) -> Tensor:
+        heads, dims = predictions.shape[0], predictions.shape[-1]
+        flat = predictions.reshape(heads, -1, dims)
+        rows = flat.shape[1]
+        step = max(1, block // (heads * dims))
+        centred = torch.empty(flat.shape, dtype=flat.dtype, device=flat.device)
+        norms = torch.empty(heads, rows, dtype=torch.float32, device=flat.device)
+        # block buffers, reused: mixed-dtype ops and fresh temporaries are slow on a CPU
+        wide = torch.empty(heads, min(step, rows), dims, dtype=torch.float32, device=flat.device)
+        mean = torch.empty(wide.shape[1:], dtype=torch.float32, device=flat.device)
+        for start in range(0, rows, step):
+            part, n = slice(start, start + step), min(step, rows - start)
+            x, m = wide[:, :n], mean[:n]
+            x.copy_(flat[:, part])
+            x.sub_(torch.mean(x, 0, out=m))
+            # per head and row over the contiguous dims (a norm over (heads, dims) is slower)
+            torch.linalg.vector_norm(x, 2, dim=-1, out=norms[:, part])
+            centred[:, part] = x
+        reward = norms.square_().sum(0).div_(heads * dims)
+        ctx.save_for_backward(centred)
+        ctx.shape = predictions.shape
+        return reward.view(predictions.shape[1:-1])
 
     @staticmethod
-    def backward(ctx, grad: Tensor) -> Tensor:
+    def backward(ctx, grad: Tensor) -> tuple[Tensor, None]:
         (centred,) = ctx.saved_tensors
         heads, dims = centred.shape[0], centred.shape[-1]
-        scale = grad.float().mul(2.0 / (heads * dims)).unsqueeze(-1).to(centred.dtype)
-        return centred * scale
+        scale = grad.float().mul(2.0 / (heads * dims)).reshape(1, -1, 1).to(centred.dtype)
+        return (centred * scale).view(ctx.shape), None
 
 
 class Disagreement(nn.Module):

@@ -49,9 +49,10 @@ def disagreement(predictions: Tensor, block: int = BLOCK_ELEMENTS) -> Tensor:
     incoming one (the ``μ̄`` term of the chain rule sums to zero over ``k``). The forward pass
     goes through blocks of about ``block`` elements (all heads, some rows, all dims): each is
     widened to fp32, centred, reduced and written back centred in the predictions' own (often
-    bf16) dtype for the backward pass while it is in cache: forward + backward 2.5× faster
-    than the same steps on the whole tensor with bf16 predictions at the ``small`` preset
-    (``bench/disagreement.py``). ``torch.var`` gives the same numbers
+    bf16) dtype for the backward pass while it is in cache. On a CPU, forward + backward is
+    2.5× faster than the same steps on the whole tensor with bf16 predictions at the ``small``
+    preset (``bench/disagreement.py``); on a GPU the whole tensor is one block (kernel
+    launches per block would cost more). ``torch.var`` gives the same numbers
     (``tests/test_intrinsic.py``).
     """
     return _Disagreement.apply(predictions, block)
@@ -63,7 +64,8 @@ class _Disagreement(torch.autograd.Function):
         heads, dims = predictions.shape[0], predictions.shape[-1]
         flat = predictions.reshape(heads, -1, dims)
         rows = flat.shape[1]
-        step = max(1, block // (heads * dims))
+        # on a GPU one block: a kernel launch per step of each block would cost more
+        step = max(1, block // (heads * dims)) if flat.device.type == "cpu" else max(1, rows)
         centred = torch.empty(flat.shape, dtype=flat.dtype, device=flat.device)
         norms = torch.empty(heads, rows, dtype=torch.float32, device=flat.device)
         # block buffers, reused: mixed-dtype ops and fresh temporaries are slow on a CPU

@@ -5,7 +5,7 @@ import torch
 
 from seex.agent import load_agent_config, make_agent
 from seex.intrinsic import INTRINSIC, SEPARATED, Disagreement, disagreement
-from seex.intrinsic.disagreement import BLOCK_ELEMENTS
+from seex.intrinsic.disagreement import BLOCK_ELEMENTS, block_rows
 from seex.types import Imagined
 from tests.test_world_model import ACTIONS, fake_batch
 
@@ -45,6 +45,14 @@ def test_disagreement_value_and_gradient_equal_torch_var(dtype, block):
     torch.testing.assert_close(reward, reference)
     assert fused_grad.dtype == dtype
     torch.testing.assert_close(fused_grad, predictions.grad)
+
+
+def test_disagreement_blocks_rows_on_a_cpu_and_takes_all_rows_on_a_gpu():
+    cpu, gpu = torch.device("cpu"), torch.device("cuda")
+    assert block_rows(cpu, 5, 512, 3840, BLOCK_ELEMENTS) == 51  # 131072 // 2560
+    assert block_rows(cpu, 5, 512, 3840, 100) == 1  # never fewer than one row
+    assert block_rows(gpu, 5, 512, 3840, BLOCK_ELEMENTS) == 3840
+    assert block_rows(gpu, 5, 512, 0, BLOCK_ELEMENTS) == 1
 
 
 def test_registry_names_plan2explore_and_seex_with_their_world_models():

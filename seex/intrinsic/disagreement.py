@@ -58,14 +58,22 @@ def disagreement(predictions: Tensor, block: int = BLOCK_ELEMENTS) -> Tensor:
     return _Disagreement.apply(predictions, block)
 
 
+def block_rows(device: torch.device, heads: int, dims: int, rows: int, block: int) -> int:
+    """Rows per block of :func:`disagreement`: about ``block`` elements of ``heads × dims`` per
+    row on a CPU (at least one row); on a GPU all rows (one block: a kernel launch per step of
+    each block would cost more than the cache saves)."""
+    if device.type != "cpu":
+        return max(1, rows)
+    return max(1, block // (heads * dims))
+
+
 class _Disagreement(torch.autograd.Function):
     @staticmethod
     def forward(ctx, predictions: Tensor, block: int) -> Tensor:
         heads, dims = predictions.shape[0], predictions.shape[-1]
         flat = predictions.reshape(heads, -1, dims)
         rows = flat.shape[1]
-        # on a GPU one block: a kernel launch per step of each block would cost more
-        step = max(1, block // (heads * dims)) if flat.device.type == "cpu" else max(1, rows)
+        step = block_rows(flat.device, heads, dims, rows, block)
         centred = torch.empty(flat.shape, dtype=flat.dtype, device=flat.device)
         norms = torch.empty(heads, rows, dtype=torch.float32, device=flat.device)
         # block buffers, reused: mixed-dtype ops and fresh temporaries are slow on a CPU

@@ -12,7 +12,7 @@ autocast) and in fp32:
 * ``whole``: the same steps, each on the whole ``[K, N, E]`` tensor (seex's version before);
 * ``var``: ``predictions.float().var(0, unbiased=False).mean(-1)`` in autograd ops.
 
-All three give the same numbers (checked here); the ratios are each one's time over
+All three give the same values and gradients (checked here); the ratios are each one's time over
 ``blocked``'s, measured in this one process, the variants taking turns.
 
     python bench/disagreement.py --preset small --threads 1
@@ -29,30 +29,25 @@ from pathlib import Path
 import torch
 
 from seex.agent import load_agent_config
-from seex.intrinsic.disagreement import disagreement
+from seex.intrinsic.disagreement import _Disagreement, disagreement
 from seex.memory import retain_freed_memory
 
 
-class _Whole(torch.autograd.Function):
-    """The reference: the blocked pass's steps on the whole tensor, the same backward."""
+class _Whole(_Disagreement):
+    """The reference: the blocked pass's steps on the whole tensor (seex's backward)."""
 
     @staticmethod
-    def forward(ctx, predictions):
+    def forward(ctx, predictions, block):
         centred = predictions.to(torch.float32, copy=True, memory_format=torch.contiguous_format)
         centred.sub_(centred.mean(0))
         heads, dims = centred.shape[0], centred.shape[-1]
         reward = torch.linalg.vector_norm(centred, 2, dim=(0, -1)).square_().div_(heads * dims)
-        ctx.save_for_backward(centred.to(predictions.dtype))
+        ctx.save_for_backward(centred.to(predictions.dtype).reshape(heads, -1, dims))
+        ctx.shape = predictions.shape
         return reward
 
-    @staticmethod
-    def backward(ctx, grad):
-        (centred,) = ctx.saved_tensors
-        heads, dims = centred.shape[0], centred.shape[-1]
-        return centred * grad.float().mul(2.0 / (heads * dims)).unsqueeze(-1).to(centred.dtype)
 
-
-VARIANTS = {"blocked": disagreement, "whole": _Whole.apply,
+VARIANTS = {"blocked": disagreement, "whole": lambda p: _Whole.apply(p, 0),
             "var": lambda p: p.float().var(0, unbiased=False).mean(-1)}
 
 
@@ -71,10 +66,15 @@ def time_variants(shape: tuple[int, int, int], repeats: int) -> dict[str, float]
     ms = {}
     for dtype, precision in ((torch.bfloat16, "bf16"), (torch.float32, "fp32")):
         predictions = base.to(dtype).requires_grad_()
-        reference = VARIANTS["var"](predictions).detach()
-        for function in VARIANTS.values():
-            torch.testing.assert_close(function(predictions).detach(), reference,
-                                       rtol=1e-4, atol=1e-6)
+        reference = VARIANTS["var"](predictions)
+        (reference_grad,) = torch.autograd.grad(reference, predictions, upstream)
+        for function in VARIANTS.values():  # same values and gradients
+            value = function(predictions)
+            torch.testing.assert_close(value.detach(), reference.detach(), rtol=1e-4, atol=1e-6)
+            (grad,) = torch.autograd.grad(value, predictions, upstream)
+            scale = float(reference_grad.abs().max())  # bf16: within its rounding of the largest
+            torch.testing.assert_close(grad.float(), reference_grad.float(), rtol=1e-2,
+                                       atol=1e-2 * scale)
         forward = {name: [] for name in VARIANTS}
         both = {name: [] for name in VARIANTS}
         for _ in range(repeats + 1):  # the variants take turns; the first pass is a warm-up

@@ -7,10 +7,10 @@ gigabytes of new, zero-filled pages: about a million page faults an update for S
 ``paper`` sizes with a batch of 25 sequences (``bench/faults.py``). :func:`retain_freed_memory`
 makes glibc serve every block from its heap and never trim it, so the same pages are reused
 (from the third update on, 1 or 2 page faults). At ``paper`` on both cores SeeX's update goes
-from 25.4 to 12.6 s and Dreamer's from 7.5 to 6.2 s (``bench/update.py``, with and without
-``SEEX_GLIBC_DEFAULTS=1``).
+from 22.0 to 11.7 s and Dreamer's from 8.1 to 5.6 s (``bench/update.py``, with and without
+``SEEX_GLIBC_DEFAULTS=1``; README "Updates").
 The cost: the process keeps its peak resident memory between updates, and the kept heap
-fragments (SeeX's peak at ``paper``: 5.7 → 7.4 GiB; at ``small`` no measurable change).
+fragments (SeeX's peak at ``paper``: 5.6 → 7.5 GiB; at ``small`` no measurable change).
 
 :func:`seex.agent.make_agent` calls it for agents on a CPU. Set ``SEEX_GLIBC_DEFAULTS=1`` to
 keep glibc's defaults. Not glibc (macOS, musl): nothing to do.

@@ -43,6 +43,10 @@ from seex.analysis.separation import (
 from seex.envs import domain_of, make_env
 
 # printed region errors (½ Σ (X - o)² per frame): endo/exo image on the agent / look-alike
+# terms beyond the paper, printed and recorded when the run has them
+EXTRA_METRICS = ("wm/inverse", "wm/action_nats", "wm/mask_action_gate", "wm/mask_action",
+                 "wm/mask_action_unweighted", "wm/mask_action_target", "wm/endo_rec",
+                 "wm/exo_adversary_r2")
 REGION_COLUMNS = {"err_endo_agent": "e+ag", "err_exo_agent": "e-ag",
                   "err_endo_lookalike": "e+la", "err_exo_lookalike": "e-la"}
 
@@ -61,7 +65,10 @@ def parse() -> argparse.Namespace:
     parser.add_argument("--episodes", type=int, default=40, help="training episodes collected")
     parser.add_argument("--eval-every", type=int, default=100, help="updates between scores")
     parser.add_argument("--eval-episodes", type=int, default=3, help="fresh episodes per score")
-    parser.add_argument("--zero-actions", action="store_true", help="control: hide actions")
+    parser.add_argument("--ablation", default="none", help="an ablation preset "
+                        "(seex/configs/ablation/, e.g. exclusive)")
+    parser.add_argument("--zero-actions", action="store_true", help="control: hide actions "
+                        "(world_model.zero_actions=true)")
     parser.add_argument("--seed", type=int, default=0, help="seed of data, model and sampling")
     parser.add_argument("--threads", type=int, default=2, help="torch CPU threads")
     parser.add_argument("--device", default="cpu", help="torch device")
@@ -94,7 +101,10 @@ def main() -> None:
     args = parse()
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
-    config = load_agent_config(args.preset, "seex", domain_of(args.task), args.overrides)
+    overrides = [*args.overrides, *(["world_model.zero_actions=true"] if args.zero_actions
+                                    else [])]
+    config = load_agent_config(args.preset, "seex", domain_of(args.task), overrides,
+                               ablation=args.ablation)
     options = {"lookalike": args.lookalike} if args.lookalike else {}
     env = make_env(args.task, distractors=args.distractors, seed=args.seed, **options)
     agent = make_agent(config, env.action_space.shape[0], args.device)
@@ -105,7 +115,8 @@ def main() -> None:
     data = EpisodeSet(episodes, seed=args.seed + done)  # but not the same chunks again
     start, curve = time.perf_counter(), []
     label = "zero-action control" if args.zero_actions else "actions"
-    print(f"# {args.task}/{args.distractors} preset={args.preset} {label} {args.overrides}"
+    print(f"# {args.task}/{args.distractors} preset={args.preset} ablation={args.ablation} "
+          f"{label} {args.overrides}"
           + (f" resumed at update {done} from {args.resume}" if args.resume else ""))
     print(f"{'updates':>7} {'min':>6} {'iou':>6} {'soft':>6} {'distr':>6} {'obj':>6} {'m_area':>6} "
           f"{'a_area':>6} {'recon':>8} {'exo_rec':>8} {'kl+':>6} {'kl-':>6} {'act':>6} "
@@ -117,8 +128,6 @@ def main() -> None:
     def report(update: int, metrics: dict[str, float]) -> None:
         update += done
         fresh = collect_episodes(env, args.eval_episodes, 10_000 + args.seed)
-        for episode in fresh if args.zero_actions else ():
-            episode["action"][:] = 0.0
         scores = score_rollouts(agent, fresh)
         actions = action_information(agent, fresh, seed=args.seed)
         regions = region_errors(agent, fresh)
@@ -128,20 +137,21 @@ def main() -> None:
                       "recon": metrics["wm/recon"], "exo_rec": exo_rec,
                       "endo_kl": metrics["wm/endo/kl_value"],
                       "exo_kl": metrics["wm/exo/kl_value"], **actions, **regions,
-                      **({"inverse": metrics["wm/inverse"]} if "wm/inverse" in metrics else {})})
+                      **{k: v for k, v in metrics.items() if k in EXTRA_METRICS}})
         print(f"{update:7d} {minutes:6.2f} {scores['mask_iou']:6.3f} {scores['soft_iou']:6.3f} "
               f"{scores.get('distractor_iou', float('nan')):6.3f} "
               f"{scores.get('objects_iou', float('nan')):6.3f} {scores['mask_area']:6.3f} "
               f"{scores['agent_area']:6.3f} {metrics['wm/recon']:8.2f} "
               f"{exo_rec:8.2f} {metrics['wm/endo/kl_value']:6.2f} "
               f"{metrics['wm/exo/kl_value']:6.2f} {actions['action_nats']:6.2f} "
-              + " ".join(f"{regions.get(k, float('nan')):5.1f}" for k in REGION_COLUMNS),
-              flush=True)
+              + " ".join(f"{regions.get(k, float('nan')):5.1f}" for k in REGION_COLUMNS)
+              + "".join(f" {k.split('/')[-1]}={metrics[k]:.3g}" for k in EXTRA_METRICS
+                        if k in metrics), flush=True)
         if args.minutes and minutes >= args.minutes:
             raise Budget
 
     try:
-        fit_world_model(agent, data, args.updates, args.zero_actions, report, args.eval_every)
+        fit_world_model(agent, data, args.updates, callback=report, every=args.eval_every)
     except Budget:
         pass
     if args.strip:

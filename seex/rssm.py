@@ -56,12 +56,15 @@ class RSSM(nn.Module):
         stoch: number of categorical variables ``S``.
         classes: classes per variable ``C``.
         unimix: uniform mixture weight of the categoricals (0 = off).
+        zero_actions: replace every action by zeros (the zero-action control): the transition
+            keeps its action input, but nothing of the actions reaches it.
     """
 
     def __init__(self, embed_size: int, action_size: int, deter: int, hidden: int,
-                 stoch: int, classes: int, unimix: float = 0.0):
+                 stoch: int, classes: int, unimix: float = 0.0, zero_actions: bool = False):
         super().__init__()
         self.embed_size, self.action_size = embed_size, action_size
+        self.zero_actions = zero_actions
         self.deter, self.stoch, self.classes, self.unimix = deter, stoch, classes, unimix
         self.feat_size = deter + stoch * classes
         self.transition_in = nn.Sequential(nn.Linear(stoch * classes + action_size, hidden),
@@ -84,13 +87,16 @@ class RSSM(nn.Module):
         logits = categorical_logits(logits.float(), self.unimix)
         return State(deter=deter, stoch=sample_one_hot(logits, uniform), logits=logits)
 
-    def img_step(self, prev: State, action: Tensor | None) -> State:
+    def img_step(self, prev: State, action: Tensor | None,
+                 uniform: Tensor | None = None) -> State:
         """Prior step ``p(s_t | s_{t-1}, a_{t-1})``: ``[...]`` state and ``[..., A]`` → ``[...]``.
 
-        ``action`` must be ``None`` (or have size 0) for an action-free RSSM.
+        ``action`` must be ``None`` (or have size 0) for an action-free RSSM. ``uniform``: the
+        sampling noise ``[..., S, C]`` in [0, 1) (default: fresh), e.g. to roll two action
+        sequences with the same noise.
         """
         deter = self._transition(prev, action)
-        return self._stochastic(deter, self.prior_head, deter)
+        return self._stochastic(deter, self.prior_head, deter, uniform)
 
     def _transition(self, prev: State, action: Tensor | None) -> Tensor:
         """The deterministic part of the prior step: ``h_t`` ``[..., D]``."""
@@ -99,6 +105,8 @@ class RSSM(nn.Module):
             if action is None:
                 raise ValueError(f"RSSM with action_size={self.action_size} needs an action")
             check_shape("action", action, (*prev.batch_shape, self.action_size))
+            if self.zero_actions:
+                action = torch.zeros_like(action)
             x = torch.cat([x, action.to(x.dtype)], -1)
         elif action is not None and action.shape[-1] != 0:
             raise ValueError("action-free RSSM (action_size=0) got an action of shape "

@@ -153,3 +153,47 @@ def test_predict_checks_shapes():
     model = agent("seex")
     with pytest.raises(ValueError, match="intrinsic action: expected shape"):
         model.intrinsic.predict(torch.zeros(3, model.intrinsic.feat_size), torch.zeros(3, 5))
+
+
+def test_imagined_reward_passes_no_gradient_into_the_heads_action_input():
+    model = agent("seex", "intrinsic.normalize=false")
+    n, horizon = 4, 3
+    endo = model.world_model.endo.rssm.initial(n, "cpu").map(
+        lambda x: torch.randn(n, horizon + 1, *x.shape[1:]))
+    endo.deter.requires_grad_(True)
+    action = torch.rand(n, horizon, ACTIONS, requires_grad=True)
+    seen = {}
+    original = model.intrinsic.predict
+
+    def spy(feat, action):
+        seen["action"] = action
+        return original(feat, action)
+
+    model.intrinsic.predict = spy
+    model.intrinsic.reward(Imagined(endo=endo, action=action)).sum().backward()
+    assert not seen["action"].requires_grad  # URLB-pixels: stop_gradient(seq['action'])
+    assert action.grad is None
+    assert endo.deter.grad is not None and endo.deter.grad.abs().sum() > 0
+
+
+def test_endo_stoch_target_predicts_the_next_posterior_sample():
+    model = agent("seex", "intrinsic.target=endo_stoch")
+    rssm = model.world_model.endo.rssm
+    assert model.intrinsic.heads.outputs == rssm.stoch * rssm.classes
+    data = model.prepare(fake_batch(length=5))
+    output = model.world_model.loss(data, use_reward=False)
+    endo = output.observed["endo"]
+    predictions = model.intrinsic.predict(endo.post.feat()[:, :-1].detach(),
+                                          data.action[:, 1:]).float()
+    target = endo.post.stoch.flatten(-2)[:, 1:].detach()
+    valid = (~data.is_first[:, 1:]).float()
+    error = (predictions - target).square().mean(-1)
+    expected = ((error * valid).sum((1, 2)) / valid.sum()).sum()
+    torch.testing.assert_close(model.intrinsic.loss(data, output), expected)
+
+
+def test_intrinsic_target_is_checked():
+    from seex.errors import SeexError
+
+    with pytest.raises(SeexError, match="intrinsic.target='embed' is not valid"):
+        load_agent_config("debug", "seex", "toy", ["intrinsic.target=embed"])

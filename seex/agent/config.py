@@ -28,6 +28,7 @@ DOMAIN_EXO_REC = {"walker": 3.0, "quadruped": 1.0, "jaco": 1.0, "toy": 1.0}
 PRECISIONS = ("fp32", "bf16", "fp16")
 POLICY_INPUTS = ("endo", "both")
 MASK_SQUASHES = ("sigmoid", "softmax")
+INTRINSIC_TARGETS = ("embedding", "endo_stoch")
 
 
 def _field(default: Any, help: str) -> Any:
@@ -78,12 +79,47 @@ class WorldModelConfig:
         0.0, "beyond the paper: weight of an inverse-dynamics head that predicts a_{t-1} from "
         "[s+_{t-1}, s+_t] (wm/inverse; it pulls what the actions move into s+); 0 = off, as in "
         "the paper")
+    zero_actions: bool = _field(
+        False, "control experiment: the world model (both RSSMs, the inverse head) is trained, "
+        "filtered and imagined with all-zero actions while the agent acts normally; a "
+        "separation the actions decide must fail under it")
+    endo_kl_free: float | None = _field(
+        None, "free nats of the endo KL alone; null = kl_free (0: extra content in s+ is "
+        "never free)")
+    exo_kl_free: float | None = _field(None, "free nats of the exo KL alone; null = kl_free")
+    endo_rec_scale: float = _field(
+        0.0, "beyond the paper: weight of the endo decoder's own reconstruction "
+        "-ln q(o|s+) (wm/endo_rec), so the endo branch keeps learning where the mask is "
+        "small; 0 = off, as in the paper")
+    mask_action_scale: float = _field(
+        0.0, "beyond the paper: weight of the action-dependence mask target (wm/mask_action): "
+        "the endo prior is imagined open-loop with the batch's actions and with permuted ones, "
+        "and the mask is trained (BCE) towards 1 where the two endo images differ and 0 where "
+        "they agree; 0 = off")
+    mask_action_steps: int = _field(
+        3, "open-loop steps of the counterfactual imagination of wm/mask_action")
+    mask_action_temperature: float = _field(
+        0.02, "τ of the target y = 1 - exp(-Σ_c (ô+(a) - ô+(a'))² / τ)")
+    mask_action_gate: float = _field(
+        0.5, "nats per step the actions must save the endo prior (one-step, on the batch) for "
+        "wm/mask_action to be fully on; it ramps in from half this value (so nothing is "
+        "excluded before the actions are learned)")
+    exo_adversary_scale: float = _field(
+        0.0, "beyond the paper: weight of the exogeneity adversary: a head predicts a_{t-1} "
+        "from [s-_{t-1}, s-_t] (wm/exo_adversary, trains the head only) and s- is trained "
+        "to make it predict the batch-mean action (wm/exo_confusion, trains s- only); 0 = off")
     reward_scale: float = _field(1.0, "weight of the reward loss (when a reward is learned)")
     reward_layers: int = _field(4, "hidden layers of the reward head")
     reward_units: int = _field(400, "hidden width of the reward head")
 
     def __post_init__(self) -> None:
         _check("world_model.mask_squash", self.mask_squash, MASK_SQUASHES)
+        if self.mask_action_steps < 1:
+            raise SeexError("world_model.mask_action_steps must be at least 1, got "
+                            f"{self.mask_action_steps}")
+        if self.mask_action_temperature <= 0 or self.mask_action_gate < 0:
+            raise SeexError("world_model.mask_action_temperature must be > 0 and "
+                            "world_model.mask_action_gate >= 0")
 
 
 @dataclass
@@ -108,6 +144,10 @@ class IntrinsicConfig:
     baselines' settings (``layers``/``units`` size each method's networks); reward norm."""
 
     heads: int = _field(5, "ensemble size K")
+    target: str = _field(
+        "embedding", "what the disagreement heads predict at t+1: 'embedding' (the encoder "
+        "output h+_{t+1}, SeeX §4.2 and URLB-pixels) or 'endo_stoch' (the posterior's "
+        "stochastic state, as DreamerV2's Plan2Explore offers)")
     layers: int = _field(1, "hidden layers per head")
     units: int = _field(1536, "hidden width of each head")
     scale: float = _field(1.0, "multiplier of the intrinsic reward")
@@ -120,6 +160,9 @@ class IntrinsicConfig:
     knn_memory_mb: int = _field(256, "APT/APS: memory of one block of the chunked kNN (MiB)")
     skills: int = _field(50, "DIAYN: number of one-hot skills; APS: skill dimension")
     skill_every: int = _field(50, "DIAYN/APS: agent steps between skill resamples")
+
+    def __post_init__(self) -> None:
+        _check("intrinsic.target", self.target, INTRINSIC_TARGETS)
 
 
 @dataclass
@@ -189,10 +232,27 @@ def agent_values(agent: str) -> dict:
     return {k: v for k, v in (values.get("agent") or {}).items() if k != "name"}
 
 
+def ablation_values(ablation: str) -> dict:
+    """The ``agent:`` section of ``seex/configs/ablation/<ablation>.yaml`` (``none``: empty).
+
+    Raises:
+        SeexError: no such ablation (the message lists the valid ones).
+    """
+    folder = resources.files("seex").joinpath("configs", "ablation")
+    path = folder.joinpath(f"{ablation}.yaml")
+    if not path.is_file():
+        valid = sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
+        raise SeexError(f"unknown ablation {ablation!r}; valid: {valid}")
+    values = OmegaConf.to_container(OmegaConf.create(path.read_text())) or {}
+    return values.get("agent") or {}
+
+
 def load_agent_config(preset: str, agent: str, domain: str,
-                      overrides: tuple[str, ...] | list[str] = ()) -> AgentConfig:
-    """Merge defaults ← method settings ← preset ← (name, domain) ← ``key=value`` overrides
-    into an AgentConfig (the order of the CLI's defaults list: agent yaml, then preset).
+                      overrides: tuple[str, ...] | list[str] = (),
+                      ablation: str = "none") -> AgentConfig:
+    """Merge defaults ← method settings ← preset ← (name, domain) ← ablation ← ``key=value``
+    overrides into an AgentConfig (the order of the CLI's defaults list: agent yaml, preset,
+    ablation).
 
     Args:
         preset: ``debug`` | ``small`` | ``paper``.
@@ -200,13 +260,14 @@ def load_agent_config(preset: str, agent: str, domain: str,
         domain: ``walker`` | ``quadruped`` | ``jaco`` | ``toy``.
         overrides: dotted ``key=value`` strings relative to the agent config, e.g.
             ``world_model.deter=64``.
+        ablation: an ablation preset of ``seex/configs/ablation/`` (``none`` = none).
 
     Raises:
         SeexError: unknown key (the message lists the valid keys), bad type or bad choice.
     """
     schema = OmegaConf.structured(AgentConfig)
     layers = [agent_values(agent), preset_values(preset), {"name": agent, "domain": domain},
-              OmegaConf.from_dotlist(list(overrides))]
+              ablation_values(ablation), OmegaConf.from_dotlist(list(overrides))]
     merged = schema
     for layer in layers:
         merged = _merge(merged, layer)

@@ -203,12 +203,29 @@ def separation_scores(agent: Any, env: Any, episodes: int, seed: int,
         ``{"mask_iou", "soft_iou", "agent_area", "mask_area"[, "distractor_iou",
         "objects_iou"]}``.
     """
+    rollouts = separation_rollouts(agent, env, episodes, seed, policy)
+    return score_rollouts(agent, rollouts, zero_actions)
+
+
+def separation_rollouts(agent: Any, env: Any, episodes: int, seed: int,
+                        policy: str) -> list[dict[str, np.ndarray]]:
+    """Fresh episodes for scoring a SeeX agent's mask (``policy``: ``agent`` or ``random``)."""
     if policy not in ("agent", "random"):
         raise ValueError(f"policy must be 'agent' or 'random', got {policy!r}")
     if not hasattr(agent.world_model, "mixer"):
         raise ValueError("separation needs the separated world model (agent name 'seex')")
-    rollouts = collect_episodes(env, episodes, seed, agent if policy == "agent" else None)
-    return score_rollouts(agent, rollouts, zero_actions)
+    return collect_episodes(env, episodes, seed, agent if policy == "agent" else None)
+
+
+def separation_report(agent: Any, env: Any, episodes: int, seed: int,
+                      policy: str = "agent") -> dict[str, float]:
+    """What ``seex analyze separation`` reports: :func:`separation_scores`, the
+    :func:`action_information` of the endogenous prior (``action_nats``, ``endo_kl``,
+    ``endo_kl_shuffled``) and the :func:`region_errors` (which branch draws what), all on the
+    same fresh episodes."""
+    rollouts = separation_rollouts(agent, env, episodes, seed, policy)
+    return {**score_rollouts(agent, rollouts), **action_information(agent, rollouts, seed),
+            **region_errors(agent, rollouts)}
 
 
 def score_rollouts(agent: Any, rollouts: list[dict[str, np.ndarray]],

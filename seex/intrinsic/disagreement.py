@@ -14,6 +14,15 @@ optionally divided by a running mean of its magnitude (momentum 0.95, as in the 
 * Plan2Explore: the same module on the one-branch world model, whose only branch is stored as
   ``endo``: input the full latent ``z_t``, target the embedding ``E(o_{t+1})``.
 
+The target is the paper's (§4.2, ``ĥ⁺_{t+1}``) and URLB-pixels' (``embed``) by default;
+``intrinsic.target=endo_stoch`` predicts the posterior's one-hot stochastic state
+``s_{t+1}`` (``S × C``) instead, as DreamerV2's Plan2Explore offers (``disag_target: stoch``).
+
+In imagination the heads read the imagined feature with gradients (the actor learns through
+the dynamics) and the action with its gradient stopped, as URLB-pixels does
+(``stop_gradient(seq['action'])``): the actor must not learn to fool the heads through their
+action input.
+
 Action convention of replay batches: ``action[:, t]`` is ``a_{t-1}``, so the action taken in
 state ``t`` is ``action[:, t + 1]``; pairs that cross an episode start (``is_first[:, t+1]``)
 are left out.
@@ -116,7 +125,10 @@ class Disagreement(nn.Module):
         settings = config.intrinsic
         self.feat_size = world_model.endo.feat_size
         self.action_size = action_size
-        self.embed_size = world_model.endo.encoder.outputs
+        self.target = settings.target
+        rssm = world_model.endo.rssm
+        self.embed_size = (world_model.endo.encoder.outputs if self.target == "embedding"
+                           else rssm.stoch * rssm.classes)
         self.heads = EnsembleMLP(settings.heads, self.feat_size + action_size, self.embed_size,
                                  settings.layers, settings.units)
         self.norm = StreamNorm(settings.momentum) if settings.normalize else None
@@ -139,7 +151,8 @@ class Disagreement(nn.Module):
         """Sum over heads of each head's mean squared error on the valid pairs of the batch."""
         endo = output.observed["endo"]
         feat = endo.post.feat()[:, :-1].detach()
-        target = endo.embed[:, 1:].detach().float()
+        target = (endo.embed if self.target == "embedding" else endo.post.stoch.flatten(-2))
+        target = target[:, 1:].detach().float()
         predictions = self.predict(feat, data.action[:, 1:])
         valid = (~data.is_first[:, 1:]).float()
         error = (predictions.float() - target).square().mean(-1)
@@ -151,8 +164,8 @@ class Disagreement(nn.Module):
 
     def reward(self, imagined: Imagined) -> Tensor:
         """Intrinsic reward of each imagined transition ``[N, H]`` (differentiable in the
-        states and actions, for the actor's dynamics gradients)."""
-        predictions = self.predict(imagined.endo.feat()[:, :-1], imagined.action)
+        states, for the actor's dynamics gradients; the heads' action input is detached)."""
+        predictions = self.predict(imagined.endo.feat()[:, :-1], imagined.action.detach())
         reward = disagreement(predictions)
         if self.norm is not None:
             reward = self.norm(reward)

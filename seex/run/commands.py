@@ -29,7 +29,9 @@ class PreviewConfig:
 
 @dataclass
 class SeparationConfig:
-    """``seex analyze separation``: learned mask vs the ground-truth agent mask."""
+    """``seex analyze separation``: learned mask vs the ground-truth agent mask, the nats per
+    step the actions save the endogenous prior (``action_nats``), and which branch draws what
+    (``err_<image>_<region>``)."""
 
     snapshot: str = opt("???", "a SeeX snapshot (.pt)")
     task: str = opt("", "task (empty: the snapshot's)")
@@ -119,7 +121,7 @@ def analyze(argv: list[str]) -> None:
 
 def separation(cfg: SeparationConfig) -> dict:
     """Mask IoU, soft IoU, agent area and distractor IoU of a snapshot's world model."""
-    from seex.analysis.separation import separation_scores
+    from seex.analysis.separation import separation_report
     from seex.run import checkpoint, session
 
     if cfg.episodes <= 0:
@@ -135,7 +137,7 @@ def separation(cfg: SeparationConfig) -> dict:
     env = session.make_task_env(task, distractors, cfg.seed, source.render)
     agent = session.build_agent(source, env, cfg.device)
     session.load_weights(agent, data["agent"], prefixes=("",))
-    scores = separation_scores(agent, env, episodes=cfg.episodes, seed=cfg.seed,
+    scores = separation_report(agent, env, episodes=cfg.episodes, seed=cfg.seed,
                                policy=cfg.policy)
     result = {"snapshot": cfg.snapshot, "task": task, "distractors": distractors,
               "episodes": cfg.episodes, "policy": cfg.policy, **scores}

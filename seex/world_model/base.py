@@ -71,6 +71,9 @@ class WorldModel(nn.Module, abc.ABC):
         """
         observed = self.observe(data)
         losses, scales, metrics = self.image_losses(data, observed, update)
+        for part, found in zip((losses, scales, metrics), self.latent_losses(data, observed),
+                               strict=True):
+            part |= found
         kl_scales = self.kl_scales(update)
         for name in self.branches:
             losses[f"wm/{name}/kl"], metrics[f"wm/{name}/kl_value"] = (
@@ -93,15 +96,25 @@ class WorldModel(nn.Module, abc.ABC):
         total = sum(scales[key] * value for key, value in losses.items())
         return WorldModelOutput(observed, losses, scales, total, metrics)
 
+    def latent_losses(self, data: Batch, observed: dict[str, Observed]
+                      ) -> tuple[dict[str, Tensor], dict[str, float], dict[str, Tensor]]:
+        """Terms on the latent states beyond the KLs: ``(losses, scales, metrics)`` (none
+        here; the separated model's exogeneity adversary)."""
+        return {}, {}, {}
+
     def inverse_loss(self, data: Batch, feat: Tensor) -> Tensor:
         """``wm/inverse``: ``½ ‖â_{t-1} - a_{t-1}‖²`` with ``â_{t-1} = I([s⁺_{t-1}, s⁺_t])``,
         averaged over the transitions inside episodes (a pair whose second step starts an
         episode has no action). Its gradient reaches the endogenous posterior: s⁺ must hold
-        whatever the actions changed between two frames."""
+        whatever the actions changed between two frames. Under ``zero_actions`` the target is
+        zero."""
         pairs = torch.cat([feat[:, :-1], feat[:, 1:]], -1)
         predicted = self.inverse(pairs).float()
         inside = (~data.is_first[:, 1:]).float()
-        error = 0.5 * (predicted - data.action[:, 1:]).square().sum(-1)
+        action = data.action[:, 1:]
+        if self.config.zero_actions:  # the control: the world model never sees an action
+            action = torch.zeros_like(action)
+        error = 0.5 * (predicted - action).square().sum(-1)
         return (error * inside).sum() / inside.sum().clamp(min=1.0)
 
     def kl_scales(self, update: int) -> dict[str, float]:

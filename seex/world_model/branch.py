@@ -35,11 +35,14 @@ class Branch(nn.Module):
         super().__init__()
         self.encoder = ConvEncoder(config.encoder_depth, channels_last)
         self.rssm = RSSM(self.encoder.outputs, action_size, config.deter, config.hidden,
-                         config.stoch, config.classes, config.unimix)
+                         config.stoch, config.classes, config.unimix,
+                         zero_actions=config.zero_actions and action_size > 0)
         self.decoder = ConvDecoder(self.rssm.feat_size, config.decoder_depth,
                                    6 if mask else 3, channels_last)
         self.mask = mask
-        self.kl_balance, self.kl_free = config.kl_balance, config.kl_free
+        self.kl_balance = config.kl_balance
+        own_free = config.endo_kl_free if action_size else config.exo_kl_free
+        self.kl_free = config.kl_free if own_free is None else own_free
 
     @property
     def feat_size(self) -> int:

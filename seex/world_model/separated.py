@@ -39,6 +39,13 @@ from seex.nets.distributions import gaussian_nll
 from seex.types import Observed, check_shape
 from seex.world_model.base import WorldModel
 from seex.world_model.branch import Branch
+from seex.world_model.exclusive import (
+    ExoAdversary,
+    action_dependence,
+    action_nats,
+    gate,
+    mask_action_loss,
+)
 
 if TYPE_CHECKING:
     from seex.agent.config import WorldModelConfig
@@ -75,6 +82,15 @@ class MaskMixer(nn.Module):
             else:  # endo logits from endo channels, exo logits from exo channels
                 self.conv.weight[:3, :3, 0, 0] = eye
                 self.conv.weight[3:, 3:, 0, 0] = eye
+
+    def logit(self, endo: Tensor, exo: Tensor) -> Tensor:
+        """The final mask before its squashing, ``m = σ(logit)`` (for ``softmax`` the endo
+        logit minus the exo one): ``[..., 3, 64, 64]`` × 2 → ``[..., 3, 64, 64]``."""
+        logits = _mix_logits(endo, exo, self.conv.weight.flatten(1), self.conv.bias)
+        if self.squash == "sigmoid":
+            return logits
+        pairs = logits.unflatten(-3, (2, 3))
+        return pairs.select(-4, 0) - pairs.select(-4, 1)
 
     def forward(self, endo: Tensor, exo: Tensor) -> Tensor:
         """Mask logits ``[..., 3, 64, 64]`` of both branches → final mask ``[..., 3, 64, 64]``."""
@@ -285,6 +301,9 @@ class SeparatedWorldModel(WorldModel):
         self.exo = Branch(config, 0, mask=True, channels_last=channels_last)
         self.mixer = MaskMixer(config.mask_squash)
         self.alpha = alpha
+        if config.exo_adversary_scale > 0:  # exclusive separation (seex.world_model.exclusive)
+            self.adversary = ExoAdversary(self.exo.feat_size, action_size,
+                                          config.reward_layers, config.reward_units)
 
     def decode_parts(self, observed: dict[str, Observed]) -> dict[str, Tensor]:
         """Both decoders and the mixer on the posteriors: ``endo``, ``exo``, ``mask``,
@@ -303,11 +322,51 @@ class SeparatedWorldModel(WorldModel):
         exo, exo_logits = self.exo.decode(observed["exo"].post.feat())
         recon, exo_rec, mask = mixed_image_losses(data.image, endo, exo, endo_logits,
                                                   exo_logits, self.mixer)
+        config = self.config
         losses = {"wm/recon": recon, "wm/exo_rec": exo_rec}
-        scales = {"wm/recon": self.config.image_scale,
+        scales = {"wm/recon": config.image_scale,
                   "wm/exo_rec": self.alpha * self.progress(update)}
         metrics = {"wm/mask_mean": mask.mean()}
+        if config.endo_rec_scale > 0:
+            losses["wm/endo_rec"] = self.nll(data.image, endo)
+            scales["wm/endo_rec"] = config.endo_rec_scale
+        if config.mask_action_scale > 0:
+            losses["wm/mask_action"], scales["wm/mask_action"], found = (
+                self.mask_action(data, observed["endo"], endo_logits, exo_logits))
+            metrics |= found
         return losses, scales, metrics
+
+    def mask_action(self, data: Batch, endo: Observed, endo_logits: Tensor,
+                    exo_logits: Tensor) -> tuple[Tensor, float, dict[str, Tensor]]:
+        """``wm/mask_action`` with its gated scale, and its metrics (``action_nats``, the
+        gate, the target's mean) (:mod:`seex.world_model.exclusive`)."""
+        config, rssm = self.config, self.endo.rssm
+        steps = config.mask_action_steps
+        nats = action_nats(rssm, endo.post, endo.prior, data.action, data.is_first)
+        target, valid = action_dependence(rssm, self.endo.decode, endo.post.detach(),
+                                          data.action, data.is_first, steps,
+                                          config.mask_action_temperature)
+        logit = self.mixer.logit(endo_logits[:, steps:], exo_logits[:, steps:])
+        on = gate(float(nats), config.mask_action_gate)
+        metrics = {"wm/action_nats": nats, "wm/mask_action_gate": torch.tensor(on),
+                   "wm/mask_action_target": target.mean()}
+        return (mask_action_loss(logit, target, valid), config.mask_action_scale * on,
+                metrics)
+
+    def latent_losses(self, data: Batch, observed: dict[str, Observed]
+                      ) -> tuple[dict[str, Tensor], dict[str, float], dict[str, Tensor]]:
+        """The exogeneity adversary's two terms, when it is on."""
+        if not hasattr(self, "adversary"):
+            return {}, {}, {}
+        action = data.action
+        if self.config.zero_actions:
+            action = torch.zeros_like(action)
+        head, confusion, r2 = self.adversary.losses(observed["exo"].post.feat(), action,
+                                                    data.is_first)
+        scale = self.config.exo_adversary_scale
+        return ({"wm/exo_adversary": head, "wm/exo_confusion": confusion},
+                {"wm/exo_adversary": scale, "wm/exo_confusion": scale},
+                {"wm/exo_adversary_r2": r2})
 
     def progress(self, update: int) -> float:
         """How far the separation schedule is at an update (0 … 1)."""

@@ -26,6 +26,11 @@ CLAIMS = {
     "pda": {"augment.pretrain": True},
     "fda": {"augment.finetune": True},
     "pda_fda": {"augment.pretrain": True, "augment.finetune": True},
+    "zero_actions": {"agent.world_model.zero_actions": True},
+    "exclusive": {"agent.world_model.mask_action_scale": 0.1,
+                  "agent.world_model.endo_rec_scale": 0.1,
+                  "agent.world_model.exo_adversary_scale": 1.0,
+                  "agent.world_model.endo_kl_free": 0.0},
 }
 
 

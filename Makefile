@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 GL_PKGS := libegl1 libgl1 libgles2 libgl1-mesa-dri libosmesa6
 
-.PHONY: setup gl test test-fast demo lint bench bench-separation clean
+.PHONY: setup gl test test-fast demo lint bench bench-gpu bench-separation clean
 
 setup: gl $(STAMP)
 
@@ -64,6 +64,12 @@ bench: setup
 	$(BIN)/python bench/mix.py --threads $(BENCH_THREADS)
 	$(BIN)/python bench/decoder.py --threads $(BENCH_THREADS)
 	$(BIN)/python bench/disagreement.py --threads $(BENCH_THREADS)
+
+# On a machine with a CUDA GPU (a few minutes): the paper preset's update of SeeX, Dreamer and
+# Plan2Explore in bf16 and a short SeeX pre-training with environment workers; writes
+# bench/results/gpu_<card>.json. Target: a SeeX paper update <= 100 ms on an H100-class card.
+bench-gpu: setup
+	$(BIN)/python bench/gpu.py
 
 # The separation curve of the README (about 7 minutes on one thread).
 bench-separation: setup

@@ -1,12 +1,13 @@
 """Frames per second of a real ``seex pretrain`` run, and where the time goes.
 
 Runs the actual command (the one training loop: collection + updates) in a subprocess with a
-temporary run directory and reads its ``metrics.jsonl``: ``perf/fps`` and the shares of wall
-time spent in acting (policy), the environment (physics + rendering + compositing) and agent
-updates (``other_share``: the rest: replay, logging, checkpoints). Every variant runs from this
-one process, one after the other, so their ratio is measured on the same machine under the same
-load. Writes ``bench/results/pipeline.json``: ``results`` by render (``fps``, ``fps_seeding``,
-the shares) and ``fps_ratio`` (the first render over each other one).
+temporary run directory and reads its ``metrics.jsonl``: ``perf/fps``,
+``perf/updates_per_second`` and the shares of wall time spent in acting (policy), the
+environment (physics + rendering + compositing) and agent updates (``other_share``: the rest:
+replay, logging, checkpoints). Every variant runs from this one process, one after the other,
+so their ratio is measured on the same machine under the same load. Writes
+``bench/results/pipeline.json``: ``results`` by render (``fps``, ``updates_per_second``,
+``fps_seeding``, the shares) and ``fps_ratio`` (the first render over each other one).
 
 ``--baseline-commit COMMIT`` also measures the code of an earlier commit with the same command
 line: a temporary ``git worktree`` of it goes first on the subprocess's ``PYTHONPATH`` (the
@@ -98,7 +99,8 @@ def pretrain_argv(args: argparse.Namespace, render: str, run_dir: Path) -> list[
             f"seed={args.seed}", f"run_dir={run_dir}", "logger.progress=false",
             "logger.tensorboard=false", f"train.log_every={args.log_every}",
             f"train.seed_frames={frames // 4}", f"snapshots=[{frames}]"]
-    return argv + ([f"envs={args.envs}"] if args.envs != 1 else [])
+    return (argv + ([f"envs={args.envs}"] if args.envs != 1 else [])
+            + ([f"device={args.device}"] if args.device != "auto" else []))
 
 
 def run_pretrain(tree: Path, argv: list[str], threads: int) -> str:
@@ -130,6 +132,8 @@ def summarise(run_dir: Path, frames: int, log_every: int) -> dict[str, float | N
     training = [m for m in lines if m["frame"] > seed_frames + log_every] or lines
     seeding = [m["perf/fps"] for m in lines if m["frame"] <= seed_frames]
     out = {"fps": statistics.median(m["perf/fps"] for m in training),
+           "updates_per_second": statistics.median(m["perf/updates_per_second"]
+                                                   for m in training),
            "fps_seeding": statistics.median(seeding) if seeding else None,
            "log_lines": len(training)}
     for part in PARTS:
@@ -155,7 +159,8 @@ def print_rows(rows: dict[str, dict]) -> None:
               + "".join(f"{row[p + '_share']:>10.0%}" for p in (*PARTS, "other")))
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> dict:
+    """Measure, print, write the JSON (``--out``); returns what it wrote."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="walker_stand")
     parser.add_argument("--agent", default="seex")
@@ -165,12 +170,14 @@ def main() -> None:
     parser.add_argument("--render", nargs="+", default=["fast", "paper"])
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--envs", type=int, default=1, help="environment workers (envs=N)")
+    parser.add_argument("--device", default="auto", help="torch device of the run (auto: "
+                        "seex's default, CUDA when there is one)")
     parser.add_argument("--log-every", type=int, default=500, help="frames between perf lines")
     parser.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's)")
     parser.add_argument("--baseline-commit", default="", help="also measure this commit's "
                         "code (a temporary git worktree), render by render before this code's")
     parser.add_argument("--out", default="bench/results/pipeline.json")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     if args.threads > 0:
         torch.set_num_threads(args.threads)
     baseline: dict = {}
@@ -202,15 +209,12 @@ def main() -> None:
             over_baseline[render] = row["fps"] / baseline["results"][render]["fps"]
             print(f"fps over baseline ({render}): {row['fps']:.1f} / "
                   f"{baseline['results'][render]['fps']:.1f} = {over_baseline[render]:.2f}x")
+    data = {"machine": platform.platform(), "torch_threads": torch.get_num_threads(),
+            "commit": head_commit(), "args": vars(args), "results": rows, "fps_ratio": ratio,
+            **({"baseline": baseline, "fps_over_baseline": over_baseline} if baseline else {})}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps({"machine": platform.platform(),
-                                          "torch_threads": torch.get_num_threads(),
-                                          "commit": head_commit(),
-                                          "args": vars(args), "results": rows,
-                                          "fps_ratio": ratio,
-                                          **({"baseline": baseline,
-                                              "fps_over_baseline": over_baseline}
-                                             if baseline else {})}, indent=1) + "\n")
+    Path(args.out).write_text(json.dumps(data, indent=1) + "\n")
+    return data
 
 
 if __name__ == "__main__":

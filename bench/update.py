@@ -274,8 +274,8 @@ def previous_results(path: Path, where: str) -> dict[str, dict[str, dict]]:
     return data.get("results", {})
 
 
-def main(argv: list[str] | None = None) -> None:
-    """Time every (preset, agent), print a table and the ratios, write JSON."""
+def main(argv: list[str] | None = None) -> dict:
+    """Time every (preset, agent), print a table and the ratios, write JSON; returns it."""
     args = parse(argv)
     torch.set_num_threads(args.threads)
     where, out = machine(args.device, args.threads), Path(args.out)
@@ -307,8 +307,9 @@ def main(argv: list[str] | None = None) -> None:
             print(f"{preset:<7}{label} = {ratio:.2f}x{rounds_note}")
     out.parent.mkdir(parents=True, exist_ok=True)
     extra = {f"{label}_rounds": v for label, v in spread.items() if args.rounds > 1 and v}
-    out.write_text(json.dumps({"machine": where, "results": results, **measured, **extra},
-                              indent=1) + "\n")
+    data = {"machine": where, "results": results, **measured, **extra}
+    out.write_text(json.dumps(data, indent=1) + "\n")
+    return data
 
 
 def combine(rows: list[dict]) -> dict:

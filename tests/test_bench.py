@@ -225,3 +225,38 @@ def test_faults_bench_compares_kept_memory_with_glibc_defaults(tmp_path):
     for row in data["results"].values():
         assert len(row["faults"]) == len(row["seconds"]) == 2
         assert all(positive(s) for s in row["seconds"]) and positive(row["peak_mb"])
+
+
+def test_gpu_bench_cpu_path_times_the_updates_and_a_pretraining_with_workers(tmp_path):
+    data = run_bench("gpu.py", tmp_path / "gpu.json", "--device", "cpu", "--preset", "debug",
+                     "--task", "toy_reach", "--frames", "400", "--log-every", "100",
+                     "--render", "fast", "--repeats", "1", "--warmup", "1", "--threads", "1",
+                     timeout=300)
+    assert data["device_name"] and data["device"] == "cpu"
+    rows = data["update"]["results"]["debug"]
+    assert set(rows) == {"seex", "dreamer", "plan2explore"}
+    for spec, row in rows.items():
+        assert row["precision"] == "bf16", spec
+        for key in ("ms_per_update", "ms_world_model", "ms_behavior", "peak_mb"):
+            assert positive(row[key]), (spec, key, row[key])
+    assert positive(data["update"]["seex_over_dreamer"]["debug"])
+    assert positive(data["update"]["seex_over_plan2explore"]["debug"])
+    run = data["pipeline"]["results"]["fast"]
+    assert data["pipeline"]["args"]["envs"] == 2 and data["pipeline"]["args"]["device"] == "cpu"
+    for key in ("fps", "updates_per_second", "act_share", "env_share", "update_share"):
+        assert positive(run[key]), key
+    target = data["target"]
+    assert target["target_ms"] == 100 and target["met"] is None  # judged at paper on CUDA only
+    assert target["seex_ms"] == rows["seex"]["ms_per_update"]
+    assert data["pretrain_2m_hours"]["at_measured_fps"] == pytest.approx(
+        2e6 / run["fps"] / 3600)
+    assert all(positive(data["seconds"][k]) for k in ("update", "pipeline", "total"))
+
+
+def test_gpu_bench_refuses_cuda_without_a_gpu(tmp_path, monkeypatch):
+    gpu = bench_module("gpu")
+    monkeypatch.setattr(gpu.torch.cuda, "is_available", lambda: False)
+    with pytest.raises(SystemExit, match="CUDA is not available.*--device cpu"):
+        gpu.main(["--out", str(tmp_path / "gpu.json")])
+    assert not (tmp_path / "gpu.json").exists()
+    assert gpu.slug("NVIDIA H100 80GB HBM3") == "nvidia-h100-80gb-hbm3"

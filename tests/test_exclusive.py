@@ -150,8 +150,9 @@ def test_mask_action_reaches_the_mask_not_the_target():
 def test_gate_switches_the_term_off_below_the_threshold():
     wm = model(*EXCLUSIVE[:1], "world_model.mask_action_gate=1000")
     output = wm.loss(data(), use_reward=False)
-    assert "wm/mask_action" not in output.scales
-    assert "wm/mask_action_unweighted" in output.metrics
+    assert "wm/mask_action" not in output.scales  # nor computed: no counterfactual imagined
+    assert "wm/mask_action_unweighted" not in output.metrics
+    assert "wm/mask_action_target" not in output.metrics
     assert float(output.metrics["wm/mask_action_gate"]) == 0.0
 
 

@@ -331,25 +331,30 @@ class SeparatedWorldModel(WorldModel):
             losses["wm/endo_rec"] = self.nll(data.image, endo)
             scales["wm/endo_rec"] = config.endo_rec_scale
         if config.mask_action_scale > 0:
-            losses["wm/mask_action"], scales["wm/mask_action"], found = (
-                self.mask_action(data, observed["endo"], endo_logits, exo_logits))
-            metrics |= found
+            found, scale, gated = self.mask_action(data, observed["endo"], endo_logits,
+                                                   exo_logits)
+            metrics |= gated
+            if found is not None:
+                losses["wm/mask_action"], scales["wm/mask_action"] = found, scale
         return losses, scales, metrics
 
     def mask_action(self, data: Batch, endo: Observed, endo_logits: Tensor,
-                    exo_logits: Tensor) -> tuple[Tensor, float, dict[str, Tensor]]:
-        """``wm/mask_action`` with its gated scale, and its metrics (``action_nats``, the
-        gate, the target's mean) (:mod:`seex.world_model.exclusive`)."""
+                    exo_logits: Tensor) -> tuple[Tensor | None, float, dict[str, Tensor]]:
+        """``wm/mask_action`` (``None`` while its gate is shut: nothing is imagined then) with
+        its gated scale, and its metrics (``action_nats``, the gate, the target's mean)
+        (:mod:`seex.world_model.exclusive`)."""
         config, rssm = self.config, self.endo.rssm
         steps = config.mask_action_steps
         nats = action_nats(rssm, endo.post, endo.prior, data.action, data.is_first)
+        on = gate(float(nats), config.mask_action_gate)
+        metrics = {"wm/action_nats": nats, "wm/mask_action_gate": torch.tensor(on)}
+        if on == 0:
+            return None, 0.0, metrics
         target, valid = action_dependence(rssm, self.endo.decode, endo.post.detach(),
                                           data.action, data.is_first, steps,
                                           config.mask_action_temperature)
         logit = self.mixer.logit(endo_logits[:, steps:], exo_logits[:, steps:])
-        on = gate(float(nats), config.mask_action_gate)
-        metrics = {"wm/action_nats": nats, "wm/mask_action_gate": torch.tensor(on),
-                   "wm/mask_action_target": target.mean()}
+        metrics["wm/mask_action_target"] = target.mean()
         return (mask_action_loss(logit, target, valid), config.mask_action_scale * on,
                 metrics)
 

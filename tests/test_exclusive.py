@@ -241,3 +241,11 @@ def test_exclusive_agent_updates_and_stays_finite():
     for seed in range(2):
         metrics = agent.train(fake_batch(2, 8, seed), reward="intrinsic")
         assert all(torch.isfinite(torch.tensor(v)) for v in metrics.values())
+
+
+def test_adversary_explained_variance_is_zero_without_varying_actions():
+    wm = model("world_model.exo_adversary_scale=1")
+    feat = torch.randn(2, 5, wm.exo.feat_size)
+    _, _, r2 = wm.adversary.losses(feat, torch.zeros(2, 5, ACTIONS),
+                                   torch.zeros(2, 5, dtype=torch.bool))
+    assert r2 == 0.0

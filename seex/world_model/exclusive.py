@@ -148,7 +148,8 @@ class ExoAdversary(nn.Module):
                is_first: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """``(wm/exo_adversary, wm/exo_confusion, r2)`` from exo posterior features
         ``[B, T, F⁻]``, actions ``[B, T, A]`` and ``is_first [B, T]``; ``r2`` is the head's
-        explained variance of the actions (1 = it reads them off ``s⁻``; ≤ 0 = it cannot)."""
+        explained variance of the actions (1 = it reads them off ``s⁻``; ≤ 0 = it cannot; 0
+        when the actions do not vary)."""
         pairs = torch.cat([feat[:, :-1], feat[:, 1:]], -1)
         target = action[:, 1:].float()
         inside = (~is_first[:, 1:]).float()
@@ -164,5 +165,7 @@ class ExoAdversary(nn.Module):
         confusion = 0.5 * (fooled - average).square().sum(-1)
         spread = mean(0.5 * (target - average).square().sum(-1)).detach()
         head_loss = mean(error)
-        r2 = 1.0 - head_loss.detach() / spread.clamp(min=1e-8)
+        # 0 when the actions do not vary (the zero-action control): nothing to explain
+        r2 = torch.where(spread > 1e-6, 1.0 - head_loss.detach() / spread.clamp(min=1e-6),
+                         torch.zeros_like(spread))
         return head_loss, mean(confusion), r2

@@ -35,10 +35,10 @@ from seex.analysis.separation import (
     EpisodeSet,
     action_information,
     collect_episodes,
-    episode_batch,
     fit_world_model,
     region_errors,
     score_rollouts,
+    separation_strip,
 )
 from seex.envs import domain_of, make_env
 
@@ -81,17 +81,11 @@ def parse() -> argparse.Namespace:
     return parser.parse_args()
 
 
-def write_strip(agent, env, path: str, seed: int, frames: int = 12) -> None:
+def write_strip(agent, env, path: str, seed: int) -> None:
     """Rows obs / recon / endo / exo / mask / ground truth of one fresh episode, as a PNG."""
-    import numpy as np
     from PIL import Image
 
-    episode = collect_episodes(env, 1, seed)[0]
-    strips = agent.reconstruct(episode_batch(episode))
-    truth = np.repeat(episode["agent_mask"][..., None], 3, -1).astype(np.uint8) * 255
-    rows = [strips[k] for k in ("obs", "recon", "endo", "exo", "mask")] + [truth]
-    step = max(1, len(truth) // frames)
-    grid = np.concatenate([np.concatenate(list(r[::step][:frames]), 1) for r in rows], 0)
+    grid = separation_strip(agent, collect_episodes(env, 1, seed)[0])
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     Image.fromarray(grid).save(path)
 

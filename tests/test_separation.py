@@ -14,7 +14,9 @@ from seex.analysis.separation import (
     region_errors,
     score_masks,
     score_rollouts,
+    separation_report,
     separation_scores,
+    separation_strip,
 )
 
 torch.set_num_threads(1)
@@ -225,3 +227,25 @@ def test_action_information_is_zero_when_the_actions_carry_none(toy):
         episode["action"][:] = 0.5  # the same action at every step: shuffling changes nothing
     constant = action_information(agent, episodes, seed=0)
     assert constant["action_nats"] == 0.0
+
+
+def test_separation_strip_rows_end_with_the_true_mask(toy):
+    torch.manual_seed(0)
+    agent = make_agent(load_agent_config("debug", "seex", "toy"), 2)
+    episode = collect_episodes(toy, 1, seed=0)[0]
+    grid = separation_strip(agent, episode, frames=4)
+    assert grid.shape == (6 * 64, 4 * 64, 3) and grid.dtype == np.uint8
+    step = len(episode["image"]) // 4
+    np.testing.assert_array_equal(grid[:64, 64:128], episode["image"][step])  # o, frame 2
+    truth = grid[5 * 64:, :64, 0] == 255
+    np.testing.assert_array_equal(truth, episode["agent_mask"][0])
+
+
+def test_separation_report_adds_action_information_and_region_errors(toy):
+    torch.manual_seed(0)
+    agent = make_agent(load_agent_config("debug", "seex", "toy"), 2)
+    report = separation_report(agent, toy, episodes=1, seed=0, policy="random")
+    assert {"mask_iou", "distractor_iou", "action_nats", "endo_kl", "err_endo_agent",
+            "err_exo_lookalike", "mask_agent"} <= set(report)
+    assert report["action_nats"] == pytest.approx(report["endo_kl_shuffled"]
+                                                  - report["endo_kl"])

@@ -228,6 +228,20 @@ def separation_report(agent: Any, env: Any, episodes: int, seed: int,
             **region_errors(agent, rollouts)}
 
 
+STRIP_ROWS = ("obs", "recon", "endo", "exo", "mask")
+"""Rows of :func:`separation_strip` above the true mask: o, ô, ô⁺, ô⁻, m."""
+
+
+def separation_strip(agent: Any, episode: dict[str, np.ndarray], frames: int = 12) -> np.ndarray:
+    """One episode as a picture ``uint8 [6 · 64, frames · 64, 3]``: rows o, ô, ô⁺, ô⁻, m and
+    the true agent mask, ``frames`` evenly spaced columns."""
+    strips = agent.reconstruct(episode_batch(episode))
+    truth = np.repeat(episode["agent_mask"][..., None], 3, -1).astype(np.uint8) * 255
+    rows = [strips[key] for key in STRIP_ROWS] + [truth]
+    step = max(1, len(truth) // frames)
+    return np.concatenate([np.concatenate(list(row[::step][:frames]), 1) for row in rows], 0)
+
+
 def score_rollouts(agent: Any, rollouts: list[dict[str, np.ndarray]],
                    zero_actions: bool = False) -> dict[str, float]:
     """:func:`score_masks` of the world model's masks over episodes already collected."""

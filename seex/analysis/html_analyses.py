@@ -4,10 +4,11 @@ coverage tables, from the JSON files of ``seex analyze``."""
 from __future__ import annotations
 
 from collections import defaultdict
+from html import escape
 from pathlib import Path
 from typing import Any
 
-from seex.analysis.html import number, paragraph, plus_minus, table
+from seex.analysis.html import image, number, paragraph, plus_minus, table
 
 #: Row order of the uncertainty measures.
 MEASURES = ("U(s+)", "U(s-)", "U(z)", "U(s+) refit", "U(z) refit", "KL(s+)", "KL(s-)", "KL(z)")
@@ -24,6 +25,15 @@ def separation_table(results: list[dict[str, Any]]) -> str:
                  "learned mask vs ground-truth agent mask, pooled over every frame of the "
                  "episodes; an all-ones mask scores the agent area; lower IoU with the "
                  "look-alike distractor is better", left={0, 1, 2, 8, 9})
+
+
+def separation_strips(results: list[dict[str, Any]]) -> list[str]:
+    """The reconstruction strip of each separation result that has one, captioned."""
+    return [f"<figure>{image(r['strip_figure'], 'separation strip')}<figcaption>"
+            f"{escape(r.get('agent', '?'))} on {escape(r.get('task', '?'))}: rows o, ô, ô⁺, ô⁻, "
+            f"learned mask m, true agent mask (mask IoU {number(r['mask_iou'])}; "
+            f"{escape(_short(r['file']))})</figcaption></figure>"
+            for r in results if r.get("strip_figure")]
 
 
 def uncertainty_table(results: list[dict[str, Any]]) -> str:
@@ -89,7 +99,8 @@ def analyses_section(summary: dict[str, Any]) -> str:
     found = summary["analyses"]
     parts = ["<h2>Analyses</h2>"]
     if found["separation"]:
-        parts += ["<h3>Separation: mask IoU</h3>", separation_table(found["separation"])]
+        parts += ["<h3>Separation: mask IoU</h3>", separation_table(found["separation"]),
+                  *separation_strips(found["separation"])]
     if found["uncertainty"]:
         parts += ["<h3>Uncertainty (Table 1)</h3>", uncertainty_table(found["uncertainty"])]
     if found["ood_table"]:

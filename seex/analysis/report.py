@@ -233,9 +233,27 @@ def gather_analyses(pattern: str, root: Path, out: Path) -> dict[str, list[dict[
         kind = classify(data)
         if kind is not None:
             found[kind].append({"file": str(path), **data})
-    for entry in found["separation"]:
+    for index, entry in enumerate(found["separation"]):
         entry.setdefault("agent", snapshot_agent(entry.get("snapshot", "")))
+        entry["strip_figure"] = copy_strip(entry, out, index)
     return found
+
+
+def copy_strip(entry: dict[str, Any], out: Path, index: int) -> str | None:
+    """Copy a separation result's strip (``strip``: a PNG path, relative to the JSON file or
+    absolute) to ``strips/separation_<index>.png`` of the report; its relative path, or
+    ``None`` when the result has none or it is missing."""
+    if not entry.get("strip"):
+        return None
+    source = Path(entry["strip"])
+    if not source.is_absolute():
+        source = Path(entry["file"]).parent / source
+    if not source.is_file():
+        return None
+    target = out / "strips" / f"separation_{index}.png"
+    target.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(source, target)
+    return f"strips/{target.name}"
 
 
 def snapshot_agent(snapshot: str) -> str:

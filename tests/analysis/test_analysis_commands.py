@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 from pathlib import Path
 
@@ -44,15 +46,43 @@ def _snapshot(run_dir: Path) -> str:
     return str(run_dir / "snapshots" / "snapshot_300.pt")
 
 
-def test_uncertainty_command(pretrained, plan2explore, capsys):
-    """Table 1's second block: SeeX's exploration policy collects the states for both."""
-    out = pretrained.parent / "analysis" / "uncertainty.json"
+def _analysis(pretrained: Path, name: str) -> Path:
+    return pretrained.parent / "analysis" / f"{name}.json"
+
+
+@pytest.fixture(scope="module")
+def uncertainty(pretrained, plan2explore) -> tuple[Path, str]:
+    """Table 1's second block: SeeX's exploration policy collects the states for both; the
+    file and what the command printed."""
+    out = _analysis(pretrained, "uncertainty")
     snapshots = f"snapshots=[{_snapshot(pretrained)},{_snapshot(plan2explore)}]"
-    assert main(["analyze", "uncertainty", snapshots, f"policy={_snapshot(pretrained)}",
-                 "states=30", "fit_states=30", "fit_updates=5", f"out={out}"]) == 0
-    printed = json.loads(capsys.readouterr().out)
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        assert main(["analyze", "uncertainty", snapshots, f"policy={_snapshot(pretrained)}",
+                     "states=30", "fit_states=30", "fit_updates=5", f"out={out}"]) == 0
+    return out, printed.getvalue()
+
+
+@pytest.fixture(scope="module")
+def ood(pretrained) -> Path:
+    out = _analysis(pretrained, "ood")
+    assert main(["analyze", "ood", f"snapshot={_snapshot(pretrained)}", "test=random",
+                 "episodes=1", f"out={out}"]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def coverage(pretrained) -> Path:
+    out = _analysis(pretrained, "coverage")
+    assert main(["analyze", "coverage", f"run_dir={pretrained}", "episodes=0",
+                 "skip_seed=false", "k=5", f"out={out}"]) == 0
+    return out
+
+
+def test_uncertainty_command(pretrained, uncertainty):
+    out, printed = uncertainty
     result = json.loads(out.read_text())
-    assert printed == result and result["analysis"] == "uncertainty"
+    assert json.loads(printed) == result and result["analysis"] == "uncertainty"
     assert result["policy"] == _snapshot(pretrained) and "exo_measure" in result
     seex, p2e = result["results"]
     assert (seex["agent"], p2e["agent"]) == ("seex", "plan2explore")
@@ -66,11 +96,8 @@ def test_uncertainty_command(pretrained, plan2explore, capsys):
             assert np.isfinite([measure["mean"], measure["std"]]).all()
 
 
-def test_ood_command(pretrained):
-    out = pretrained.parent / "analysis" / "ood.json"
-    assert main(["analyze", "ood", f"snapshot={_snapshot(pretrained)}", "test=random",
-                 "episodes=1", f"out={out}"]) == 0
-    result = json.loads(out.read_text())
+def test_ood_command(ood):
+    result = json.loads(ood.read_text())
     assert result["analysis"] == "ood" and result["task"] == "toy_reach"
     train, test = result["train"], result["test"]
     assert (train["distractors"], test["distractors"]) == ("driving", "random")
@@ -84,11 +111,8 @@ def test_ood_command(pretrained):
         test["normalized_score"] - train["normalized_score"])
 
 
-def test_coverage_command(pretrained):
-    out = pretrained.parent / "analysis" / "coverage.json"
-    assert main(["analyze", "coverage", f"run_dir={pretrained}", "episodes=0",
-                 "skip_seed=false", "k=5", f"out={out}"]) == 0
-    result = json.loads(out.read_text())
+def test_coverage_command(pretrained, coverage):
+    result = json.loads(coverage.read_text())
     episodes = sorted((pretrained / "replay").glob("*.npz"))
     assert result["verified"] is True and result["episodes_replayed"] == len(episodes)
     assert [c["mean_abs_diff"] for c in result["replay_check"]] == [0.0] * len(episodes)
@@ -121,12 +145,9 @@ def test_policy_must_be_known(pretrained, capsys):
     assert "policy='smart'" in capsys.readouterr().err
 
 
-def test_analysis_files_appear_in_the_report(pretrained, capsys):
-    """The three JSON files written above (if they ran) plus one fine-tuning result."""
+def test_analysis_files_appear_in_the_report(pretrained, uncertainty, ood, coverage, capsys):
+    """The three analyses' JSON files plus one fine-tuning result."""
     root = pretrained.parent
-    for name in ("uncertainty", "ood", "coverage"):
-        if not (root / "analysis" / f"{name}.json").exists():
-            pytest.skip(f"needs test_{name}_command")
     ft = root / "ft"
     ft.mkdir()
     (ft / "config.yaml").write_text("seed: 0\nsnapshot: x.pt\n")

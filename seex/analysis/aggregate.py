@@ -22,8 +22,8 @@ Why not rliable itself: ``rliable==1.2.0`` (the latest release) needs ``arch<8``
 pip resolves ``arch 7.2`` + ``pandas 3``, and ``import arch`` then fails
 (``deprecate_kwarg() missing 1 required positional argument``). It works only with an extra
 ``pandas<3`` pin and brings pandas, statsmodels, seaborn and arch for two functions that take a
-few lines of NumPy. ``tests/analysis/test_aggregate.py`` checks these functions against rliable
-when it is installed, and against hand-computed values always.
+few lines of NumPy. ``tests/analysis/test_aggregate.py`` checks these functions against numbers
+recorded from rliable (the command that made them is in the test) and against hand-computed values.
 """
 
 from __future__ import annotations

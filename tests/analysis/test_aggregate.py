@@ -97,18 +97,37 @@ def test_improvement_interval_of_separated_and_identical_methods():
     assert point == 0.5 and low < 0.5 < high
 
 
-def test_agrees_with_rliable_when_installed():
-    """rliable is not a dependency (see seex/analysis/aggregate.py); compare when present."""
-    rly = pytest.importorskip("rliable.library")
-    metrics = pytest.importorskip("rliable.metrics")
+def test_agrees_with_rliable_golden_numbers():
+    """rliable's numbers on these scores, recorded with rliable 1.2.0 (arch 7.2, pandas 2.3,
+    numpy 2.4; rliable is not a dependency, see seex/analysis/aggregate.py) by::
+
+        import numpy as np
+        from rliable import library as rly, metrics
+        rng = np.random.default_rng(3)
+        a, b = rng.random((7, 4)), rng.random((7, 4)) + 0.15  # [runs, tasks]
+        metrics.aggregate_iqm(a), metrics.aggregate_iqm(b)
+        metrics.probability_of_improvement(b, a)
+        for name, f in (("iqm", metrics.aggregate_iqm), ("mean", metrics.aggregate_mean)):
+            rly.get_interval_estimates({"a": a}, lambda x: np.array([f(x)]), reps=50000,
+                                       random_state=np.random.RandomState(0))
+        rly.get_interval_estimates({"b,a": (b, a)}, metrics.probability_of_improvement,
+                                   reps=50000, random_state=np.random.RandomState(0))
+
+    The point estimates are exact; the intervals come from other random resamples, so they
+    agree to the bootstrap's Monte-Carlo error (≈ 0.001 at 5000 resamples).
+    """
     rng = np.random.default_rng(3)
     a, b = rng.random((7, 4)), rng.random((7, 4)) + 0.15  # [runs, tasks]
     tasks = lambda m: {i: m[:, i] for i in range(m.shape[1])}  # noqa: E731
-    assert aggregate.iqm(a) == pytest.approx(metrics.aggregate_iqm(a))
+    assert aggregate.iqm(a) == pytest.approx(0.48043421587838847, abs=1e-12)
+    assert aggregate.iqm(b) == pytest.approx(0.7047802868091296, abs=1e-12)
     assert aggregate.probability_of_improvement(tasks(b), tasks(a)) == pytest.approx(
-        metrics.probability_of_improvement(b, a))
-    _, ours_low, ours_high = aggregate.iqm_interval(tasks(a), reps=5000)
-    _, theirs = rly.get_interval_estimates(
-        {"a": a}, lambda x: np.array([metrics.aggregate_iqm(x)]), reps=5000)
-    assert ours_low == pytest.approx(theirs["a"][0, 0], abs=0.02)
-    assert ours_high == pytest.approx(theirs["a"][1, 0], abs=0.02)
+        0.693877551020408, abs=1e-12)
+    golden = {aggregate.iqm_interval: (0.3635679653295811, 0.6088352050333876),
+              aggregate.mean_interval: (0.3894243934321883, 0.5819827256481269)}
+    for interval, (low, high) in golden.items():
+        _, ours_low, ours_high = interval(tasks(a), reps=5000)
+        assert (ours_low, ours_high) == pytest.approx((low, high), abs=0.005), interval
+    point, low, high = aggregate.improvement_interval(tasks(b), tasks(a), reps=5000)
+    assert point == pytest.approx(0.693877551020408, abs=1e-12)
+    assert (low, high) == pytest.approx((0.5510204081632653, 0.8265306122448979), abs=0.005)

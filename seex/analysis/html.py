@@ -214,7 +214,8 @@ def runs_section(summary: dict[str, Any]) -> str:
     rows = [(r["method"], r["task"], r["seed"], number(r["score"]), r["pretrain_frames"],
              r["finetune_frames"], r["run_dir"]) for r in summary["runs"]]
     body = table(["method", "task", "seed", summary["score"], "PT frames", "FT frames",
-                  "run directory"], rows, "every run in the tables", left=2)
+                  "run directory"], rows, f"every run in the tables with its own "
+                  f"{summary['score']} (its final evaluation; not aggregated)", left=2)
     return (f"<h2>Runs</h2><details><summary>{len(rows)} runs</summary>{body}</details>")
 
 

@@ -145,7 +145,8 @@ def test_policy_must_be_known(pretrained, capsys):
     assert "policy='smart'" in capsys.readouterr().err
 
 
-def test_analysis_files_appear_in_the_report(pretrained, uncertainty, ood, coverage, capsys):
+def test_analysis_files_appear_in_the_report(pretrained, uncertainty, ood, coverage,
+                                             report_page, capsys):
     """The three analyses' JSON files plus one fine-tuning result."""
     root = pretrained.parent
     ft = root / "ft"
@@ -161,6 +162,8 @@ def test_analysis_files_appear_in_the_report(pretrained, uncertainty, ood, cover
     ood = json.loads((root / "analysis" / "ood.json").read_text())
     (row,) = summary["analyses"]["ood_table"]
     assert row["drop"] == pytest.approx(ood["drop"])
+    page = report_page(out)  # valid, images open, every table names its statistic
+    assert len(page.tables) >= 3
     html = (out / "index.html").read_text()
     for heading in ("Uncertainty (Table 1)", "OOD distractors (Fig. 6b)", "State-space coverage"):
         assert heading in html

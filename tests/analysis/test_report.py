@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import math
-import re
 from pathlib import Path
 
 import numpy as np
@@ -138,20 +137,46 @@ def test_failed_stopped_and_broken_runs_are_listed(report):
         assert name in html
 
 
-def test_index_html_shows_existing_images_and_labelled_tables(report):
+def test_index_html_is_a_valid_page_whose_images_open_and_tables_name_their_statistic(
+        report, report_page):
     _, out, summary = report
-    html = (out / "index.html").read_text()
-    sources = re.findall(r'<img src="([^"]+)"', html)
+    page = report_page(out)  # balanced tags, images exist and open, captions name statistics
+    sources = [link for kind, link in page.links if kind == "img"]
     assert len(sources) >= 5  # bars, curves, IQM, improvement, one strip
-    for source in sources:
-        assert not source.startswith("/") and (out / source).is_file(), source
-        with Image.open(out / source) as image:
-            image.verify()
-    tables = html.count("<table>")
-    assert tables == len(re.findall(r"<table><caption>[^<]+</caption>", html)) and tables >= 6
-    assert "mean ± s.e. over runs" in html and "stratified-bootstrap" in html
     figures = [f["file"] for section in summary["figures"].values() for f in section]
-    assert all(f in sources for f in figures)
+    assert figures and all(f in sources for f in figures)
+    captions = [t["caption"] for t in page.tables]
+    assert len(captions) >= 6
+    assert any("mean ± s.e. over runs" in c for c in captions)
+    assert any("stratified-bootstrap" in c for c in captions)
+
+
+def test_the_page_check_finds_what_a_user_would_meet(tmp_path, report_page_problems):
+    """The check above on broken pages: each fault is reported."""
+    page_problems = report_page_problems
+    Image.new("RGB", (4, 4)).save(tmp_path / "ok.png")
+    (tmp_path / "broken.png").write_bytes(b"not a png")
+    good = ('<!DOCTYPE html><html><head><title>t</title></head><body>'
+            '<table><caption>mean ± s.e.</caption><tr><td>0.5</td></tr></table>'
+            '<img src="ok.png" alt="ok"></body></html>')
+    (tmp_path / "index.html").write_text(good)
+    assert page_problems(tmp_path)[0] == []
+    faults = {
+        "</div> closes <span>": good.replace("<body>", "<body><div><span></div></span>"),
+        "unclosed elements": good.replace("</html>", ""),
+        "no such file": good.replace("ok.png", "missing.png"),
+        "does not open": good.replace("ok.png", "broken.png"),
+        "not relative": good.replace("ok.png", "/abs/ok.png"),
+        "without alt": good.replace(' alt="ok"', ""),
+        "without a <caption> first": good.replace("<caption>mean ± s.e.</caption>", ""),
+        "names no statistic": good.replace("mean ± s.e.", "some numbers"),
+        "inside <p>": good.replace("<table>", "<p><table>").replace("</table>", "</table></p>"),
+        "<title> elements": good.replace("<title>t</title>", ""),
+    }
+    for fault, html in faults.items():
+        (tmp_path / "index.html").write_text(html)
+        problems = page_problems(tmp_path)[0]
+        assert any(fault in p for p in problems), (fault, problems)
 
 
 def test_strips_of_seex_runs(report):

@@ -11,12 +11,16 @@ look-alike's (½ Σ (x̂ - o)² per frame; the JSON has every region and the mas
 ``--zero-actions`` is the control: the same run with the actions hidden from the model (all
 zeros), which must not separate the agent. ``--checkpoint`` saves the agent at the end and
 ``--resume`` continues from such a file (weights, optimisers and the update counter that drives
-the schedules), so that later phases can be tried from one trained model.
+the schedules), so that later phases can be tried from one trained model. ``--check`` scores the
+research target on the final row and exits 1 when it is not met: the mask picks the agent (IoU
+≥ 0.5 and ≥ 5 × the all-ones mask's) and not its look-alike (IoU with it ≤ 0.2); with
+``--zero-actions`` the target is the opposite, the control must not separate.
 
     python bench/separation.py --preset small --minutes 30
     python bench/separation.py --preset small --updates 1500 --zero-actions
     python bench/separation.py --updates 800 world_model.exo_rec_scale=3  # any agent override
     python bench/separation.py --updates 1200 --checkpoint a.pt
+    python bench/separation.py --updates 700 --check  # then the same with --zero-actions
     python bench/separation.py --updates 600 --resume a.pt world_model.endo_kl_scale=30 \
         world_model.exo_kl_scale=30 world_model.kl_delay=1200 world_model.kl_ramp=200
 """
@@ -25,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -77,8 +82,28 @@ def parse() -> argparse.Namespace:
     parser.add_argument("--checkpoint", default="", help="save the agent's state dict here")
     parser.add_argument("--resume", default="", help="start from a --checkpoint file (same "
                         "sizes; overrides of loss weights and schedules may differ)")
+    parser.add_argument("--check", action="store_true", help="exit 1 unless the final row "
+                        "meets the research target (see above)")
     parser.add_argument("overrides", nargs="*", help="agent config overrides key=value")
     return parser.parse_args()
+
+
+def separates(scores: dict[str, float]) -> bool:
+    """The research target: the mask takes the agent and leaves its look-alike."""
+    return (scores["mask_iou"] >= 0.5 and scores["mask_iou"] >= 5 * scores["agent_area"]
+            and scores.get("distractor_iou", 0.0) <= 0.2)
+
+
+def check(row: dict[str, float], zero_actions: bool) -> int:
+    """Print whether ``row`` meets the target (the control's: not to separate); 0 if so."""
+    met = separates(row) != zero_actions
+    print(f"check at update {row['updates']}: mask IoU {row['mask_iou']:.3f} (target >= 0.5 and "
+          f">= 5 x all-ones {row['agent_area']:.3f}), look-alike IoU "
+          f"{row.get('distractor_iou', float('nan')):.3f} (target <= 0.2): "
+          f"{'separates' if separates(row) else 'does not separate'}"
+          f"{' (zero-action control: must not)' if zero_actions else ''} -> "
+          f"{'target met' if met else 'target NOT met'}")
+    return 0 if met else 1
 
 
 def write_strip(agent, env, path: str, seed: int) -> None:
@@ -155,6 +180,8 @@ def main() -> None:
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps({"args": vars(args), "curve": curve}, indent=1))
+    if args.check:
+        sys.exit(check(curve[-1], args.zero_actions))
 
 
 if __name__ == "__main__":

@@ -22,7 +22,8 @@ torch.set_num_threads(1)
 #: Exo-Rec ramped in over updates 100-200 instead of the preset's 200-400 (measured with
 #: ``bench/separation.py --preset small --threads 1 --updates 500 --eval-every 50
 #: world_model.separation_delay=100 world_model.separation_ramp=100``: the mask's IoU with the
-#: two moving discs is 0.02 at update 100, 0.19 at 400, 0.48 at 450 and 0.53 at 500).
+#: two moving discs is 0.02 at update 100, 0.19 at 400, 0.48 at 450 and 0.53 at 500; this
+#: fixture's own run, whose random draws differ from the benchmark's, scores 0.63 at 500).
 SEPARATION_UPDATES = 500
 SEPARATION_OVERRIDES = ["world_model.separation_delay=100", "world_model.separation_ramp=100"]
 

@@ -94,8 +94,8 @@ def test_separation_needs_the_separated_world_model(toy):
 @pytest.mark.slow
 def test_mask_takes_the_moving_objects_and_leaves_the_video(separation_run):
     scores = separation_run.scores
-    # an all-ones mask scores the objects' area (≈ 0.12); untrained masks score ≈ 0.02
-    assert scores["objects_iou"] >= 0.4, scores
+    # measured: 0.63 (an all-ones mask scores the objects' area, ≈ 0.12; untrained ≈ 0.02)
+    assert scores["objects_iou"] >= 0.5, scores
     assert scores["mask_area"] <= 0.25, scores  # the video background stays with s-
 
 

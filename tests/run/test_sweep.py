@@ -7,49 +7,70 @@ import pytest
 from seex.cli import main
 from seex.run.sweep import format_status, load_grid, status
 
-# two seeds of one agent: 2 pre-training + 2 fine-tuning jobs (the seeds tell the runs apart)
-GRID = ["grid=debug_toy", "seeds=[0,1]", "agents=[seex]"]
+# One agent on toy_reach at the debug preset, 300 pre-training frames: the seeds tell the runs
+# apart. Every job is a process that imports torch, so the jobs are few.
+GRID = ["grid=debug_toy", "agents=[seex]", "pretrain_frames=300", "snapshots=[300]",
+        "finetune_from=[300]"]
 
 
 def _results(root):
     return sorted(root.glob("pretrain/*/*/s*/finetune/*/result.json"))
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("launcher", ["joblib", "submitit_local"])
-def test_grid_runs_pretrain_then_finetune_and_reruns_skip(launcher, tmp_path, capsys):
-    root = tmp_path / "sweep"
-    assert main(["sweep", "run", *GRID, f"root={root}", f"launcher={launcher}"]) == 0
-    results = _results(root)
-    assert len(results) == 2, capsys.readouterr()
-    seeds = {json.loads(p.read_text())["seed"] for p in results}
-    assert seeds == {0, 1}  # each fine-tuning run inherits its pre-training seed
-    rows = status(root)
-    assert {state for _, state, _ in rows} == {"done"} and len(rows) == 4
-    if launcher != "joblib":  # finished runs skip themselves whichever launcher starts them
-        return
-    stamps = [p.stat().st_mtime_ns for p in results]
-    assert main(["sweep", "run", *GRID, f"root={root}", f"launcher={launcher}"]) == 0
-    assert [p.stat().st_mtime_ns for p in _results(root)] == stamps  # finished runs skipped
-    assert len(status(root)) == 4
-
-
-@pytest.mark.slow
-def test_a_failing_job_is_reported_and_does_not_stop_the_others(tmp_path):
-    root = tmp_path / "sweep"
-    # seed 1's pre-training run directory holds another run: that job alone is refused
-    bad = root / "pretrain" / "seex" / "none" / "s1"
+@pytest.fixture(scope="module")
+def sweep(tmp_path_factory):
+    """Three seeds through the joblib launcher; seed 2's pre-training run directory holds
+    another run, so that job alone is refused."""
+    root = tmp_path_factory.mktemp("sweep") / "sweep"
+    bad = root / "pretrain" / "seex" / "none" / "s2"
     bad.mkdir(parents=True)
     (bad / "config.yaml").write_text("frames: 1\n")  # another config: the run is refused
-    main(["sweep", "run", *GRID, f"root={root}", "launcher=joblib"])
+    main(["sweep", "run", *GRID, "seeds=[0,1,2]", f"root={root}", "launcher=joblib"])
+    return root, bad
+
+
+@pytest.mark.slow
+def test_grid_runs_pretrain_then_finetune(sweep):
+    root, _ = sweep
+    results = _results(root)
+    assert len(results) == 2
+    seeds = {json.loads(p.read_text())["seed"] for p in results}
+    assert seeds == {0, 1}  # each fine-tuning run inherits its pre-training seed
+
+
+@pytest.mark.slow
+def test_a_failing_job_is_reported_and_does_not_stop_the_others(sweep):
+    root, bad = sweep
     rows = {run: (state, detail) for run, state, detail in status(root)}
     state, detail = rows[str(bad)]
     assert state == "failed" and "another config" in detail  # its last error line
     done = [run for run, (state, _) in rows.items() if state == "done"]
-    assert len(done) == 2  # the other pre-training run and its fine-tuning run
+    assert len(done) == 4  # the 2 other pre-training runs and their 2 fine-tuning runs
     missing = [run for run, (state, _) in rows.items() if state == "missing"]
-    assert missing == [str(bad / "finetune" / "toy_reach-f600-s1")]
+    assert missing == [str(bad / "finetune" / "toy_reach-f300-s2")]
     assert "missing" in format_status(status(root))
+
+
+@pytest.mark.slow
+def test_rerunning_the_grid_skips_finished_runs(sweep):
+    root, bad = sweep
+    stamps = [p.stat().st_mtime_ns for p in _results(root)]
+    before = status(root)
+    # the runs skip themselves, whichever launcher starts them: the basic one, in its process
+    main(["sweep", "run", *GRID, "seeds=[0,1,2]", f"root={root}", "launcher=basic"])
+    assert [p.stat().st_mtime_ns for p in _results(root)] == stamps  # finished runs skipped
+    assert status(root) == before  # and the refused one is refused again
+
+
+@pytest.mark.slow
+def test_submitit_local_launcher_runs_pretrain_then_finetune(tmp_path, capsys):
+    root = tmp_path / "sweep"
+    assert main(["sweep", "run", *GRID, "seeds=[3]", f"root={root}",
+                 "launcher=submitit_local"]) == 0
+    (result,) = _results(root)
+    assert json.loads(result.read_text())["seed"] == 3, capsys.readouterr()
+    rows = status(root)
+    assert {state for _, state, _ in rows} == {"done"} and len(rows) == 2
 
 
 def test_grid_overrides_and_unknown_grid():

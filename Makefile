@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 GL_PKGS := libegl1 libgl1 libgles2 libgl1-mesa-dri libosmesa6
 
-.PHONY: setup gl test test-fast demo lint bench bench-gpu bench-separation clean
+.PHONY: setup gl test test-fast demo lint bench bench-gpu bench-separation bench-separation-check clean
 
 setup: gl $(STAMP)
 
@@ -80,6 +80,14 @@ bench-gpu: setup
 bench-separation: setup
 	$(BIN)/python bench/separation.py --threads 1 --updates 900 --eval-every 150 \
 	  --out bench/results/separation_toy_small.json --strip docs/img/separation-toy.png
+
+# The separation study's research target, a benchmark criterion (not a test): after 700 updates
+# the mask picks the agent and not its look-alike, and the zero-action control does not.
+# Exits 1 while the target is not met (about 10 minutes on 2 cores).
+bench-separation-check: setup
+	$(BIN)/python bench/separation.py --threads 2 --updates 700 --eval-every 700 --check
+	$(BIN)/python bench/separation.py --threads 2 --updates 700 --eval-every 700 --zero-actions \
+	  --check
 
 lint: setup
 	$(BIN)/ruff check seex tests bench

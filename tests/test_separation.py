@@ -90,7 +90,8 @@ def test_separation_needs_the_separated_world_model(toy):
 # preset (tests/conftest.py, ``separation_run``), shared by every assertion on a trained model.
 # Measured on it: the mask takes the two moving discs and leaves the video to the exo branch. It
 # does not yet tell the agent from its look-alike; that research target is a benchmark criterion,
-# ``bench/separation.py --check`` (and ``--zero-actions --check`` for the control), not a test.
+# not a test: ``make bench-separation-check`` (``bench/separation.py --check``, and with
+# ``--zero-actions`` for the control).
 @pytest.mark.slow
 def test_mask_takes_the_moving_objects_and_leaves_the_video(separation_run):
     scores = separation_run.scores

@@ -1,0 +1,210 @@
+"""The package's layers: no import cycle, imports only point down, light commands stay light.
+
+Every import in ``seex/`` counts: at module level, inside functions and under
+``TYPE_CHECKING``. ``from package import name`` is an import of ``package.name`` when that is a
+module, else of ``package`` itself (its ``__init__``).
+"""
+
+from __future__ import annotations
+
+import ast
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGE = ROOT / "seex"
+
+#: Layer of each part, lowest first; a module may import its own layer and the ones below.
+LAYERS = [
+    ("seex", "seex.errors", "seex.options", "seex.jsonio", "seex.lazy"),
+    ("seex.envs", "seex.types", "seex.nets", "seex.memory", "seex.augment", "seex.replay"),
+    ("seex.rssm",),
+    ("seex.world_model", "seex.behavior", "seex.intrinsic"),
+    ("seex.agent",),
+    ("seex.run",),
+    ("seex.analysis",),
+    ("seex.cli", "seex.demo"),
+]
+
+
+def module_names() -> dict[str, Path]:
+    """``{dotted module name: file}`` of every module in the package."""
+    found = {}
+    for path in PACKAGE.rglob("*.py"):
+        parts = list(path.relative_to(ROOT).with_suffix("").parts)
+        if parts[-1] == "__init__":
+            parts.pop()
+        found[".".join(parts)] = path
+    return found
+
+
+def _target(name: str, modules: dict[str, Path]) -> str | None:
+    """The package module an imported dotted name lives in (``None`` outside ``seex``)."""
+    while name and name not in modules:
+        name = name.rpartition(".")[0]
+    return name or None
+
+
+def imports_of(module: str, path: Path, modules: dict[str, Path]) -> set[str]:
+    """Every ``seex`` module that ``module`` imports, anywhere in its file."""
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                anchor = package.split(".")[:len(package.split(".")) - node.level + 1]
+                base = ".".join([*anchor, base] if base else anchor)
+            names = [f"{base}.{alias.name}" if f"{base}.{alias.name}" in modules else base
+                     for alias in node.names]
+        else:
+            continue
+        found |= {t for t in (_target(n, modules) for n in names) if t and t != module}
+    return found
+
+
+def import_graph() -> dict[str, set[str]]:
+    modules = module_names()
+    return {name: imports_of(name, path, modules) for name, path in modules.items()}
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """One cycle through each strongly connected component of more than one module."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    components: list[list[str]] = []
+
+    def visit(node: str) -> None:  # Tarjan's algorithm
+        index[node] = low[node] = len(index)
+        stack.append(node)
+        for child in sorted(graph.get(node, ())):
+            if child not in index:
+                visit(child)
+                low[node] = min(low[node], low[child])
+            elif child in stack:
+                low[node] = min(low[node], index[child])
+        if low[node] == index[node]:
+            component = []
+            while True:
+                member = stack.pop()
+                component.append(member)
+                if member == node:
+                    break
+            if len(component) > 1:
+                components.append(sorted(component))
+
+    for node in sorted(graph):
+        if node not in index:
+            visit(node)
+    return [_cycle_in(graph, set(component)) for component in components]
+
+
+def _cycle_in(graph: dict[str, set[str]], members: set[str]) -> list[str]:
+    """A path ``a -> ... -> a`` inside a strongly connected component (breadth first)."""
+    start = min(members)
+    parents: dict[str, str] = {}
+    frontier = [start]
+    while frontier:
+        following = []
+        for node in frontier:
+            for child in sorted(graph[node] & members):
+                if child == start:
+                    path = [node]
+                    while path[-1] != start:
+                        path.append(parents[path[-1]])
+                    return [*reversed(path), start]
+                if child not in parents:
+                    parents[child] = node
+                    following.append(child)
+        frontier = following
+    return sorted(members)
+
+
+def layer_of(module: str) -> int:
+    for rank, parts in enumerate(LAYERS):
+        if any(module == p or module.startswith(p + ".") for p in parts if p != "seex"):
+            return rank
+    return 0 if module == "seex" else -1
+
+
+def test_cycle_finder_reports_a_ring():
+    ring = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}
+    assert cycles(ring) == [["a", "b", "c", "a"]]
+    assert cycles({"a": {"b"}, "b": set()}) == []
+
+
+def test_no_import_cycles():
+    found = cycles(import_graph())
+    assert not found, "import cycles (one through each ring):\n" + "\n".join(
+        " -> ".join(c) for c in found)
+
+
+def test_every_module_has_a_layer():
+    assert [m for m in module_names() if layer_of(m) < 0] == []
+
+
+def test_imports_point_down():
+    upward = [f"{module} -> {target}" for module, targets in import_graph().items()
+              for target in sorted(targets) if layer_of(target) > layer_of(module)]
+    assert not upward, "imports of a higher layer:\n" + "\n".join(upward)
+
+
+LIGHT = """
+import json, sys
+from seex.cli import main
+code = main(sys.argv[1:])
+print(json.dumps({"code": code, "torch": "torch" in sys.modules}))
+"""
+
+
+def _light(*argv: str, cwd: Path | None = None) -> dict:
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), *sys.path])}
+    done = subprocess.run([sys.executable, "-c", LIGHT, *argv], capture_output=True, text=True,
+                          env=env, cwd=cwd, timeout=120)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.parametrize("argv", [("--help",), ("tasks",), ("report", "--help"),
+                                  ("sweep", "run", "--help"), ("analyze", "ood", "--help"),
+                                  ("env-preview", "--help"), ("demo", "--help")])
+def test_light_commands_never_import_torch(argv):
+    assert _light(*argv) == {"code": 0, "torch": False}
+
+
+def test_sweep_status_never_imports_torch(tmp_path):
+    run = tmp_path / "pretrain" / "seex" / "none" / "s0"
+    run.mkdir(parents=True)
+    (run / "config.yaml").write_text("seed: 0\n")
+    (run / "done.json").write_text("{}\n")
+    assert _light("sweep", "status", str(tmp_path)) == {"code": 0, "torch": False}
+
+
+NAMES = """
+import json, sys
+from seex.agent.config import load_agent_config
+from seex.intrinsic.registry import check_method, method_names
+names = method_names()
+for name in names:
+    check_method(name)
+config = load_agent_config("debug", "icm", "walker", ["intrinsic.heads=3"])
+print(json.dumps({"names": list(names), "heads": config.intrinsic.heads,
+                  "torch": "torch" in sys.modules}))
+"""
+
+
+def test_method_names_and_agent_configs_never_import_torch():
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), *sys.path])}
+    done = subprocess.run([sys.executable, "-c", NAMES], capture_output=True, text=True,
+                          env=env, timeout=120, check=True)
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    assert result["torch"] is False and result["heads"] == 3
+    assert {"seex", "plan2explore", "dreamer", "icm", "rnd", "lbs", "apt", "diayn",
+            "aps"} <= set(result["names"])

@@ -35,12 +35,12 @@ def child(args: argparse.Namespace) -> dict:
     torch.manual_seed(0)
     agent = make_agent(config, ACTIONS, "cpu")
     batch = synthetic_batch(agent, config.batch_size, config.batch_length)
-    agent.train(batch, reward=args.reward)
+    agent.update(batch, reward=args.reward)
     faults, seconds = [], []
     for _ in range(args.updates):
         before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
         start = time.perf_counter()
-        agent.train(batch, reward=args.reward)
+        agent.update(batch, reward=args.reward)
         seconds.append(time.perf_counter() - start)
         faults.append(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
     return {"faults": faults, "seconds": seconds, "peak_mb": peak.peak_mb("cpu")}

@@ -171,7 +171,7 @@ def timed_update(agent, batch: dict[str, torch.Tensor], reward: str) -> dict[str
     """One ``agent.train`` update, timed; ms per phase and in total (0 for a phase not run)."""
     watch = Stopwatch(agent.device)
     with instrumented(agent, watch), watch.phase("total"):
-        agent.train(batch, reward=reward)
+        agent.update(batch, reward=reward)
     names = ("total", *PHASES, "intrinsic_reward")
     return {name: 1000 * watch.seconds.get(name, 0.0) for name in names}
 

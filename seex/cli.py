@@ -60,7 +60,7 @@ def _hydra(command: str) -> Callable[[list[str]], None]:
 
 
 def _analyze(argv: list[str]) -> None:
-    from seex.run.commands import analyze
+    from seex.analysis.commands import analyze
 
     analyze(argv)
 
@@ -78,7 +78,7 @@ def _sweep(argv: list[str]) -> None:
 
 
 def _demo(argv: list[str]) -> None:
-    from seex.run.demo import demo
+    from seex.demo import demo
 
     demo(argv)
 

@@ -94,7 +94,7 @@ def test_same_seed_same_losses_for_three_updates():
         model, losses = agent("seex", seed=3), []
         torch.manual_seed(7)
         for step in range(3):
-            losses.append(model.train(fake_batch(seed=step), reward="intrinsic"))
+            losses.append(model.update(fake_batch(seed=step), reward="intrinsic"))
         runs.append(losses)
     assert runs[0] == runs[1]
 
@@ -102,7 +102,7 @@ def test_same_seed_same_losses_for_three_updates():
 def test_state_dict_round_trip_gives_identical_actions_and_losses():
     source = agent("seex")
     for step in range(2):
-        source.train(fake_batch(seed=step))
+        source.update(fake_batch(seed=step))
     copy = agent("seex", seed=99)
     copy.load_state_dict(source.state_dict())
     obs = {"image": fake_batch()["image"][:, 0].numpy(), "is_first": np.ones(2, bool)}
@@ -114,7 +114,7 @@ def test_state_dict_round_trip_gives_identical_actions_and_losses():
     results = []
     for model in (source, copy):
         torch.manual_seed(11)
-        results.append(model.train(fake_batch(seed=5)))
+        results.append(model.update(fake_batch(seed=5)))
     assert results[0] == results[1]
 
 
@@ -146,23 +146,23 @@ def test_reconstruct_returns_uint8_strips():
 
 def test_reward_modes():
     model = agent("seex")
-    intrinsic = model.train(fake_batch(), reward="intrinsic")
+    intrinsic = model.update(fake_batch(), reward="intrinsic")
     assert "wm/reward" not in intrinsic and "intrinsic/loss" in intrinsic
     assert "actor/loss" in intrinsic
-    extrinsic = model.train(fake_batch(), reward="extrinsic")
+    extrinsic = model.update(fake_batch(), reward="extrinsic")
     assert "wm/reward" in extrinsic and "intrinsic/loss" not in extrinsic
-    dreamer = agent("dreamer").train(fake_batch(), reward="intrinsic")
+    dreamer = agent("dreamer").update(fake_batch(), reward="intrinsic")
     assert "actor/loss" not in dreamer and "wm/recon" in dreamer
     assert all(isinstance(v, float) for v in dreamer.values())
     with pytest.raises(SeexError, match="reward"):
-        model.train(fake_batch(), reward="none")
+        model.update(fake_batch(), reward="none")
 
 
 def test_extrinsic_training_lowers_the_reward_loss():
     model = agent("dreamer")
     batch = fake_batch()
     batch["reward"] = torch.full((2, 6), 0.7)
-    losses = [model.train(batch, reward="extrinsic")["wm/reward"] for _ in range(25)]
+    losses = [model.update(batch, reward="extrinsic")["wm/reward"] for _ in range(25)]
     assert losses[-1] < 0.5 * losses[0]
 
 
@@ -181,6 +181,6 @@ def test_debug_updates_on_toy_reach_lower_the_world_model_loss():
     torch.manual_seed(0)
     losses = []
     for _ in range(300):
-        losses.append(model.train(data.sample(2, 16), reward="intrinsic")["wm/loss"])
+        losses.append(model.update(data.sample(2, 16), reward="intrinsic")["wm/loss"])
     first, last = np.mean(losses[:20]), np.mean(losses[-20:])
     assert last < 0.8 * first, (first, last)

@@ -116,7 +116,7 @@ def test_full_agent_update_keeps_the_world_model_out_of_intrinsic_training(name)
     model, other = agent(name), agent(name)
     batch = skill_batch(model)
     torch.manual_seed(5)
-    metrics = model.train(batch, reward="intrinsic")
+    metrics = model.update(batch, reward="intrinsic")
     assert metrics and all(math.isfinite(v) for v in metrics.values())
     assert "behavior/reward" in metrics
     # the world model changes only through its own optimiser step: the same update without
@@ -308,7 +308,7 @@ def test_skill_agents_act_store_skills_and_fix_one_when_fine_tuning(name):
                                                + model.skills.size)
     assert model.random_extras(3)["skill"].shape == (3, model.skills.size)
     assert not bool(model.skills.chosen)
-    model.train(skill_batch(model, 4, 8), reward="extrinsic")
+    model.update(skill_batch(model, 4, 8), reward="extrinsic")
     assert bool(model.skills.chosen)
     obs["is_first"] = np.zeros(3, bool)
     _, state = model.act(obs, state)

@@ -55,7 +55,7 @@ def three_updates(model, reward: str) -> list[dict[str, float]]:
     """The metrics of three updates on :func:`fixed_batch`, sampling from seed 1."""
     batch = fixed_batch()
     torch.manual_seed(1)
-    return [model.train(batch, reward=reward) for _ in range(3)]
+    return [model.update(batch, reward=reward) for _ in range(3)]
 
 
 @pytest.mark.parametrize(("name", "reward"), CASES)

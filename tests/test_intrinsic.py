@@ -4,8 +4,8 @@ import pytest
 import torch
 
 from seex.agent import load_agent_config, make_agent
-from seex.intrinsic import INTRINSIC, SEPARATED, Disagreement, disagreement
-from seex.intrinsic.disagreement import BLOCK_ELEMENTS, block_rows
+from seex.intrinsic import INTRINSIC, SEPARATED, Disagreement
+from seex.intrinsic.disagreement import BLOCK_ELEMENTS, block_rows, disagreement
 from seex.types import Imagined
 from tests.test_world_model import ACTIONS, fake_batch
 

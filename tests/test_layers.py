@@ -1,8 +1,9 @@
 """The package's layers: no import cycle, imports only point down, light commands stay light.
 
 Every import in ``seex/`` counts: at module level, inside functions and under
-``TYPE_CHECKING``. ``from package import name`` is an import of ``package.name`` when that is a
-module, else of ``package`` itself (its ``__init__``).
+``TYPE_CHECKING``, and import strings (``"seex.intrinsic.icm:ICM"``: the registry's methods, the
+lazy exports of packages). ``from package import name`` is an import of ``package.name`` when
+that is a module, else of ``package`` itself (its ``__init__``).
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ from __future__ import annotations
 import ast
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -18,6 +20,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGE = ROOT / "seex"
+IMPORT_STRING = re.compile(r"^(seex(?:\.\w+)*):\w+$")
 
 #: Layer of each part, lowest first; a module may import its own layer and the ones below.
 LAYERS = [
@@ -57,6 +60,8 @@ def imports_of(module: str, path: Path, modules: dict[str, Path]) -> set[str]:
     for node in ast.walk(ast.parse(path.read_text(), str(path))):
         if isinstance(node, ast.Import):
             names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.Constant) and isinstance(node.value, str):
+            names = [m.group(1) for m in [IMPORT_STRING.match(node.value)] if m]
         elif isinstance(node, ast.ImportFrom):
             base = node.module or ""
             if node.level:

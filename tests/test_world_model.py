@@ -273,7 +273,7 @@ def test_a_bf16_world_model_update_runs_and_is_finite(name):
 
     torch.manual_seed(0)
     agent = make_agent(load_agent_config("debug", name, "toy", ["precision=bf16"]), ACTIONS)
-    metrics = agent.train(fake_batch(), reward="extrinsic", world_model_only=True)
+    metrics = agent.update(fake_batch(), reward="extrinsic", world_model_only=True)
     assert metrics["wm/recon"] > 0 and all(torch.isfinite(torch.tensor(v))
                                            for v in metrics.values())
 

@@ -2,9 +2,10 @@
 
 ``name`` picks the parts: ``seex`` = separated world model + disagreement on ``s⁺``;
 ``plan2explore`` = one-branch world model + disagreement on the full latent; ``dreamer`` =
-one-branch world model and no intrinsic reward. Baselines register in ``seex.intrinsic``.
+one-branch world model and no intrinsic reward. Baselines and outside plug-ins register in
+:mod:`seex.intrinsic.registry`.
 
-Rewards. ``train(batch, reward="intrinsic")`` trains the world model without its reward head
+Rewards. ``update(batch, reward="intrinsic")`` trains the world model without its reward head
 (the batch's reward is never read), trains the intrinsic heads on replay, and trains the
 actor-critic on the intrinsic reward of imagined transitions. ``reward="extrinsic"`` trains the
 reward head on ``batch["reward"]`` (its gradients reach the world model) and the actor-critic
@@ -27,38 +28,26 @@ import torch
 from torch import Tensor, nn
 
 from seex.agent.config import AgentConfig
-from seex.behavior import ActorCritic
-from seex.behavior.actor_critic import with_skill
+from seex.behavior.actor_critic import ActorCritic, with_skill
 from seex.errors import SeexError
+from seex.intrinsic import registry
 from seex.intrinsic.skills import Skills
 from seex.memory import retain_freed_memory
 from seex.nets.optim import Optimizer
 from seex.rssm import RSSM
 from seex.types import WorldModelOutput, check_shape
-from seex.world_model import (
-    Batch,
-    DreamerWorldModel,
-    SeparatedWorldModel,
-    WorldModel,
-    prepare_batch,
-)
-from seex.world_model.data import from_image, to_image
+from seex.world_model.base import WorldModel
+from seex.world_model.data import Batch, from_image, prepare_batch, to_image
+from seex.world_model.dreamer import DreamerWorldModel
+from seex.world_model.separated import SeparatedWorldModel
 
 REWARDS = ("intrinsic", "extrinsic")
-
-
-def agent_names() -> tuple[str, ...]:
-    """Every valid ``AgentConfig.name``: ``dreamer`` and the registered intrinsic methods."""
-    from seex.intrinsic import INTRINSIC
-
-    return ("dreamer", *INTRINSIC)
 
 
 def make_agent(config: AgentConfig, action_dim: int, device: str | torch.device = "cpu"):
     """Build the agent described by ``config`` for ``action_dim``-dimensional actions (on a
     CPU, first :func:`seex.memory.retain_freed_memory`)."""
-    if config.name not in agent_names():
-        raise SeexError(f"unknown agent {config.name!r}; valid: {list(agent_names())}")
+    registry.check_method(config.name)
     if action_dim <= 0:
         raise SeexError(f"action_dim must be positive, got {action_dim}")
     device = torch.device(device)
@@ -69,9 +58,7 @@ def make_agent(config: AgentConfig, action_dim: int, device: str | torch.device 
 
 def build_world_model(config: AgentConfig, action_size: int) -> WorldModel:
     """The separated world model for SeeX-like agents, the one-branch model otherwise."""
-    from seex.intrinsic import SEPARATED
-
-    if config.name in SEPARATED:
+    if registry.separated(config.name):
         return SeparatedWorldModel(config.world_model, action_size, config.exo_rec_alpha(),
                                    config.channels_last)
     return DreamerWorldModel(config.world_model, action_size, config.channels_last)
@@ -88,15 +75,16 @@ class Agent(nn.Module):
 
     def __init__(self, config: AgentConfig, action_size: int, device: torch.device):
         super().__init__()
-        from seex.intrinsic import INTRINSIC
-
         if config.precision == "fp16" and device.type != "cuda":
             raise SeexError("precision=fp16 needs a CUDA device; use bf16 or fp32 on CPU")
         self.config, self.action_size, self.device = config, action_size, device
         scaler = torch.amp.GradScaler("cuda") if config.precision == "fp16" else None
         self.both = config.policy_input == "both"
         self.world_model = build_world_model(config, action_size)
-        intrinsic = INTRINSIC.get(config.name)
+        if self.both and not isinstance(self.world_model, SeparatedWorldModel):
+            raise SeexError(f"policy_input=both needs the separated world model; agent "
+                            f"{config.name!r} uses the one-branch one")
+        intrinsic = registry.plugin_class(config.name)
         kind = getattr(intrinsic, "skill_kind", None)  # DIAYN, APS: skill-conditioned
         self.skills = (Skills(kind, config.intrinsic.skills, config.intrinsic.skill_every)
                        if kind else None)
@@ -129,21 +117,19 @@ class Agent(nn.Module):
         """Check and move a replay batch (``docs/interfaces.md``) to the device."""
         return prepare_batch(batch, self.action_size, self.device)
 
-    def train(self, batch: dict[str, Tensor] | bool = True, reward: str = "intrinsic",
-              world_model_only: bool = False) -> dict[str, float] | Agent:
+    def update(self, batch: dict[str, Tensor], reward: str = "intrinsic",
+               world_model_only: bool = False) -> dict[str, float]:
         """One update of every part on a replay batch; returns float metrics.
 
         Args:
             batch: ``image uint8 [B, T, 64, 64, 3]``, ``action [B, T, A]``, ``reward [B, T]``,
-                ``is_first [B, T]`` (CPU tensors). A bool keeps ``nn.Module.train(mode)``.
+                ``is_first [B, T]`` (CPU tensors).
             reward: ``"intrinsic"`` (pre-training) or ``"extrinsic"`` (fine-tuning).
             world_model_only: update only the world model (e.g. on a fixed data set).
 
         Returns:
             metrics such as ``wm/recon``, ``wm/endo/kl``, ``intrinsic/loss``, ``actor/loss``.
         """
-        if isinstance(batch, bool):
-            return super().train(batch)
         if reward not in REWARDS:
             raise SeexError(f"reward={reward!r} is not valid; choose one of {list(REWARDS)}")
         data = self.prepare(batch)

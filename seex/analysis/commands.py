@@ -1,10 +1,11 @@
-"""The analysis commands: ``seex analyze uncertainty | ood | coverage`` and ``seex report``.
+"""The analysis commands: ``seex analyze separation | uncertainty | ood | coverage`` and
+``seex report``.
 
 Each command is a dataclass of ``key=value`` options (parsed strictly by
-:func:`seex.run.commands.parse`: an unknown key or a wrong type is one error line) and a function
-that runs it and returns a JSON-ready dict. This module stays light: torch, environments and
-matplotlib are imported inside the functions. :data:`ANALYSIS_COMMANDS` is what
-``seex/run/commands.py`` registers next to ``separation``.
+:func:`seex.options.parse`: an unknown key or a wrong type is one error line) and a function
+that runs it and returns a JSON-ready dict; :func:`analyze` dispatches ``seex analyze <name>``
+through :data:`ANALYSES`. This module stays light: torch, environments and matplotlib are
+imported inside the functions.
 """
 
 from __future__ import annotations
@@ -16,7 +17,24 @@ from pathlib import Path
 from typing import Any
 
 from seex.errors import SeexError
-from seex.run.config import opt
+from seex.jsonio import write_json
+from seex.options import help_text, opt, parse, wants_help
+
+
+@dataclass
+class SeparationConfig:
+    """``seex analyze separation``: learned mask vs the ground-truth agent mask, the nats per
+    step the actions save the endogenous prior (``action_nats``), and which branch draws what
+    (``err_<image>_<region>``)."""
+
+    snapshot: str = opt("???", "a SeeX snapshot (.pt)")
+    task: str = opt("", "task (empty: the snapshot's)")
+    distractors: str = opt("", "distractors (empty: the snapshot's)")
+    episodes: int = opt(2, "fresh episodes to roll the world model over")
+    policy: str = opt("agent", "who acts in those episodes: agent | random")
+    seed: int = opt(2000, "seed of the episodes")
+    device: str = opt("auto", "torch device")
+    out: str = opt("", "write the scores as JSON here (empty: print only)")
 
 
 @dataclass
@@ -92,36 +110,25 @@ class ReportConfig:
 
 # ------------------------------------------------------------------------------ helpers
 def load_snapshot(path: str, task: str, distractors: str, seed: int, device: str):
-    """Build a snapshot's agent and an environment for it.
+    """Build a snapshot's agent and an environment for it (empty task / distractors: the
+    snapshot's).
 
     Returns:
         ``(agent, env, source config, task, distractors)``.
     """
-    from seex.run import checkpoint, session
+    from seex.run.snapshot import open_snapshot
 
-    if not Path(path).is_file():
-        raise SeexError(f"snapshot {path} does not exist; give a run_dir/snapshots/*.pt file")
-    data = checkpoint.load(path)
-    source = session.snapshot_config(path, data)
+    snapshot = open_snapshot(path)
+    source = snapshot.config
     task, distractors = task or source.task, distractors or source.distractors
-    from seex.envs import check_task, domain_of
-
-    check_task(task)
-    if domain_of(task) != domain_of(source.task):
-        raise SeexError(f"{path} was trained on {source.task}; give a task of the "
-                        f"{domain_of(source.task)} domain, not {task}")
-    env = session.make_task_env(task, distractors, seed, source.render)
-    agent = session.build_agent(source, env, device)
-    session.load_weights(agent, data["agent"], prefixes=("",))
-    agent.eval()
-    return agent, env, source, task, distractors
+    env = snapshot.env(task, distractors, seed)
+    return snapshot.agent(env, device), env, source, task, distractors
 
 
-def write_json(path: str, result: dict[str, Any]) -> None:
-    """Write ``result`` as indented JSON (folders created)."""
+def _save(path: str, result: dict[str, Any]) -> None:
+    """Write ``result`` as JSON at ``path`` (nothing for an empty path)."""
     if path:
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        Path(path).write_text(json.dumps(result, indent=1) + "\n")
+        write_json(path, result)
 
 
 def _note(text: str) -> None:
@@ -162,7 +169,7 @@ def uncertainty(cfg: UncertaintyConfig) -> dict[str, Any]:
                              "prior/posterior disagreement",
               "statistic": "mean +- std (population) over the collected states",
               "results": results}
-    write_json(cfg.out, result)
+    _save(cfg.out, result)
     return result
 
 
@@ -194,16 +201,16 @@ def ood(cfg: OODConfig) -> dict[str, Any]:
                                                   cfg.device)
     if cfg.test == train:
         _note(f"train and test distractors are both {train!r}: the drop measures nothing")
-    from seex.run import session
+    from seex.envs import make_env
 
     def make(distractors: str):
-        return session.make_task_env(task, distractors, cfg.seed, source.render)
+        return make_env(task, distractors=distractors, seed=cfg.seed, render=source.render)
 
     found = distractor_shift(agent, make, task, train, cfg.test, cfg.episodes, cfg.seed,
                              cfg.top_k)
     result = {"analysis": "ood", "snapshot": cfg.snapshot, "agent": source.agent.name,
               "task": task, "domain": _domain(task), "seed": cfg.seed, **found}
-    write_json(cfg.out, result)
+    _save(cfg.out, result)
     return result
 
 
@@ -221,25 +228,62 @@ def coverage(cfg: CoverageConfig) -> dict[str, Any]:
     if not result["verified"]:
         _note("replayed images differ from the stored ones: the states below are not exactly "
               "the run's (see 'replay_check')")
-    write_json(cfg.out, result)
+    _save(cfg.out, result)
     return result
 
 
-#: name → (options, runner), registered by ``seex.run.commands``.
-ANALYSIS_COMMANDS = {
+# -------------------------------------------------------------------------- separation
+def separation(cfg: SeparationConfig) -> dict[str, Any]:
+    """Mask IoU, soft IoU, agent area and distractor IoU of a snapshot's world model."""
+    from seex.analysis.separation import separation_report
+    from seex.run.snapshot import open_snapshot
+
+    _positive(episodes=cfg.episodes)
+    if cfg.policy not in ("agent", "random"):
+        raise SeexError(f"policy={cfg.policy!r} is not one of agent, random")
+    snapshot = open_snapshot(cfg.snapshot)
+    if snapshot.config.agent.name != "seex":
+        raise SeexError(f"{cfg.snapshot} is a {snapshot.config.agent.name} snapshot; only the "
+                        "separated world model (agent=seex) has a mask")
+    task = cfg.task or snapshot.config.task
+    distractors = cfg.distractors or snapshot.config.distractors
+    env = snapshot.env(task, distractors, cfg.seed)
+    scores = separation_report(snapshot.agent(env, cfg.device), env, episodes=cfg.episodes,
+                               seed=cfg.seed, policy=cfg.policy)
+    result = {"snapshot": cfg.snapshot, "task": task, "distractors": distractors,
+              "episodes": cfg.episodes, "policy": cfg.policy, **scores}
+    _save(cfg.out, result)
+    return result
+
+
+#: ``seex analyze <name>``: name → (options, runner).
+ANALYSES = {
+    "separation": (SeparationConfig, separation),
     "uncertainty": (UncertaintyConfig, uncertainty),
     "ood": (OODConfig, ood),
     "coverage": (CoverageConfig, coverage),
 }
 
 
+def analyze(argv: list[str]) -> None:
+    """``seex analyze <analysis> key=value ...``: run it and print its result as JSON."""
+    if not argv or argv[0] not in ANALYSES:
+        given = argv[0] if argv else "nothing"
+        raise SeexError(f"unknown analysis {given!r}; valid: {', '.join(ANALYSES)} "
+                        "(e.g. `seex analyze separation snapshot=PATH`)")
+    name, rest = argv[0], argv[1:]
+    schema, runner = ANALYSES[name]
+    if wants_help(rest):
+        print(help_text(f"analyze {name}", schema))
+        return
+    print(json.dumps(runner(parse(schema, rest, f"analyze {name}")), indent=1))
+
+
 # ------------------------------------------------------------------------------ report
 def report_command(argv: list[str]) -> None:
     """``seex report key=value ...``: write the report and say where it is."""
-    from seex.run.commands import _help, parse
-
-    if any(a in ("-h", "--help") for a in argv):
-        print(_help(ReportConfig, "report"))
+    if wants_help(argv):
+        print(help_text("report", ReportConfig))
         return
     cfg = parse(ReportConfig, argv, "report")
     _positive(reps=cfg.reps)

@@ -251,12 +251,12 @@ def run_coverage(run_dir: Path, episodes: int = 50, skip_seed: bool = True,
     """
     from omegaconf import OmegaConf
 
-    from seex.run.session import make_task_env
+    from seex.envs import make_env
 
     if not (run_dir / "config.yaml").is_file():
         raise SeexError(f"{run_dir} has no config.yaml; give a seex pre-training run_dir")
     cfg = OmegaConf.load(run_dir / "config.yaml")
-    env = make_task_env(cfg.task, cfg.distractors, int(cfg.seed), cfg.render)
+    env = make_env(cfg.task, distractors=cfg.distractors, seed=int(cfg.seed), render=cfg.render)
     repeat = int(getattr(env.unwrapped, "action_repeat", 1))
     skip = int(cfg.train.seed_frames) if skip_seed else 0
     chosen = choose_episodes(replay_files(run_dir), episodes, skip, repeat)

@@ -7,7 +7,7 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
-from seex.analysis.html import number, paragraph, plus_minus, table
+from seex.analysis.html_format import number, paragraph, plus_minus, table
 
 #: Row order of the uncertainty measures.
 MEASURES = ("U(s+)", "U(s-)", "U(z)", "U(s+) refit", "U(z) refit", "KL(s+)", "KL(s-)", "KL(z)")

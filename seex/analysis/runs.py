@@ -23,6 +23,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from seex.jsonio import read_jsonl
+
 #: Settings that split a method when they vary among the runs (result.json or config.yaml).
 SPLIT_KEYS = ("ablation_name", "preset", "distractors", "pretrain_frames")
 
@@ -79,13 +81,6 @@ def glob_root(pattern: str) -> Path:
             return Path(*fixed) if fixed else Path(".")
         fixed.append(part)
     return Path(pattern).parent
-
-
-def read_jsonl(path: Path) -> list[dict[str, Any]]:
-    """Every JSON line of a file (none if it is missing)."""
-    if not path.is_file():
-        return []
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
 
 def load_run(path: Path, score_key: str) -> RunRecord:

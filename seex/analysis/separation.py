@@ -135,7 +135,7 @@ def fit_world_model(agent: Any, data: EpisodeSet, updates: int, zero_actions: bo
         batch = data.sample(config.batch_size, config.batch_length)
         if zero_actions:
             batch["action"].zero_()
-        metrics = agent.train(batch, reward="intrinsic", world_model_only=True)
+        metrics = agent.update(batch, reward="intrinsic", world_model_only=True)
         if callback is not None and (update % every == 0 or update == updates):
             callback(update, metrics)
 

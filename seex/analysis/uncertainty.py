@@ -43,8 +43,7 @@ import torch
 from torch import Tensor
 
 from seex.analysis.separation import collect_episodes, episode_batch
-from seex.intrinsic import disagreement
-from seex.intrinsic.disagreement import Disagreement
+from seex.intrinsic.disagreement import Disagreement, disagreement
 from seex.nets import EnsembleMLP
 from seex.nets.distributions import categorical_kl
 

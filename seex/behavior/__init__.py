@@ -1,6 +1,11 @@
-"""Behaviour learning in imagination: the actor-critic and its returns."""
+"""Behaviour learning in imagination: the actor-critic and its returns (imported on first use;
+:mod:`seex.behavior.config` is light)."""
 
-from seex.behavior.actor_critic import Actor, ActorCritic
-from seex.behavior.returns import StreamNorm, discount_weights, lambda_returns
+from seex.lazy import exports
 
-__all__ = ["Actor", "ActorCritic", "StreamNorm", "discount_weights", "lambda_returns"]
+__getattr__, __dir__ = exports(
+    __name__, "seex.behavior.actor_critic:Actor", "seex.behavior.actor_critic:ActorCritic",
+    "seex.behavior.returns:StreamNorm", "seex.behavior.returns:discount_weights",
+    "seex.behavior.returns:lambda_returns")
+
+__all__ = ["Actor", "ActorCritic", "StreamNorm", "discount_weights", "lambda_returns"]  # noqa: F822

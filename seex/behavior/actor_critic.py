@@ -29,7 +29,8 @@ from seex.nets.optim import Optimizer, frozen
 from seex.types import Imagined, State
 
 if TYPE_CHECKING:
-    from seex.agent.config import BehaviorConfig, OptimConfig
+    from seex.behavior.config import BehaviorConfig
+    from seex.nets.config import OptimConfig
     from seex.world_model.base import WorldModel
 
 _STD_OFFSET = 0.5413  # softplus⁻¹(1): the actor's std starts near 1 + min_std

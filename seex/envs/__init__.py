@@ -20,7 +20,6 @@ from seex.envs.errors import (
     VideoSourceError,
 )
 from seex.envs.gl import gl_backend
-from seex.envs.preview import preview_strip, write_preview
 from seex.envs.registry import EXPERT_SCORES, PRIMAL_TASKS, TASKS, check_task, domain_of
 
 RENDER_MODES = ("paper", "fast")
@@ -39,8 +38,6 @@ __all__ = [
     "domain_of",
     "gl_backend",
     "make_env",
-    "preview_strip",
-    "write_preview",
 ]
 
 

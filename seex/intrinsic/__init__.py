@@ -1,37 +1,30 @@
 """Intrinsic rewards, one short file per method, and their registry.
 
-An intrinsic reward is an ``nn.Module`` built as ``INTRINSIC[name](config, world_model,
-action_size, scaler)`` that implements::
+An intrinsic reward is an ``nn.Module`` built as ``Plugin(config, world_model, action_size,
+scaler)`` (``config``: the agent config, :class:`~seex.intrinsic.config.PluginConfig`) that
+implements::
 
     update(data: Batch, output: WorldModelOutput) -> dict[str, Tensor]   # train on replay
     reward(imagined: Imagined) -> Tensor [N, H]                        # label imagination
     optimizers() -> dict[str, Optimizer]                                # for checkpoints
 
-The keys of :data:`INTRINSIC` are agent names; a new baseline adds one file and one line here.
-Skill methods (``skill_kind`` set: DIAYN, APS) take the skills as an extra argument of
-``update`` and ``reward`` and add ``choose_skill`` (see :mod:`seex.intrinsic.skills`).
-Agents in :data:`SEPARATED` use SeeX's separated world model, all others the one-branch one.
+:mod:`seex.intrinsic.registry` maps agent names to the import strings of these classes (a new
+built-in baseline adds one file and one line there; other packages add methods without
+editing seex, see ``docs/extending.md``). Skill methods (``skill_kind`` set: DIAYN, APS) take
+the skills as an extra argument of ``update`` and ``reward`` and add ``choose_skill`` (see
+:mod:`seex.intrinsic.skills`). Agents in :data:`SEPARATED` use SeeX's separated world model,
+all others the one-branch one.
+
+Importing this package does not import torch; the classes are imported when first used.
 """
 
-from seex.intrinsic.aps import APS
-from seex.intrinsic.apt import APT
-from seex.intrinsic.diayn import DIAYN
-from seex.intrinsic.disagreement import Disagreement, disagreement
-from seex.intrinsic.icm import ICM
-from seex.intrinsic.lbs import LBS
-from seex.intrinsic.rnd import RND
+from seex.intrinsic.registry import INTRINSIC, SEPARATED
+from seex.lazy import exports
 
-INTRINSIC = {
-    "seex": Disagreement,
-    "plan2explore": Disagreement,
-    "icm": ICM,
-    "rnd": RND,
-    "lbs": LBS,
-    "apt": APT,
-    "diayn": DIAYN,
-    "aps": APS,
-}
-SEPARATED = ("seex",)
+__getattr__, __dir__ = exports(
+    __name__, "seex.intrinsic.aps:APS", "seex.intrinsic.apt:APT", "seex.intrinsic.diayn:DIAYN",
+    "seex.intrinsic.disagreement:Disagreement", "seex.intrinsic.icm:ICM",
+    "seex.intrinsic.lbs:LBS", "seex.intrinsic.rnd:RND")
 
-__all__ = ["APS", "APT", "DIAYN", "ICM", "INTRINSIC", "LBS", "RND", "SEPARATED", "Disagreement",
-           "disagreement"]
+__all__ = ["APS", "APT", "DIAYN", "ICM", "INTRINSIC", "LBS", "RND", "SEPARATED",  # noqa: F822
+           "Disagreement"]

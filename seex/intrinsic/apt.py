@@ -23,7 +23,7 @@ from seex.nets.optim import Optimizer
 from seex.types import Imagined, WorldModelOutput
 
 if TYPE_CHECKING:
-    from seex.agent.config import AgentConfig
+    from seex.intrinsic.config import PluginConfig
     from seex.world_model.base import WorldModel
     from seex.world_model.data import Batch
 
@@ -31,7 +31,7 @@ if TYPE_CHECKING:
 class APT(nn.Module):
     """kNN particle entropy over the imagined batch's deterministic states."""
 
-    def __init__(self, config: AgentConfig, world_model: WorldModel, action_size: int,
+    def __init__(self, config: PluginConfig, world_model: WorldModel, action_size: int,
                  scaler=None):
         super().__init__()
         settings = config.intrinsic

@@ -33,7 +33,7 @@ from seex.nets.optim import Optimizer
 from seex.types import Imagined, WorldModelOutput, check_shape
 
 if TYPE_CHECKING:
-    from seex.agent.config import AgentConfig
+    from seex.intrinsic.config import PluginConfig
     from seex.world_model.base import WorldModel
     from seex.world_model.data import Batch
 
@@ -49,7 +49,7 @@ class DIAYN(nn.Module):
 
     skill_kind = "one_hot"
 
-    def __init__(self, config: AgentConfig, world_model: WorldModel, action_size: int,
+    def __init__(self, config: PluginConfig, world_model: WorldModel, action_size: int,
                  scaler=None):
         super().__init__()
         settings, optim = config.intrinsic, config.optim

@@ -30,7 +30,7 @@ from seex.nets import MLP
 from seex.types import WorldModelOutput
 
 if TYPE_CHECKING:
-    from seex.agent.config import AgentConfig
+    from seex.intrinsic.config import PluginConfig
     from seex.world_model.base import WorldModel
     from seex.world_model.data import Batch
 
@@ -43,7 +43,7 @@ def forward_error(predicted: Tensor, target: Tensor) -> Tensor:
 class ICM(ReplayLabelled):
     """Forward model on stop-gradient embeddings + reward head (module docstring)."""
 
-    def __init__(self, config: AgentConfig, world_model: WorldModel, action_size: int,
+    def __init__(self, config: PluginConfig, world_model: WorldModel, action_size: int,
                  scaler=None):
         super().__init__(config, world_model, action_size)
         settings = config.intrinsic

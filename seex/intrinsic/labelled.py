@@ -27,7 +27,7 @@ from seex.nets.optim import Optimizer
 from seex.types import Imagined, WorldModelOutput, check_shape
 
 if TYPE_CHECKING:
-    from seex.agent.config import AgentConfig
+    from seex.intrinsic.config import PluginConfig
     from seex.world_model.base import WorldModel
     from seex.world_model.data import Batch
 
@@ -39,7 +39,7 @@ class ReplayLabelled(nn.Module, abc.ABC):
     the optimiser over every parameter) and implement :meth:`labels` and :meth:`model_loss`.
     """
 
-    def __init__(self, config: AgentConfig, world_model: WorldModel, action_size: int):
+    def __init__(self, config: PluginConfig, world_model: WorldModel, action_size: int):
         super().__init__()
         wm = config.world_model
         self.feat_size = world_model.endo.feat_size
@@ -49,7 +49,7 @@ class ReplayLabelled(nn.Module, abc.ABC):
         self.norm = StreamNorm(settings.momentum) if settings.normalize else None
         self.scale = settings.scale
 
-    def finish(self, config: AgentConfig, scaler) -> None:
+    def finish(self, config: PluginConfig, scaler) -> None:
         optim = config.optim
         self.optimizer = Optimizer("intrinsic", self.parameters(), optim.intrinsic_lr,
                                    optim.eps, optim.clip, optim.weight_decay, scaler)

@@ -31,7 +31,7 @@ from seex.nets import MLP, ConvEncoder
 from seex.types import WorldModelOutput
 
 if TYPE_CHECKING:
-    from seex.agent.config import AgentConfig
+    from seex.intrinsic.config import PluginConfig
     from seex.world_model.base import WorldModel
     from seex.world_model.data import Batch
 
@@ -44,7 +44,7 @@ def rnd_labels(error: Tensor, stats: RunningStats) -> Tensor:
 class RND(ReplayLabelled):
     """Random target, trained predictor, observation normaliser and reward head."""
 
-    def __init__(self, config: AgentConfig, world_model: WorldModel, action_size: int,
+    def __init__(self, config: PluginConfig, world_model: WorldModel, action_size: int,
                  scaler=None):
         super().__init__(config, world_model, action_size)
         settings, depth = config.intrinsic, config.world_model.encoder_depth

@@ -13,7 +13,7 @@ that action led to; zeros (episode starts, steps stored before skills existed) a
 
 The agent holds a :class:`Skills` (state-dict prefix ``skills.``): while acting, each
 environment's skill is resampled at episode starts and every ``every`` agent steps; once a
-skill is chosen from task data (the first ``train(reward="extrinsic")`` call, i.e. right after
+skill is chosen from task data (the first ``update(reward="extrinsic")`` call, i.e. right after
 fine-tuning's seed frames) it is used everywhere: acting, imagination, checkpoints.
 """
 

@@ -1,20 +1,232 @@
-"""The small commands: ``seex env-preview`` and ``seex analyze <analysis>``.
+"""The training commands ``seex pretrain | finetune | eval`` (their options are parsed by
+:mod:`seex.run.hydra_app`) and ``seex env-preview``.
 
-They take ``key=value`` options checked against a dataclass, like the Hydra commands: an unknown
-key or a wrong type is one error line that lists the valid keys.
+Each is a short function over the parts: a snapshot (:mod:`seex.run.snapshot`), the run
+directory (:mod:`seex.run.rundir`), the agent, replay, environments and logger built by
+:func:`make_run`, and the one loop (:func:`seex.run.loop.train`) with the phase's configuration.
 """
 
 from __future__ import annotations
 
 import json
+import sys
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
-from seex.analysis.commands import ANALYSIS_COMMANDS
 from seex.errors import SeexError
-from seex.run.config import opt
+from seex.jsonio import read_jsonl, write_json
+from seex.options import help_text, opt, parse, wants_help
+from seex.run import rundir
+from seex.run.snapshot import Snapshot, build_agent, open_snapshot, transfer
 
 
+# ------------------------------------------------------------------------------ commands
+def pretrain(cfg) -> dict[str, Any]:
+    """``seex pretrain``: reward-free pre-training (REFERENCE.md §1)."""
+    from seex.envs import domain_of
+    from seex.run.loop import Phase
+
+    _check_common(cfg)
+    cfg.agent.domain = domain_of(cfg.task)  # picks the domain's Exo-Rec α (REFERENCE.md §4)
+    if cfg.reward not in ("intrinsic", "extrinsic", "none"):
+        raise SeexError(f"reward={cfg.reward!r} is not one of intrinsic, extrinsic, none")
+    phase = Phase("pretrain", int(cfg.frames), reward=cfg.reward, seed_policy="random",
+                  snapshots=[int(s) for s in cfg.snapshots if 0 < int(s) <= int(cfg.frames)])
+    return execute(cfg, phase, kind="pretrain")
+
+
+def finetune(cfg, given: list[str] = ()) -> dict[str, Any]:
+    """``seex finetune``: fine-tune a snapshot with the task's reward; writes result.json.
+
+    Args:
+        cfg: the composed fine-tuning config.
+        given: the command line's own overrides; its ``agent.*`` options apply on top of the
+            snapshot's agent.
+    """
+    from seex.envs import domain_of
+    from seex.run.loop import Phase
+
+    source = open_snapshot(cfg.snapshot, kind="pretrain")
+    _check_common(cfg)
+    if domain_of(cfg.task) != domain_of(source.config.task):
+        raise SeexError(f"{cfg.snapshot} was pre-trained on {source.config.task} (domain "
+                        f"{domain_of(source.config.task)}); fine-tune it on a task of that "
+                        f"domain, not {cfg.task}")
+    cfg = finetune_config(cfg, source.config, given)
+    phase = Phase("finetune", int(cfg.frames), reward="extrinsic", seed_policy="agent",
+                  evaluate=True)
+    return execute(cfg, phase, kind="finetune", source=source)
+
+
+def evaluate(cfg) -> dict[str, Any]:
+    """``seex eval``: returns of any snapshot on any task / distractor set."""
+    from seex.run.loop import run_episodes, score
+
+    snapshot = open_snapshot(cfg.snapshot)
+    source = snapshot.config
+    if cfg.episodes <= 0:
+        raise SeexError(f"episodes={cfg.episodes} must be > 0")
+    task, distractors = cfg.task or source.task, cfg.distractors or source.distractors
+    render = cfg.render or source.render
+    from seex.envs import check_task, make_env
+
+    check_task(task)
+    env = make_env(task, distractors=distractors, seed=int(cfg.seed), render=render)
+    agent = snapshot.agent(env, cfg.device)
+    returns = run_episodes(agent, env, int(cfg.episodes), seed=int(cfg.seed))
+    result = {"snapshot": str(cfg.snapshot), "agent": source.agent.name, "task": task,
+              "distractors": distractors, "render": render, "episodes": int(cfg.episodes),
+              "returns": returns, **score(returns, task, int(cfg.top_k))}
+    print(json.dumps({k: v for k, v in result.items() if k != "returns"}, indent=1))
+    if cfg.out:
+        write_json(cfg.out, result)
+    return result
+
+
+# ------------------------------------------------------------------------- the execution
+def execute(cfg, phase, kind: str, source: Snapshot | None = None) -> dict[str, Any]:
+    """Run ``phase`` in ``cfg.run_dir`` (new, resumed, or already done), keeping the marks
+    ``seex sweep status`` reads up to date; returns the result file's contents."""
+    from omegaconf import OmegaConf
+
+    run_dir = Path(cfg.run_dir)
+    resolved = OmegaConf.to_container(cfg, resolve=True)
+    with rundir.tracked(run_dir):
+        if rundir.prepare(run_dir, resolved, kind) == "done":
+            print(f"seex {kind}: {run_dir} already holds a finished run; nothing to do")
+            return json.loads(rundir.final_file(run_dir, kind).read_text())
+        run = make_run(cfg, run_dir, resolved, kind, source)
+        return _train(cfg, run, phase, kind)
+
+
+def make_run(cfg, run_dir: Path, resolved: dict, kind: str, source: Snapshot | None = None):
+    """The :class:`~seex.run.loop.Run` of a command: agent (with the snapshot's weights when
+    fine-tuning), environments, replay and RNGs, restored from the newest checkpoint if there
+    is one (the logger comes last, at the restored position)."""
+    import numpy as np
+    import torch
+    from omegaconf import OmegaConf
+
+    from seex.envs import make_env
+    from seex.replay import Replay
+    from seex.run import checkpoint
+    from seex.run.loop import Run, restore
+    from seex.run.workers import EnvPool, EnvSpec
+
+    if int(cfg.envs) < 1:
+        raise SeexError(f"envs={cfg.envs} must be >= 1 (environment worker processes)")
+    # the evaluation env is built first, in this process: bad task or video input fails here,
+    # before any worker starts or any file is written
+    eval_env = make_env(cfg.task, distractors=cfg.distractors, seed=int(cfg.seed) + 10_000,
+                        render=cfg.render)
+    agent = build_agent(cfg.agent, eval_env, cfg.device)
+    if source is not None:
+        transfer(agent, source, critic=bool(cfg.transfer_critic))
+    rundir.write_config(run_dir, resolved)
+    specs = [EnvSpec(cfg.task, cfg.distractors, int(cfg.seed) + i, cfg.render)
+             for i in range(int(cfg.envs))]
+    env = EnvPool(specs)
+    run = Run(cfg=cfg, run_dir=run_dir, agent=agent, env=env, eval_env=eval_env,
+              replay=Replay(run_dir / "replay", length=cfg.agent.batch_length, seed=cfg.seed),
+              logger=None, action_repeat=env.action_repeat,
+              rng=np.random.default_rng(int(cfg.seed)),
+              shift_generator=torch.Generator().manual_seed(int(cfg.seed)),
+              snapshot_data=lambda: {"config": OmegaConf.to_yaml(resolved), "kind": kind})
+    data = checkpoint.latest_checkpoint(run_dir / "checkpoints")
+    if data is not None:
+        restore(run, data)
+        rundir.truncate_jsonl(run_dir / "eval.jsonl", run.counters.frame)
+        print(f"seex {kind}: resuming {run_dir} at frame {run.counters.frame}", file=sys.stderr)
+    else:
+        run.replay.truncate(0)
+        (run_dir / "eval.jsonl").unlink(missing_ok=True)
+    run.logger = _logger(cfg, run_dir, data, resolved)
+    return run
+
+
+def _train(cfg, run, phase, kind: str) -> dict[str, Any]:
+    from seex.run.logger import progress_bar
+    from seex.run.loop import train
+
+    rundir.mark_running(run.run_dir)
+    try:
+        with progress_bar(cfg.logger.progress, phase, run.counters) as bar:
+            run.progress = bar
+            train(run, phase)
+        result = _result(cfg, run, kind)
+        write_json(rundir.final_file(run.run_dir, kind), result)
+        return result
+    finally:
+        run.logger.close()
+        run.env.close()
+
+
+def _result(cfg, run, kind: str) -> dict[str, Any]:
+    """``done.json`` of a pre-training run, ``result.json`` of a fine-tuning run."""
+    c = run.counters
+    common = {"agent": cfg.agent.name, "task": cfg.task, "distractors": cfg.distractors,
+              "seed": int(cfg.seed)}
+    if kind == "pretrain":
+        return {**common, "frames": c.frame, "updates": c.updates,
+                "episodes": run.replay.episodes,
+                "snapshots": sorted(p.name for p in (run.run_dir / "snapshots").glob("*.pt"))}
+    last = read_jsonl(run.run_dir / "eval.jsonl")[-1]
+    return {**common, "pretrain_frames": int(cfg.pretrain_frames), "finetune_frames": c.frame,
+            "return_mean": last["return_mean"], "return_std": last["return_std"],
+            "normalized_score": last["normalized_score"], "snapshot": str(cfg.snapshot),
+            "render": cfg.render, "preset": cfg.preset_name}
+
+
+def _logger(cfg, run_dir: Path, data: dict | None, resolved: dict):
+    from seex.run.logger import Logger
+
+    position = data["logger"]["position"] if data else None
+    frame = data["counters"]["frame"] if data else 0
+    return Logger(run_dir, tensorboard=cfg.logger.tensorboard, wandb=cfg.logger.wandb,
+                  position=position, frame=frame, config=resolved)
+
+
+# ------------------------------------------------------------------------------- configs
+def finetune_config(cfg, source, given: list[str] = ()):
+    """The fine-tuning config: the snapshot's agent with the ``agent.*`` options of ``given``
+    (the command line's overrides) on top, and what carries over from the pre-training run."""
+    from omegaconf import OmegaConf
+
+    from seex.agent import AgentConfig
+
+    keys = [key for key in (o.split("=", 1)[0].lstrip("+") for o in given if "=" in o)
+            if key.startswith("agent.")]
+    options = OmegaConf.from_dotlist([])
+    for key in keys:
+        OmegaConf.update(options, key[len("agent."):], OmegaConf.select(cfg, key), merge=False)
+    merged = OmegaConf.merge(OmegaConf.structured(AgentConfig), source.agent, options)
+    cfg = OmegaConf.merge(cfg, {"agent": merged})
+    OmegaConf.set_struct(cfg, False)
+    cfg.distractors = cfg.distractors or source.distractors
+    # the pre-training run's fDA switch and ablation carry over (Fig. 6a's fDA runs)
+    cfg.augment.finetune = bool(cfg.augment.finetune or source.augment.finetune)
+    if cfg.ablation_name == "none":
+        cfg.ablation_name = source.ablation_name
+    cfg.pretrain_frames = int(source.frame)
+    if cfg.seed < 0:
+        cfg.seed = int(source.seed)
+    cfg.pretrain_task = source.task
+    if not cfg.run_dir:
+        cfg.run_dir = str(Path(cfg.snapshot).resolve().parent.parent / "finetune" /
+                          f"{cfg.task}-f{source.frame}-s{cfg.seed}")
+    return cfg
+
+
+def _check_common(cfg) -> None:
+    if int(cfg.frames) <= 0:
+        raise SeexError(f"frames={cfg.frames} must be a positive number of frames")
+    from seex.envs import check_task
+
+    check_task(cfg.task)
+
+
+# --------------------------------------------------------------------------- env-preview
 @dataclass
 class PreviewConfig:
     """``seex env-preview``: a PNG strip of frames (top) and ground-truth masks (bottom)."""
@@ -27,57 +239,10 @@ class PreviewConfig:
     render: str = opt("paper", "paper | fast")
 
 
-@dataclass
-class SeparationConfig:
-    """``seex analyze separation``: learned mask vs the ground-truth agent mask, the nats per
-    step the actions save the endogenous prior (``action_nats``), and which branch draws what
-    (``err_<image>_<region>``)."""
-
-    snapshot: str = opt("???", "a SeeX snapshot (.pt)")
-    task: str = opt("", "task (empty: the snapshot's)")
-    distractors: str = opt("", "distractors (empty: the snapshot's)")
-    episodes: int = opt(2, "fresh episodes to roll the world model over")
-    policy: str = opt("agent", "who acts in those episodes: agent | random")
-    seed: int = opt(2000, "seed of the episodes")
-    device: str = opt("auto", "torch device")
-    out: str = opt("", "write the scores as JSON here (empty: print only)")
-
-
-def parse(schema: type, argv: list[str], command: str):
-    """``key=value`` arguments → a validated instance of ``schema``."""
-    from omegaconf import OmegaConf
-
-    from seex.run.config import valid_keys
-    from seex.run.hydra_app import _unknown_key
-
-    keys = valid_keys(schema)
-    for item in argv:
-        if "=" not in item:
-            raise SeexError(f"argument {item!r} is not key=value; `seex {command} --help` lists "
-                            "the options")
-        if item.split("=", 1)[0] not in keys:
-            raise SeexError(_unknown_key(command, item.split("=", 1)[0], keys))
-    try:
-        merged = OmegaConf.merge(OmegaConf.structured(schema), OmegaConf.from_dotlist(argv))
-        return OmegaConf.to_object(merged)
-    except Exception as error:
-        from seex.run.hydra_app import _one_line
-
-        raise SeexError(_one_line(error)) from None
-
-
-def _help(schema: type, command: str) -> str:
-    from seex.run.config import option_help
-
-    rows = [f"  {k:<22}{h} [default: {d}]" for k, d, h in option_help(schema())]
-    return "\n".join([f"usage: seex {command} [key=value ...]", "", schema.__doc__.strip(), "",
-                      *rows])
-
-
 def env_preview(argv: list[str]) -> None:
     """Write the strip and say which GL backend rendered it."""
-    if any(a in ("-h", "--help") for a in argv):
-        print(_help(PreviewConfig, "env-preview"))
+    if wants_help(argv):
+        print(help_text("env-preview", PreviewConfig))
         return
     cfg = parse(PreviewConfig, argv, "env-preview")
     if cfg.steps <= 0:
@@ -98,50 +263,3 @@ def _backend(task: str) -> str:
     from seex.envs.gl import gl_backend
 
     return gl_backend()
-
-
-ANALYSES = {"separation": SeparationConfig,
-            **{name: schema for name, (schema, _) in ANALYSIS_COMMANDS.items()}}
-
-
-def analyze(argv: list[str]) -> None:
-    """``seex analyze <analysis> key=value ...``."""
-    if not argv or argv[0] not in ANALYSES:
-        given = argv[0] if argv else "nothing"
-        raise SeexError(f"unknown analysis {given!r}; valid: {', '.join(ANALYSES)} "
-                        "(e.g. `seex analyze separation snapshot=PATH`)")
-    name, rest = argv[0], argv[1:]
-    if any(a in ("-h", "--help") for a in rest):
-        print(_help(ANALYSES[name], f"analyze {name}"))
-        return
-    cfg = parse(ANALYSES[name], rest, f"analyze {name}")
-    result = separation(cfg) if name == "separation" else ANALYSIS_COMMANDS[name][1](cfg)
-    print(json.dumps(result, indent=1))
-
-
-def separation(cfg: SeparationConfig) -> dict:
-    """Mask IoU, soft IoU, agent area and distractor IoU of a snapshot's world model."""
-    from seex.analysis.separation import separation_report
-    from seex.run import checkpoint, session
-
-    if cfg.episodes <= 0:
-        raise SeexError(f"episodes={cfg.episodes} must be > 0")
-    if cfg.policy not in ("agent", "random"):
-        raise SeexError(f"policy={cfg.policy!r} is not one of agent, random")
-    data = checkpoint.load(cfg.snapshot)
-    source = session.snapshot_config(cfg.snapshot, data)
-    if source.agent.name != "seex":
-        raise SeexError(f"{cfg.snapshot} is a {source.agent.name} snapshot; only the separated "
-                        "world model (agent=seex) has a mask")
-    task, distractors = cfg.task or source.task, cfg.distractors or source.distractors
-    env = session.make_task_env(task, distractors, cfg.seed, source.render)
-    agent = session.build_agent(source, env, cfg.device)
-    session.load_weights(agent, data["agent"], prefixes=("",))
-    scores = separation_report(agent, env, episodes=cfg.episodes, seed=cfg.seed,
-                               policy=cfg.policy)
-    result = {"snapshot": cfg.snapshot, "task": task, "distractors": distractors,
-              "episodes": cfg.episodes, "policy": cfg.policy, **scores}
-    if cfg.out:
-        Path(cfg.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(cfg.out).write_text(json.dumps(result, indent=1) + "\n")
-    return result

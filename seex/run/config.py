@@ -8,20 +8,10 @@ per method.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields, is_dataclass
-from typing import Any
+from dataclasses import dataclass
 
 from seex.agent.config import AgentConfig
-
-
-def opt(default: Any, help: str, **kwargs: Any) -> Any:  # noqa: A002 - the natural name
-    """A dataclass field with a default and its help text."""
-    if isinstance(default, list | dict):
-        return field(default_factory=lambda: type(default)(default), metadata={"help": help},
-                     **kwargs)
-    if is_dataclass(default):
-        return field(default_factory=type(default), metadata={"help": help}, **kwargs)
-    return field(default=default, metadata={"help": help}, **kwargs)
+from seex.options import opt
 
 
 @dataclass
@@ -138,20 +128,3 @@ SCHEMAS: dict[str, type] = {
     "finetune": FinetuneConfig,
     "eval": EvalConfig,
 }
-
-
-def option_help(config: Any, prefix: str = "") -> list[tuple[str, str, str]]:
-    """Flatten a dataclass instance into ``(key, default, help)`` rows for ``--help``."""
-    rows = []
-    for f in fields(config):
-        value = getattr(config, f.name)
-        if is_dataclass(value):
-            rows.extend(option_help(value, prefix + f.name + "."))
-        else:
-            rows.append((prefix + f.name, repr(value), f.metadata.get("help", "")))
-    return rows
-
-
-def valid_keys(schema: type) -> list[str]:
-    """Every dotted key the schema accepts."""
-    return [row[0] for row in option_help(schema())]

@@ -10,8 +10,13 @@ from __future__ import annotations
 
 import json
 import math
+import sys
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
+
+from seex.jsonio import read_jsonl
 
 
 class Logger:
@@ -88,7 +93,28 @@ def _start_wandb(run_dir: str | Path, config: dict):
 
 def read_metrics(run_dir: str | Path) -> list[dict[str, Any]]:
     """All lines of ``run_dir/metrics.jsonl`` as dictionaries."""
-    path = Path(run_dir) / "metrics.jsonl"
-    if not path.exists():
-        return []
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    return read_jsonl(Path(run_dir) / "metrics.jsonl")
+
+
+@contextmanager
+def progress_bar(enabled: bool, phase, counters) -> Iterator[Callable[[Any, dict], None]]:
+    """A tqdm bar over the frames of ``phase`` (from ``counters.frame``) showing fps, ETA and
+    the last episode return; yields the loop's ``progress(counters, info)`` callback (which
+    does nothing when the bar is disabled)."""
+    if not enabled:
+        yield lambda counters, info: None
+        return
+    from tqdm import tqdm
+
+    bar = tqdm(total=phase.frames, initial=counters.frame, unit="frame", desc=phase.name,
+               dynamic_ncols=True, mininterval=1.0, file=sys.stderr)
+
+    def update(counters, info: dict) -> None:
+        bar.update(counters.frame - bar.n)
+        if "return" in info:
+            bar.set_postfix(ret=f"{info['return']:.1f}", upd=counters.updates)
+
+    try:
+        yield update
+    finally:
+        bar.close()

@@ -15,7 +15,6 @@ Frames are environment frames (agent steps × action repeat), as in URLB.
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Callable
 from contextlib import contextmanager
@@ -28,9 +27,21 @@ import torch
 
 from seex.augment import augment_batch
 from seex.envs import EXPERT_SCORES
+from seex.jsonio import append_jsonl
 from seex.replay import pins, to_device
 from seex.run import checkpoint
 from seex.run.media import write_strip
+
+#: Episode seeds are ``run seed × SEED_STRIDE + SEED_OFFSETS[use] + index``: training episodes
+#: of pre-training and of fine-tuning and the evaluation episodes (``index`` = the frame) never
+#: share a seed, hence never a physics initialisation or a video offset.
+SEED_STRIDE = 1_000_003
+SEED_OFFSETS = {"pretrain": 0, "finetune": 250_000, "eval": 500_000}
+
+
+def episode_seed(run_seed: int, use: str, index: int) -> int:
+    """The seed of episode ``index`` of ``use`` (a phase name or ``eval``) in a run."""
+    return int(run_seed) * SEED_STRIDE + SEED_OFFSETS[use] + int(index)
 
 
 class Every:
@@ -98,7 +109,7 @@ class Counters:
 
 @dataclass
 class Run:
-    """Everything the loop works on. Built by :mod:`seex.run.session` (tests inject fakes).
+    """Everything the loop works on. Built by :mod:`seex.run.commands` (tests inject fakes).
 
     ``env`` is an :class:`~seex.run.workers.EnvPool` (one or several environment workers);
     ``snapshot_data()`` returns the extra fields of snapshots (config, kind); ``progress`` is a
@@ -119,9 +130,10 @@ class Run:
     counters: Counters = field(default_factory=Counters)
     shift_generator: torch.Generator = field(default_factory=torch.Generator)
 
-    def episode_seed(self, index: int) -> int:
-        """Seed of training episode ``index``: deterministic, so a resumed run sees the same."""
-        return int(self.cfg.seed) * 1_000_003 + index
+    def episode_seed(self, index: int, phase: str = "pretrain") -> int:
+        """Seed of training episode ``index`` of ``phase``: deterministic, so a resumed run sees
+        the same (:func:`episode_seed`)."""
+        return episode_seed(self.cfg.seed, phase, index)
 
 
 def train(run: Run, phase: Phase) -> None:
@@ -138,7 +150,7 @@ def train(run: Run, phase: Phase) -> None:
     checkpoint_due = Every(cfg.checkpoint_every, start)
     pending_checkpoint, until = False, Until(phase.frames)
     metrics: dict[str, float] = {}
-    episodes = [_Episode(run, worker) for worker in range(run.env.size)]
+    episodes = [_Episode(run, worker, phase.name) for worker in range(run.env.size)]
     state, clock, step = None, _Clock(c.frame, c.updates), run.env.size * run.action_repeat
     while until(c.frame):
         seeding = c.frame < cfg.seed_frames
@@ -184,15 +196,15 @@ def train(run: Run, phase: Phase) -> None:
 class _Episode:
     """The episode in flight in one environment worker; writes each step to replay."""
 
-    def __init__(self, run: Run, worker: int):
-        self.run, self.worker = run, worker
+    def __init__(self, run: Run, worker: int, phase: str):
+        self.run, self.worker, self.phase = run, worker, phase
         self.start()
 
     def start(self) -> None:
         """Reset the worker's environment with the next episode seed."""
         run = self.run
         self.ret, self.length = 0.0, 0
-        self.seed = run.episode_seed(run.counters.episode)
+        self.seed = run.episode_seed(run.counters.episode, self.phase)
         self.obs = run.env.reset(self.worker, self.seed)
         run.counters.episode += 1
 
@@ -251,9 +263,9 @@ def _update(run: Run, phase: Phase) -> dict[str, float]:
     if augment is not None and augment.get(phase.name, False):
         batch = augment_batch(batch, augment.pad, augment.copies, run.shift_generator)
     if phase.reward == "none":  # random exploration: only the world model learns
-        metrics = run.agent.train(batch, reward="intrinsic", world_model_only=True)
+        metrics = run.agent.update(batch, reward="intrinsic", world_model_only=True)
     else:
-        metrics = run.agent.train(batch, reward=phase.reward)
+        metrics = run.agent.update(batch, reward=phase.reward)
     run.counters.updates += 1
     return {f"{phase.name}/{key}": value for key, value in metrics.items()}
 
@@ -322,10 +334,9 @@ def evaluation(run: Run, phase: Phase) -> dict[str, float]:
     """Evaluate now; append a line to ``eval.jsonl`` and log it."""
     cfg = run.cfg
     returns = run_episodes(run.agent, run.eval_env, cfg.train.eval_episodes,
-                           seed=int(cfg.seed) * 1_000_003 + 500_000 + run.counters.frame)
+                           seed=episode_seed(cfg.seed, "eval", run.counters.frame))
     result = {"frame": run.counters.frame, **score(returns, cfg.task, cfg.train.eval_top_k)}
-    with open(run.run_dir / "eval.jsonl", "a", encoding="utf-8") as handle:
-        handle.write(json.dumps(result) + "\n")
+    append_jsonl(run.run_dir / "eval.jsonl", result)
     run.logger.write(run.counters.frame, {f"{phase.name}/eval/{k}": v for k, v in result.items()
                                           if k != "frame"})
     return result

@@ -22,21 +22,18 @@ last error line) and, for a grid, missing.
 from __future__ import annotations
 
 import json
-import os
-import socket
 import subprocess
 import sys
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
 from seex.errors import SeexError
-from seex.run.config import opt
+from seex.jsonio import write_json
+from seex.options import help_text, opt, parse, wants_help
+from seex.run.rundir import run_state
 
 GRID_DIR = Path(__file__).resolve().parent.parent / "configs" / "grid"
 LAUNCHERS = ("basic", "joblib", "submitit_local", "submitit_slurm")
-#: A run whose metrics changed this recently (seconds) on another host counts as running.
-HEARTBEAT = 600
 
 
 @dataclass
@@ -73,8 +70,6 @@ class SweepRunConfig:
 
 def sweep(argv: list[str]) -> None:
     """``seex sweep run ...`` or ``seex sweep status DIR``."""
-    from seex.run.commands import _help, parse
-
     if not argv or argv[0] not in ("run", "status"):
         raise SeexError("usage: seex sweep run grid=NAME [key=value ...] | seex sweep status DIR")
     if argv[0] == "status":
@@ -82,8 +77,8 @@ def sweep(argv: list[str]) -> None:
             raise SeexError("usage: seex sweep status DIR")
         print(format_status(status(Path(argv[1]))))
         return
-    if any(a in ("-h", "--help") for a in argv[1:]):
-        print(_help(SweepRunConfig, "sweep run"))
+    if wants_help(argv[1:]):
+        print(help_text("sweep run", SweepRunConfig))
         return
     known = {f"{k}=" for k in SweepRunConfig.__dataclass_fields__}
     own = [a for a in argv[1:] if any(a.startswith(k) for k in known)]
@@ -95,8 +90,6 @@ def sweep(argv: list[str]) -> None:
 def load_grid(name: str, overrides: list[str]) -> GridConfig:
     """A grid from its name or path, with ``key=value`` overrides of its fields."""
     from omegaconf import OmegaConf
-
-    from seex.run.commands import parse
 
     path = Path(name) if name.endswith(".yaml") else GRID_DIR / f"{name}.yaml"
     if not path.is_file():
@@ -199,7 +192,7 @@ def run_grid(grid: GridConfig, cfg: SweepRunConfig) -> None:
         print("seex finetune -m snapshot=<the snapshots stage 1 wrote> ...")
         return
     root.mkdir(parents=True, exist_ok=True)
-    (root / "grid.json").write_text(json.dumps(grid.__dict__, indent=1) + "\n")
+    write_json(root / "grid.json", grid.__dict__)
     _stage(pretrain)
     _, finetune = stage_commands(grid, cfg, root)
     if finetune:
@@ -213,52 +206,6 @@ def _stage(args: list[str]) -> int:
 
 
 # ------------------------------------------------------------------------------- status
-def mark_running(run_dir: Path) -> None:
-    """Record that this process works on ``run_dir`` (removed by :func:`mark_finished`)."""
-    (run_dir / "error.txt").unlink(missing_ok=True)
-    (run_dir / "running.json").write_text(json.dumps(
-        {"host": socket.gethostname(), "pid": os.getpid(), "started": time.time()}))
-
-
-def mark_finished(run_dir: Path, error: BaseException | None = None) -> None:
-    """Remove the running mark; on an error, keep its last line in ``error.txt``."""
-    (run_dir / "running.json").unlink(missing_ok=True)
-    if error is not None:
-        text = " ".join(str(error).split()) or type(error).__name__
-        (run_dir / "error.txt").write_text(f"{type(error).__name__}: {text}\n")
-
-
-def run_state(run_dir: Path) -> tuple[str, str]:
-    """``(state, detail)`` of one run directory."""
-    if (run_dir / "done.json").exists() or (run_dir / "result.json").exists():
-        return "done", ""
-    if (run_dir / "error.txt").exists():
-        return "failed", (run_dir / "error.txt").read_text().strip().splitlines()[-1]
-    marker = run_dir / "running.json"
-    if marker.exists():
-        info = json.loads(marker.read_text())
-        if info["host"] == socket.gethostname():
-            alive = _alive(int(info["pid"]))
-        else:
-            metrics = run_dir / "metrics.jsonl"
-            alive = metrics.exists() and time.time() - metrics.stat().st_mtime < HEARTBEAT
-        if alive:
-            return "running", f"pid {info['pid']} on {info['host']}"
-    if (run_dir / "config.yaml").exists():
-        return "stopped", "interrupted; re-run the same command to resume"
-    return "missing", ""
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 def status(root: Path) -> list[tuple[str, str, str]]:
     """``(run_dir, state, detail)`` for every run below ``root`` (and the grid's missing ones)."""
     if not root.is_dir():

@@ -19,8 +19,8 @@ from seex.nets.distributions import gaussian_nll
 from seex.types import Imagined, Observed, State, WorldModelOutput, check_shape
 
 if TYPE_CHECKING:
-    from seex.agent.config import WorldModelConfig
     from seex.world_model.branch import Branch
+    from seex.world_model.config import WorldModelConfig
     from seex.world_model.data import Batch
 
 

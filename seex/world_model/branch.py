@@ -16,7 +16,7 @@ from seex.rssm import RSSM, kl_loss
 from seex.types import Observed
 
 if TYPE_CHECKING:
-    from seex.agent.config import WorldModelConfig
+    from seex.world_model.config import WorldModelConfig
     from seex.world_model.data import Batch
 
 

@@ -15,7 +15,7 @@ from seex.world_model.base import WorldModel
 from seex.world_model.branch import Branch
 
 if TYPE_CHECKING:
-    from seex.agent.config import WorldModelConfig
+    from seex.world_model.config import WorldModelConfig
     from seex.world_model.data import Batch
 
 

@@ -48,7 +48,7 @@ from seex.world_model.exclusive import (
 )
 
 if TYPE_CHECKING:
-    from seex.agent.config import WorldModelConfig
+    from seex.world_model.config import WorldModelConfig
     from seex.world_model.data import Batch
 
 

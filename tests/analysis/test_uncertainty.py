@@ -11,7 +11,7 @@ import torch
 from seex.agent import load_agent_config, make_agent
 from seex.analysis import uncertainty
 from seex.envs import make_env
-from seex.intrinsic import disagreement
+from seex.intrinsic.disagreement import disagreement
 
 
 @pytest.fixture(autouse=True, scope="module")

@@ -8,7 +8,7 @@ from seex.agent import make_agent
 from seex.agent.config import AgentConfig
 from seex.envs import make_env
 from seex.run.hydra_app import CONFIG_DIR, compose
-from seex.run.session import _differences
+from seex.run.rundir import differences as _differences
 
 #: ablation → the exact config keys it changes (besides its recorded name)
 CLAIMS = {
@@ -73,9 +73,9 @@ def _batch(agent, seed=0):
 
 
 def test_no_exo_rec_removes_the_term_and_alpha_scales_it():
-    metrics = _agent("no_exo_rec").train(_batch(_agent("no_exo_rec")), reward="intrinsic")
+    metrics = _agent("no_exo_rec").update(_batch(_agent("no_exo_rec")), reward="intrinsic")
     assert "wm/exo_rec" not in metrics
-    assert "wm/exo_rec" in _agent("alpha_2").train(_batch(_agent("alpha_2")), reward="intrinsic")
+    assert "wm/exo_rec" in _agent("alpha_2").update(_batch(_agent("alpha_2")), reward="intrinsic")
 
 
 def test_heads_change_the_ensemble_leading_dimension():
@@ -99,7 +99,7 @@ def test_no_separation_is_one_branch():
 def test_every_ablation_runs_debug_updates(name):
     agent = _agent(name)
     for seed in range(2):
-        metrics = agent.train(_batch(agent, seed), reward="intrinsic")
+        metrics = agent.update(_batch(agent, seed), reward="intrinsic")
         assert all(torch.isfinite(torch.tensor(v)) for v in metrics.values())
     env = make_env("toy_reach", distractors="none", seed=0)
     obs, _ = env.reset(seed=0)

@@ -24,7 +24,7 @@ class FakeAgent:
         assert obs["image"].shape == (1, 64, 64, 3) and obs["image"].dtype == np.uint8
         return np.full((1, 2), 0.5, np.float32), (state or 0) + 1
 
-    def train(self, batch, reward, world_model_only=False):
+    def update(self, batch, reward, world_model_only=False):
         assert batch["image"].shape[:2] == (4, 8)
         self.trained += 1
         self.rewards.append(reward)

@@ -12,7 +12,8 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from seex.run.config import opt
+from seex.jsonio import write_json
+from seex.options import help_text, opt, parse, wants_help
 
 
 @dataclass
@@ -32,12 +33,12 @@ class DemoConfig:
 
 def demo(argv: list[str]) -> dict:
     """Run the demo; returns the summary (also written to ``<out>/summary.json``)."""
+    from seex.analysis.commands import SeparationConfig, separation
     from seex.envs import PRIMAL_TASKS, domain_of
-    from seex.run.commands import SeparationConfig, _help, parse, separation
     from seex.run.hydra_app import run_command
 
-    if any(a in ("-h", "--help") for a in argv):
-        print(_help(DemoConfig, "demo"))
+    if wants_help(argv):
+        print(help_text("demo", DemoConfig))
         return {}
     cfg = parse(DemoConfig, argv, "demo")
     out = Path(cfg.out)
@@ -65,7 +66,7 @@ def demo(argv: list[str]) -> dict:
         "mask_iou", "soft_iou", "agent_area", "distractor_iou") if k in masks},
         "media": sorted(str(p) for p in out.glob("*/media/*.png"))[-4:],
         "run_dirs": [str(pretrain_dir), str(finetune_dir)]}
-    (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    write_json(out / "summary.json", summary)
     _say("summary")
     print(f"  normalised score on {cfg.task}: {result['normalized_score']:.3f} "
           f"(return {result['return_mean']:.1f} / expert; {cfg.finetune_frames} FT frames after "

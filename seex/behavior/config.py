@@ -1,0 +1,23 @@
+"""Options of the actor-critic trained in imagination, beside it (DreamerV2 / SeeX Table 2)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from seex.options import opt
+
+
+@dataclass
+class BehaviorConfig:
+    """The actor-critic trained in imagination (DreamerV2)."""
+
+    horizon: int = opt(15, "imagination horizon H")
+    discount: float = opt(0.99, "discount γ")
+    return_lambda: float = opt(0.95, "λ of the λ-returns")
+    actor_layers: int = opt(4, "hidden layers of the actor")
+    actor_units: int = opt(400, "hidden width of the actor")
+    critic_layers: int = opt(4, "hidden layers of the critic")
+    critic_units: int = opt(400, "hidden width of the critic")
+    actor_entropy: float = opt(1e-4, "weight of the actor's entropy bonus")
+    actor_min_std: float = opt(0.1, "minimum std of the actor's pre-tanh Normal")
+    target_every: int = opt(100, "updates between copies of the critic into its target")

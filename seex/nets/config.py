@@ -1,0 +1,20 @@
+"""Options of the optimisers (:class:`seex.nets.optim.Optimizer`), SeeX Table 2."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from seex.options import opt
+
+
+@dataclass
+class OptimConfig:
+    """Adam settings shared by all optimisers (SeeX Table 2)."""
+
+    world_model_lr: float = opt(3e-4, "learning rate of the world model")
+    actor_lr: float = opt(8e-5, "learning rate of the actor")
+    critic_lr: float = opt(8e-5, "learning rate of the critic")
+    intrinsic_lr: float = opt(3e-4, "learning rate of the intrinsic-reward heads")
+    eps: float = opt(1e-5, "Adam epsilon")
+    clip: float = opt(100.0, "gradient-norm clip")
+    weight_decay: float = opt(1e-6, "Adam (L2) weight decay")

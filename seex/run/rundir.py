@@ -1,0 +1,160 @@
+"""The run directory: its layout, its life cycle and its state (what ``seex sweep status``
+reads).
+
+Layout::
+
+    run_dir/
+      config.yaml        the resolved config (a re-run with another config is refused)
+      metrics.jsonl      one line per log step (`frame` + namespaced keys)
+      tb/                TensorBoard event files
+      replay/            finished episodes (*.npz), reloaded on resume
+      checkpoints/       ckpt_<frame>.pt, the last two (resume)
+      snapshots/         snapshot_<frame>.pt (pre-training: the configured frames + the end;
+                         fine-tuning: the end)
+      media/             reconstruction strips (PNG)
+      eval.jsonl         fine-tuning: one line per evaluation
+      result.json        fine-tuning: the run's score; done.json for pre-training
+      running.json       while a process works on it (host, pid, start)
+      error.txt          the last error line of a run that failed
+
+Life cycle: :func:`prepare` says whether a directory is ``new``, to ``resume`` or ``done``
+(refusing a file, a foreign folder or a run of another config); :func:`tracked` keeps
+``running.json`` / ``error.txt`` up to date around the work; :func:`run_state` reads them.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from seex.errors import SeexError
+from seex.jsonio import read_jsonl
+
+#: Keys that may differ when a run directory is re-used (they do not change the run).
+VOLATILE = ("debug", "device", "logger.progress")
+#: A run whose metrics changed this recently (seconds) on another host counts as running.
+HEARTBEAT = 600
+
+
+def final_file(run_dir: Path, kind: str) -> Path:
+    """The file a finished run of ``kind`` (``pretrain`` / ``finetune``) has written."""
+    return run_dir / ("result.json" if kind == "finetune" else "done.json")
+
+
+def prepare(run_dir: Path, resolved: dict, kind: str) -> str:
+    """``new``, ``resume`` or ``done``; refuses a file or a run dir of another config."""
+    if run_dir.exists() and not run_dir.is_dir():
+        raise SeexError(f"run_dir={run_dir} is a file; give a folder path")
+    saved = run_dir / "config.yaml"
+    if not saved.exists():
+        if run_dir.is_dir() and any(run_dir.iterdir()):
+            raise SeexError(f"run_dir={run_dir} exists and is not a seex run (no config.yaml); "
+                            "give an empty or new folder")
+        return "new"
+    from omegaconf import OmegaConf
+
+    previous = OmegaConf.to_container(OmegaConf.load(saved), resolve=True)
+    changed = sorted(differences(previous, resolved))
+    if changed:
+        shown = ", ".join(changed[:6]) + (" ..." if len(changed) > 6 else "")
+        raise SeexError(f"run_dir={run_dir} holds a run with another config (differs in: {shown});"
+                        " use a new run_dir, or the same options to resume it")
+    return "done" if final_file(run_dir, kind).exists() else "resume"
+
+
+def differences(a: Any, b: Any, prefix: str = "") -> list[str]:
+    """Dotted keys whose values differ between two nested dicts (:data:`VOLATILE` aside)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = []
+        for key in set(a) | set(b):
+            path = f"{prefix}{key}"
+            if path not in VOLATILE:
+                out += differences(a.get(key), b.get(key), path + ".")
+        return out
+    return [] if a == b else [prefix.rstrip(".")]
+
+
+def write_config(run_dir: Path, resolved: dict) -> None:
+    """Save the resolved config as ``config.yaml`` (the directory is created)."""
+    from omegaconf import OmegaConf
+
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(resolved))
+
+
+def truncate_jsonl(path: Path, frame: int) -> None:
+    """Drop the lines of a JSON-lines file written after ``frame`` (a resumed run)."""
+    if path.exists():
+        kept = [json.dumps(line) for line in read_jsonl(path) if line["frame"] <= frame]
+        path.write_text("".join(line + "\n" for line in kept))
+
+
+# ------------------------------------------------------------------------------ state
+@contextmanager
+def tracked(run_dir: Path) -> Iterator[None]:
+    """Keep the marks that :func:`run_state` reads up to date around work on ``run_dir``: an
+    error leaves ``error.txt`` (the run failed), an interruption leaves it resumable."""
+    try:
+        yield
+    except Exception as error:
+        if (run_dir / "config.yaml").is_file():  # a seex run: status reports it as failed
+            mark_finished(run_dir, error)
+        raise
+    except BaseException:  # interrupted (Ctrl-C, SLURM signal): resumable, not failed
+        if (run_dir / "running.json").is_file():
+            mark_finished(run_dir)
+        raise
+    if (run_dir / "running.json").is_file():
+        mark_finished(run_dir)
+
+
+def mark_running(run_dir: Path) -> None:
+    """Record that this process works on ``run_dir`` (removed by :func:`mark_finished`)."""
+    (run_dir / "error.txt").unlink(missing_ok=True)
+    (run_dir / "running.json").write_text(json.dumps(
+        {"host": socket.gethostname(), "pid": os.getpid(), "started": time.time()}))
+
+
+def mark_finished(run_dir: Path, error: BaseException | None = None) -> None:
+    """Remove the running mark; on an error, keep its last line in ``error.txt``."""
+    (run_dir / "running.json").unlink(missing_ok=True)
+    if error is not None:
+        text = " ".join(str(error).split()) or type(error).__name__
+        (run_dir / "error.txt").write_text(f"{type(error).__name__}: {text}\n")
+
+
+def run_state(run_dir: Path) -> tuple[str, str]:
+    """``(state, detail)`` of one run directory: done, failed, running, stopped or missing."""
+    if (run_dir / "done.json").exists() or (run_dir / "result.json").exists():
+        return "done", ""
+    if (run_dir / "error.txt").exists():
+        return "failed", (run_dir / "error.txt").read_text().strip().splitlines()[-1]
+    marker = run_dir / "running.json"
+    if marker.exists():
+        info = json.loads(marker.read_text())
+        if info["host"] == socket.gethostname():
+            alive = _alive(int(info["pid"]))
+        else:
+            metrics = run_dir / "metrics.jsonl"
+            alive = metrics.exists() and time.time() - metrics.stat().st_mtime < HEARTBEAT
+        if alive:
+            return "running", f"pid {info['pid']} on {info['host']}"
+    if (run_dir / "config.yaml").exists():
+        return "stopped", "interrupted; re-run the same command to resume"
+    return "missing", ""
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True

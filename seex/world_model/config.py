@@ -1,0 +1,105 @@
+"""Options of the world model (one branch or SeeX's separated pair), beside the model.
+
+The defaults are the ``paper`` values (URLB-pixels sizes, SeeX Table 2; ``REFERENCE.md`` §4).
+Exo-Rec weight α: ``exo_rec_scale = None`` means "the domain's value" (paper §5.4: 3 for walker,
+1 for quadruped and jaco; 1 for ``toy``, see :data:`DOMAIN_EXO_REC`), resolved by
+:meth:`WorldModelConfig.exo_rec_alpha`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from seex.errors import SeexError
+from seex.options import check_choice, opt
+
+DOMAIN_EXO_REC = {"walker": 3.0, "quadruped": 1.0, "jaco": 1.0, "toy": 1.0}
+MASK_SQUASHES = ("sigmoid", "softmax")
+
+
+@dataclass
+class WorldModelConfig:
+    """Sizes and loss weights of the world model (one branch or the separated pair)."""
+
+    encoder_depth: int = opt(48, "channels of the first encoder conv (×1,2,4,8; embed 32×)")
+    decoder_depth: int = opt(48, "channels of the last hidden decoder layer (×4,2,1)")
+    deter: int = opt(200, "GRU (deterministic) state size D")
+    hidden: int = opt(200, "hidden width around the GRU")
+    stoch: int = opt(32, "number of categorical stochastic variables S")
+    classes: int = opt(32, "classes per stochastic variable C")
+    unimix: float = opt(0.0, "uniform mixture weight of the categoricals (0.01 = 1 %)")
+    kl_balance: float = opt(0.8, "KL balancing: weight of the prior-training side")
+    kl_free: float = opt(1.0, "free nats, applied to the batch-mean KL of each branch")
+    endo_kl_scale: float = opt(
+        1.0, "weight of KL(post+ ‖ prior+) (or the one branch's KL); for SeeX it starts at 1 "
+        "and ramps to this value with the separation schedule")
+    exo_kl_scale: float = opt(
+        1.0, "SeeX: weight of KL(post- ‖ prior-); starts at 1 and ramps to this value with the "
+        "separation schedule")
+    exo_rec_scale: float | None = opt(
+        None, "Exo-Rec weight α on -ln q(o|s-); null = the domain's value "
+        "(walker 3, quadruped 1, jaco 1, toy 1)")
+    separation_delay: int = opt(
+        0, "SeeX: updates before the separation pressures start (Exo-Rec α = 0, KL weights 1)")
+    separation_ramp: int = opt(
+        0, "SeeX: updates over which α and the KL weights then ramp linearly to their values")
+    kl_delay: int | None = opt(
+        None, "SeeX: updates before the KL weights start ramping from 1 to endo_kl_scale / "
+        "exo_kl_scale; null = separation_delay (the KL weights follow Exo-Rec's schedule)")
+    kl_ramp: int | None = opt(
+        None, "SeeX: updates of that KL ramp; null = separation_ramp")
+    mask_squash: str = opt(
+        "sigmoid", "final mask m from the 1×1 conv of the two masks: 'sigmoid' of its 3 "
+        "outputs, or 'softmax' over endo/exo of its 6 outputs (same function class)")
+    image_scale: float = opt(1.0, "weight of the (mixed) image reconstruction loss")
+    inverse_scale: float = opt(
+        0.0, "beyond the paper: weight of an inverse-dynamics head that predicts a_{t-1} from "
+        "[s+_{t-1}, s+_t] (wm/inverse; it pulls what the actions move into s+); 0 = off, as in "
+        "the paper")
+    zero_actions: bool = opt(
+        False, "control experiment: the world model (both RSSMs, the inverse head) is trained, "
+        "filtered and imagined with all-zero actions while the agent acts normally; a "
+        "separation the actions decide must fail under it")
+    endo_kl_free: float | None = opt(
+        None, "free nats of the endo KL alone; null = kl_free (0: extra content in s+ is "
+        "never free)")
+    exo_kl_free: float | None = opt(None, "free nats of the exo KL alone; null = kl_free")
+    endo_rec_scale: float = opt(
+        0.0, "beyond the paper: weight of the endo decoder's own reconstruction "
+        "-ln q(o|s+) (wm/endo_rec), so the endo branch keeps learning where the mask is "
+        "small; 0 = off, as in the paper")
+    mask_action_scale: float = opt(
+        0.0, "beyond the paper: weight of the action-dependence mask target (wm/mask_action): "
+        "the endo prior is imagined open-loop with the batch's actions and with permuted ones, "
+        "and the mask is trained (BCE) towards 1 where the two endo images differ and 0 where "
+        "they agree; 0 = off")
+    mask_action_steps: int = opt(
+        3, "open-loop steps of the counterfactual imagination of wm/mask_action")
+    mask_action_temperature: float = opt(
+        0.02, "τ of the target y = 1 - exp(-Σ_c (ô+(a) - ô+(a'))² / τ)")
+    mask_action_gate: float = opt(
+        0.5, "nats per step the actions must save the endo prior (one-step, on the batch) for "
+        "wm/mask_action to be fully on; it ramps in from half this value (so nothing is "
+        "excluded before the actions are learned)")
+    exo_adversary_scale: float = opt(
+        0.0, "beyond the paper: weight of the exogeneity adversary: a head predicts a_{t-1} "
+        "from [s-_{t-1}, s-_t] (wm/exo_adversary, trains the head only) and s- is trained "
+        "to make it predict the batch-mean action (wm/exo_confusion, trains s- only); 0 = off")
+    reward_scale: float = opt(1.0, "weight of the reward loss (when a reward is learned)")
+    reward_layers: int = opt(4, "hidden layers of the reward head")
+    reward_units: int = opt(400, "hidden width of the reward head")
+
+    def __post_init__(self) -> None:
+        check_choice("world_model.mask_squash", self.mask_squash, MASK_SQUASHES)
+        if self.mask_action_steps < 1:
+            raise SeexError("world_model.mask_action_steps must be at least 1, got "
+                            f"{self.mask_action_steps}")
+        if self.mask_action_temperature <= 0 or self.mask_action_gate < 0:
+            raise SeexError("world_model.mask_action_temperature must be > 0 and "
+                            "world_model.mask_action_gate >= 0")
+
+    def exo_rec_alpha(self, domain: str) -> float:
+        """α of Exo-Rec: ``exo_rec_scale`` or, if null, the domain's value."""
+        if self.exo_rec_scale is not None:
+            return float(self.exo_rec_scale)
+        return DOMAIN_EXO_REC[domain]

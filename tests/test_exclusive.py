@@ -239,5 +239,5 @@ def test_bad_mask_action_settings_are_refused(bad):
 def test_exclusive_agent_updates_and_stays_finite():
     agent = make_agent(load_agent_config("debug", "seex", "toy", EXCLUSIVE), ACTIONS)
     for seed in range(2):
-        metrics = agent.train(fake_batch(2, 8, seed), reward="intrinsic")
+        metrics = agent.update(fake_batch(2, 8, seed), reward="intrinsic")
         assert all(torch.isfinite(torch.tensor(v)) for v in metrics.values())

@@ -9,11 +9,13 @@ that is a module, else of ``package`` itself (its ``__init__``).
 from __future__ import annotations
 
 import ast
+import importlib.metadata
 import json
 import os
 import re
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -138,6 +140,37 @@ def layer_of(module: str) -> int:
         if any(module == p or module.startswith(p + ".") for p in parts if p != "seex"):
             return rank
     return 0 if module == "seex" else -1
+
+
+#: Imported only when the user opts in; a missing package is a one-line error naming it.
+OPTIONAL = {"wandb"}
+
+
+def third_party_imports() -> set[str]:
+    """Top-level names of every package ``seex/`` imports that is not seex or the stdlib."""
+    found = set()
+    for path in PACKAGE.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                found |= {alias.name.split(".")[0] for alias in node.names}
+            elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
+                found.add(node.module.split(".")[0])
+    return found - set(sys.stdlib_module_names) - {"seex", "__future__"}
+
+
+def _normal(name: str) -> str:
+    return re.sub(r"[-_.]+", "-", name).lower()
+
+
+def test_third_party_imports_are_declared():
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    declared = {_normal(re.split(r"[<>=!~;\[ ]", item, maxsplit=1)[0])
+                for item in project["dependencies"]}
+    distributions = importlib.metadata.packages_distributions()
+    missing = [name for name in sorted(third_party_imports() - OPTIONAL)
+               if not {_normal(d) for d in distributions.get(name, [name])} & declared]
+    assert not missing, f"imported by seex but not in pyproject.toml's dependencies: {missing}"
+    assert "scipy" in third_party_imports()  # analysis/coverage.py: digamma
 
 
 def test_cycle_finder_reports_a_ring():

@@ -85,3 +85,13 @@ def test_transfer_copies_the_counter_that_drives_the_schedules(tmp_path):
     assert int(tuned.updates) == 7
     assert "wm/exo_rec_unweighted" in fresh.update(fake_batch(), reward="extrinsic")
     assert "wm/exo_rec" in tuned.update(fake_batch(), reward="extrinsic")
+
+
+def test_each_job_of_a_finetune_sweep_gets_its_own_options(runs, tmp_path):
+    snapshot = runs[0] / "snapshots" / "snapshot_400.pt"
+    assert main(["finetune", "-m", f"snapshot={snapshot}", "task=toy_reach", "frames=100",
+                 "train.eval_episodes=1", "agent.optim.actor_lr=8e-05,0.002",
+                 f"run_dir={tmp_path}/lr" + "${agent.optim.actor_lr}", *QUIET]) == 0
+    rates = {path.parent.name: OmegaConf.load(path).agent.optim.actor_lr
+             for path in tmp_path.glob("*/config.yaml")}
+    assert rates == {"lr8e-05": 8e-05, "lr0.002": 0.002}

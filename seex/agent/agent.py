@@ -99,9 +99,8 @@ class Agent(nn.Module):
             # optimised by the actor: its optimiser was built above)
         self._random_skill: tuple[Tensor, Tensor] | None = None
         optim = config.optim
-        self.world_model_optimizer = Optimizer("wm", self.world_model.parameters(),
-                                               optim.world_model_lr, optim.eps, optim.clip,
-                                               optim.weight_decay, scaler)
+        self.world_model_optimizer = Optimizer.from_config(
+            "wm", self.world_model.parameters(), optim, optim.world_model_lr, scaler)
         self.register_buffer("updates", torch.zeros((), dtype=torch.long))
         self.to(device)
 

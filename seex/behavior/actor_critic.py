@@ -81,12 +81,10 @@ class ActorCritic(nn.Module):
         self.critic = MLP(feat_size, 1, config.critic_layers, config.critic_units)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.register_buffer("updates", torch.zeros((), dtype=torch.long))
-        settings = {"eps": optim.eps, "clip": optim.clip, "weight_decay": optim.weight_decay,
-                    "scaler": scaler}
-        self.actor_optimizer = Optimizer("actor", self.actor.parameters(), optim.actor_lr,
-                                         **settings)
-        self.critic_optimizer = Optimizer("critic", self.critic.parameters(), optim.critic_lr,
-                                          **settings)
+        self.actor_optimizer = Optimizer.from_config("actor", self.actor.parameters(), optim,
+                                                     optim.actor_lr, scaler)
+        self.critic_optimizer = Optimizer.from_config("critic", self.critic.parameters(), optim,
+                                                      optim.critic_lr, scaler)
 
     def optimizers(self) -> dict[str, Optimizer]:
         """``{"actor": ..., "critic": ...}`` for checkpoints."""

@@ -75,8 +75,8 @@ class APS(nn.Module):
         self.particles = ParticleReward(settings.knn_k, settings.knn_rms, settings.knn_clip,
                                         settings.knn_memory_mb)
         self.scale = settings.scale
-        self.optimizer = Optimizer("intrinsic", self.parameters(), optim.intrinsic_lr,
-                                   optim.eps, optim.clip, optim.weight_decay, scaler)
+        self.optimizer = Optimizer.from_config("intrinsic", self.parameters(), optim,
+                                               optim.intrinsic_lr, scaler)
 
     def optimizers(self) -> dict[str, Optimizer]:
         """``{"intrinsic": ...}`` for checkpoints."""

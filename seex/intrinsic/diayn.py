@@ -57,8 +57,8 @@ class DIAYN(nn.Module):
         self.discriminator = MLP(self.feat_size, self.skill_size, settings.layers,
                                  settings.units)
         self.scale = settings.scale
-        self.optimizer = Optimizer("intrinsic", self.parameters(), optim.intrinsic_lr,
-                                   optim.eps, optim.clip, optim.weight_decay, scaler)
+        self.optimizer = Optimizer.from_config("intrinsic", self.parameters(), optim,
+                                               optim.intrinsic_lr, scaler)
 
     def optimizers(self) -> dict[str, Optimizer]:
         """``{"intrinsic": ...}`` for checkpoints."""

@@ -134,8 +134,8 @@ class Disagreement(nn.Module):
         self.norm = StreamNorm(settings.momentum) if settings.normalize else None
         self.scale = settings.scale
         optim = config.optim
-        self.optimizer = Optimizer("intrinsic", self.heads.parameters(), optim.intrinsic_lr,
-                                   optim.eps, optim.clip, optim.weight_decay, scaler)
+        self.optimizer = Optimizer.from_config("intrinsic", self.heads.parameters(), optim,
+                                               optim.intrinsic_lr, scaler)
 
     def optimizers(self) -> dict[str, Optimizer]:
         """``{"intrinsic": ...}`` for checkpoints."""

@@ -46,8 +46,8 @@ class LBS(nn.Module):
         self.predictor = MLP(self.feat_size + action_size, 1, settings.layers, settings.units)
         self.norm = StreamNorm(settings.momentum) if settings.normalize else None
         self.scale = settings.scale
-        self.optimizer = Optimizer("intrinsic", self.parameters(), optim.intrinsic_lr,
-                                   optim.eps, optim.clip, optim.weight_decay, scaler)
+        self.optimizer = Optimizer.from_config("intrinsic", self.parameters(), optim,
+                                               optim.intrinsic_lr, scaler)
 
     def optimizers(self) -> dict[str, Optimizer]:
         """``{"intrinsic": ...}`` for checkpoints."""

@@ -5,10 +5,13 @@ from __future__ import annotations
 import copy
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
 from torch import Tensor, nn
+
+if TYPE_CHECKING:
+    from seex.nets.config import OptimConfig
 
 
 class Optimizer:
@@ -31,6 +34,13 @@ class Optimizer:
         self.adam = torch.optim.Adam(self.parameters, lr=lr, eps=eps, weight_decay=weight_decay,
                                      fused=fused_adam(self.parameters))
         self.clip, self.scaler = clip, scaler
+
+    @classmethod
+    def from_config(cls, name: str, parameters: Iterable[nn.Parameter], config: OptimConfig,
+                    lr: float, scaler: Any = None) -> Optimizer:
+        """An optimiser with the Adam settings of ``config`` (``eps``, ``clip``,
+        ``weight_decay``) at learning rate ``lr`` (one of ``config``'s ``*_lr``)."""
+        return cls(name, parameters, lr, config.eps, config.clip, config.weight_decay, scaler)
 
     def step(self, loss: Tensor) -> dict[str, Tensor]:
         """Backpropagate ``loss``, clip, step; returns detached ``loss`` and ``grad_norm``."""

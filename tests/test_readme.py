@@ -20,7 +20,7 @@ def readme_python() -> str:
 
 def test_readme_quick_start_collects_an_episode_and_updates_the_agent():
     code = readme_python()
-    assert "make_env(" in code and "make_agent(" in code and "agent.train(" in code
+    assert "make_env(" in code and "make_agent(" in code and "agent.update(" in code
     env = {**os.environ, "OMP_NUM_THREADS": "1",
            "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))}
     result = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env,

@@ -4,7 +4,7 @@ The mask-mixing model applies a ``[3, 6]`` weight over the channels of both bran
 logits ``[M, 3, 64, 64]`` (``M = B·T`` frames). The FLOPs are trivial; what costs is how the
 contraction is laid out. Times forward + backward (the world model's update does both) of:
 
-* ``bmm``: what seex uses (``seex.world_model.separated._mix_logits``): one batched matmul
+* ``bmm``: what seex uses (``seex.nets.mix.mix_logits``): one batched matmul
   per branch (``baddbmm``, the bias in the first) of the weight half, expanded without a copy,
   with ``[M, 3, H·W]``;
 * ``matmul``: ``torch.matmul(weight, x)`` with the 2-D weight, which folds ``x`` into
@@ -37,12 +37,8 @@ from pathlib import Path
 import torch
 import torch.nn.functional as F
 
-from seex.world_model.separated import (
-    MaskMixer,
-    _mix_logits,
-    autograd_image_losses,
-    mixed_image_losses,
-)
+from seex.nets.mix import mix_logits
+from seex.world_model.separated import MaskMixer, autograd_image_losses, mixed_image_losses
 
 
 def variants() -> dict:
@@ -56,7 +52,7 @@ def variants() -> dict:
         flat = x.reshape(x.shape[0], 3, -1)
         return torch.matmul(w, flat).reshape(x.shape[0], w.shape[0], *x.shape[-2:])
 
-    return {"bmm": _mix_logits, "matmul": by(matmul),
+    return {"bmm": mix_logits, "matmul": by(matmul),
             "einsum": by(lambda w, x: torch.einsum("oc,mchw->mohw", w, x)),
             "conv2d": lambda endo, exo, w, b: F.conv2d(torch.cat([endo, exo], 1),
                                                        w[:, :, None, None], b)}

@@ -2,7 +2,7 @@
 
 Replay stores only images, so the proprioceptive states (``info["state"]``) are recovered by
 **replaying the stored actions**: training episode ``i`` was reset with the seed
-``seed * 1_000_003 + i`` (``seex.run.loop.Run.episode_seed``) and the environments are
+``seed * 1_000_003 + i`` (``seex.run.loop.episode_seed``) and the environments are
 deterministic given that seed, so stepping a fresh environment with the episode's stored
 actions reproduces it. (With ``envs=N`` workers, episodes are stored in the order they finish,
 so the seed is looked for among the ``N`` nearest indices, by the first image.) Each replayed
@@ -42,6 +42,7 @@ from scipy.special import digamma
 
 from seex.errors import SeexError
 from seex.replay import SEED_KEY
+from seex.run.loop import episode_seed
 
 #: Largest mean absolute pixel difference (grey levels) of a verified replayed episode.
 TOLERANCE = 1.0
@@ -190,10 +191,10 @@ def find_seed(env: Any, run_seed: int, index: int, first_image: np.ndarray,
     candidates = sorted(range(max(index - window, 0), index + window + 1),
                         key=lambda j: (abs(j - index), j))
     for j in candidates:
-        obs, _ = env.reset(seed=run_seed * 1_000_003 + j)
+        obs, _ = env.reset(seed=episode_seed(run_seed, "pretrain", j))
         if np.array_equal(obs["image"], first_image):
-            return run_seed * 1_000_003 + j
-    return run_seed * 1_000_003 + index
+            return episode_seed(run_seed, "pretrain", j)
+    return episode_seed(run_seed, "pretrain", index)
 
 
 def replay_episode(env: Any, seed: int, actions: np.ndarray,
@@ -277,7 +278,7 @@ def run_coverage(run_dir: Path, episodes: int = 50, skip_seed: bool = True,
     if baseline:
         progress(f"{len(chosen)} episodes of random actions")
         sets["baseline"] = np.concatenate([
-            random_episode(env, int(seed) * 1_000_003 + 900_000 + i, len(s))
+            random_episode(env, episode_seed(seed, "baseline", i), len(s))
             for i, s in enumerate(states)])
     env.close()
     verified = all(c["mean_abs_diff"] <= TOLERANCE for c in check)

@@ -33,10 +33,11 @@ from seex.run import checkpoint
 from seex.run.media import write_strip
 
 #: Episode seeds are ``run seed × SEED_STRIDE + SEED_OFFSETS[use] + index``: training episodes
-#: of pre-training and of fine-tuning and the evaluation episodes (``index`` = the frame) never
-#: share a seed, hence never a physics initialisation or a video offset.
+#: of pre-training and of fine-tuning, the evaluation episodes (``index`` = the frame) and the
+#: random-action baseline of ``seex analyze coverage`` never share a seed, hence never a
+#: physics initialisation or a video offset.
 SEED_STRIDE = 1_000_003
-SEED_OFFSETS = {"pretrain": 0, "finetune": 250_000, "eval": 500_000}
+SEED_OFFSETS = {"pretrain": 0, "finetune": 250_000, "eval": 500_000, "baseline": 900_000}
 
 
 def episode_seed(run_seed: int, use: str, index: int) -> int:

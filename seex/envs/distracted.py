@@ -53,7 +53,7 @@ class PixelEnv(gym.Env):
         self.action_space = action_space(self.sim.action_dim)
         self.observation_space = observation_space()
         self.render_mode = "rgb_array"
-        self.np_random = np.random.default_rng(seed)
+        super().reset(seed=seed)  # gymnasium's machinery: seeds self.np_random
         self._stream, self._step, self._image = None, 0, None
         self.segmentation, self.background = None, None
 
@@ -63,8 +63,7 @@ class PixelEnv(gym.Env):
         Returns:
             ``({"image": uint8 (64, 64, 3)}, info)``.
         """
-        if seed is not None:
-            self.np_random = np.random.default_rng(seed)
+        super().reset(seed=seed)  # re-seeds self.np_random when a seed is given
         episode_seed = int(self.np_random.integers(2**31))
         physics_seed, video_seed = np.random.SeedSequence(episode_seed).generate_state(2)
         state = self.sim.reset(int(physics_seed))

@@ -146,7 +146,7 @@ class ToyReach(gym.Env):
         self.source, self.goal_mode, self.episode_steps = source, goal, int(episode_steps)
         self.action_space = action_space(2)
         self.observation_space = observation_space()
-        self.np_random = np.random.default_rng(seed)
+        super().reset(seed=seed)  # gymnasium's machinery: seeds self.np_random
         self._step, self._agent, self._goal = 0, np.zeros(2), np.array(GOAL)
         self._path, self._stream = None, None
 
@@ -156,8 +156,7 @@ class ToyReach(gym.Env):
         Returns:
             ``({"image": uint8 (64, 64, 3)}, info)``.
         """
-        if seed is not None:
-            self.np_random = np.random.default_rng(seed)
+        super().reset(seed=seed)  # re-seeds self.np_random when a seed is given
         episode_seed = int(self.np_random.integers(2**31))
         agent_rng, path_rng, goal_rng, video_rng = (
             np.random.default_rng(s) for s in np.random.SeedSequence(episode_seed).spawn(4))

@@ -17,11 +17,10 @@ from __future__ import annotations
 import argparse
 import functools
 import json
-import statistics
-import time
 from pathlib import Path
 
 import torch
+from timing import interleaved_ms
 
 from seex.agent import load_agent_config
 from seex.nets import ConvDecoder
@@ -36,16 +35,17 @@ def sequential(decoder: ConvDecoder, feat: torch.Tensor) -> torch.Tensor:
 def time_passes(functions: dict, feat: torch.Tensor, grad: torch.Tensor, precision: str,
                 repeats: int) -> dict[str, float]:
     """Median ms of ``function(feat).backward(grad)`` for each function, the functions taking
-    turns pass by pass (the machine's drift hits both alike), after one untimed pass each."""
-    times = {name: [] for name in functions}
-    for _ in range(repeats + 1):
-        for name, function in functions.items():
-            start = time.perf_counter()
+    turns pass by pass (``timing.interleaved_ms``)."""
+
+    def passes(function):
+        def one_pass() -> None:
             with torch.autocast("cpu", torch.bfloat16, enabled=precision == "bf16"):
                 out = function(feat)
             out.backward(grad.to(out.dtype))
-            times[name].append((time.perf_counter() - start) * 1e3)
-    return {name: statistics.median(values[1:]) for name, values in times.items()}
+
+        return one_pass
+
+    return interleaved_ms({name: passes(f) for name, f in functions.items()}, repeats)
 
 
 def main() -> None:

@@ -21,12 +21,12 @@ All three give the same values and gradients (checked here); the ratios are each
 from __future__ import annotations
 
 import argparse
+import functools
 import json
-import statistics
-import time
 from pathlib import Path
 
 import torch
+from timing import interleaved_ms
 
 from seex.agent import load_agent_config
 from seex.intrinsic.disagreement import _Disagreement, disagreement
@@ -75,20 +75,18 @@ def time_variants(shape: tuple[int, int, int], repeats: int) -> dict[str, float]
             scale = float(reference_grad.abs().max())  # bf16: within its rounding of the largest
             torch.testing.assert_close(grad.float(), reference_grad.float(), rtol=1e-2,
                                        atol=1e-2 * scale)
-        forward = {name: [] for name in VARIANTS}
-        both = {name: [] for name in VARIANTS}
-        for _ in range(repeats + 1):  # the variants take turns; the first pass is a warm-up
-            for name, function in VARIANTS.items():
-                start = time.perf_counter()
-                with torch.no_grad():
-                    function(predictions)
-                forward[name].append((time.perf_counter() - start) * 1e3)
-                start = time.perf_counter()
-                torch.autograd.grad(function(predictions), predictions, upstream)
-                both[name].append((time.perf_counter() - start) * 1e3)
-        for name in VARIANTS:
-            ms[f"{name}_{precision}_forward"] = statistics.median(forward[name][1:])
-            ms[f"{name}_{precision}_forward_backward"] = statistics.median(both[name][1:])
+        def forward(function, x=predictions):
+            with torch.no_grad():
+                function(x)
+
+        def both(function, x=predictions):
+            torch.autograd.grad(function(x), x, upstream)
+
+        passes = {}  # the variants take turns (timing.interleaved_ms)
+        for name, function in VARIANTS.items():
+            passes[f"{name}_{precision}_forward"] = functools.partial(forward, function)
+            passes[f"{name}_{precision}_forward_backward"] = functools.partial(both, function)
+        ms |= interleaved_ms(passes, repeats)
     return ms
 
 

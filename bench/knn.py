@@ -6,7 +6,8 @@ At the ``paper`` preset the imagined batch holds ``M = 50 × 50 × 15 = 37,500``
 blocks are sized by ``intrinsic.knn_memory_mb``. Checks equality with the dense computation
 on a subset (``--check`` points) and reports the peak extra memory of the full-size call
 (``bench/peak.py``; CUDA: allocator peak over what was allocated before; CPU: the peak
-resident set ``VmHWM``, reset just before the call, over the resident set then).
+resident set ``VmHWM``, reset just before the call, over the resident set then). The time is
+one call timed by ``torch.utils.benchmark.Timer`` (after its warm-up calls).
 
     python bench/knn.py                     # paper sizes
     python bench/knn.py --points 10000      # quicker on a CPU
@@ -20,11 +21,11 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import time
 from pathlib import Path
 
 import peak
 import torch
+from torch.utils.benchmark import Timer
 
 from seex.intrinsic.knn import dense_knn_distances, knn_distances
 
@@ -47,11 +48,9 @@ def main() -> None:
              - dense_knn_distances(small, args.k)).abs().max().item()
     peak.reset(device)
     before = peak.current_mb(device)
-    start = time.perf_counter()
-    knn_distances(x, args.k, args.memory_mb)
-    if device.type == "cuda":
-        torch.cuda.synchronize(device)
-    seconds = time.perf_counter() - start
+    seconds = Timer("knn_distances(x, k, memory)", num_threads=torch.get_num_threads(),
+                    globals={"knn_distances": knn_distances, "x": x, "k": args.k,
+                             "memory": args.memory_mb}).timeit(1).median
     extra = peak.peak_mb(device) - before
     dense_mb = args.points**2 * 4 / 2**20
     result = {"machine": platform.node(), "device": str(device), "points": args.points,

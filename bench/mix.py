@@ -30,12 +30,11 @@ from __future__ import annotations
 import argparse
 import functools
 import json
-import statistics
-import time
 from pathlib import Path
 
 import torch
 import torch.nn.functional as F
+from timing import interleaved_ms
 
 from seex.nets.mix import mix_logits
 from seex.world_model.separated import MaskMixer, autograd_image_losses, mixed_image_losses
@@ -70,16 +69,16 @@ def time_losses(frames: int, repeats: int) -> dict[str, float]:
                  "autograd": functools.partial(autograd_image_losses, target, *inputs, mixer)}
         values = {name: [float(v.detach()) for v in path()[:2]] for name, path in paths.items()}
         assert all(abs(a - b) <= 1e-4 * abs(b) for a, b in zip(*values.values(), strict=True))
-        times = {name: [] for name in paths}
-        for _ in range(repeats + 1):  # the paths take turns; the first pass is a warm-up
-            for name, path in paths.items():
-                start = time.perf_counter()
+        def both(path, inputs=inputs):
+            def one_pass() -> None:
                 recon, exo_rec = path()[:2]
                 torch.autograd.grad(recon + exo_rec, inputs)
-                times[name].append((time.perf_counter() - start) * 1e3)
+
+            return one_pass
+
         precision = "bf16" if dtype == torch.bfloat16 else "fp32"
-        for name, values in times.items():
-            ms[f"{name}_{precision}"] = statistics.median(values[1:])
+        times = interleaved_ms({name: both(path) for name, path in paths.items()}, repeats)
+        ms |= {f"{name}_{precision}": value for name, value in times.items()}
     return ms
 
 
@@ -98,20 +97,13 @@ def main() -> None:
     weight = torch.randn(3, 6, requires_grad=True)
     bias = torch.randn(3, requires_grad=True)
     grad = torch.randn(args.frames, 3, 64, 64)
-    reference = None
-    ms = {}
-    for name, function in variants().items():
-        logits = function(endo, exo, weight, bias)
-        if reference is None:
-            reference = logits.detach()
-        torch.testing.assert_close(logits.detach(), reference, rtol=1e-4, atol=1e-4)
-        logits.backward(grad)  # warm-up
-        times = []
-        for _ in range(args.repeats):
-            start = time.perf_counter()
-            function(endo, exo, weight, bias).backward(grad)
-            times.append((time.perf_counter() - start) * 1e3)
-        ms[name] = statistics.median(times)
+    reference = variants()["bmm"](endo, exo, weight, bias).detach()
+    for function in variants().values():  # the same numbers
+        torch.testing.assert_close(function(endo, exo, weight, bias).detach(), reference,
+                                   rtol=1e-4, atol=1e-4)
+    ms = interleaved_ms({name: functools.partial(
+        lambda f: f(endo, exo, weight, bias).backward(grad), function)
+        for name, function in variants().items()}, args.repeats)
     result = {"frames": args.frames, "threads": args.threads, "torch": torch.__version__,
               "ms_forward_backward": ms,
               "over_bmm": {name: value / ms["bmm"] for name, value in ms.items()}}

@@ -1,6 +1,6 @@
 """Milliseconds per update of every agent, split into parts, and their ratios (not a test).
 
-For each preset, builds every agent, warms each up, then times full updates (``Agent.train``
+For each preset, builds every agent, warms each up, then times full updates (``Agent.update``
 itself, its three phases timed from outside) on a synthetic replay batch of the preset's size,
 the agents taking turns update by update (the machine's speed drifts by ±15 % over a minute
 here; timed one after the other, two agents' ratio swung by 0.3×). Reports per agent the median
@@ -147,7 +147,7 @@ class Stopwatch:
             torch.cuda.synchronize(self.device)
 
 
-#: Agent methods timed as the phases of ``Agent.train`` (phase name: attribute).
+#: Agent methods timed as the phases of ``Agent.update`` (phase name: attribute).
 PHASES = {"world_model": "train_world_model", "intrinsic": "train_intrinsic",
           "behavior": "train_behavior"}
 
@@ -168,7 +168,7 @@ def instrumented(agent, watch: Stopwatch):
 
 
 def timed_update(agent, batch: dict[str, torch.Tensor], reward: str) -> dict[str, float]:
-    """One ``agent.train`` update, timed; ms per phase and in total (0 for a phase not run)."""
+    """One ``agent.update`` update, timed; ms per phase and in total (0 for a phase not run)."""
     watch = Stopwatch(agent.device)
     with instrumented(agent, watch), watch.phase("total"):
         agent.update(batch, reward=reward)

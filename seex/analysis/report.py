@@ -37,6 +37,7 @@ import numpy as np
 from seex.analysis import aggregate
 from seex.analysis.runs import RunRecord, glob_root, load_runs, not_done
 from seex.errors import SeexError
+from seex.jsonio import write_json
 
 ANALYSIS_KINDS = ("separation", "uncertainty", "ood", "coverage")
 #: Paper numbers for comparison (REFERENCE.md §6; Fig. 6a: walker, 2M PT frames, Driving-car).
@@ -471,6 +472,6 @@ def write_report(cfg) -> dict[str, Any]:
                          "skipped": len(skipped),
                          "analyses": sum(len(analyses[k]) for k in ANALYSIS_KINDS)}
     summary = clean(summary)
-    (out / "summary.json").write_text(json.dumps(summary, indent=1, allow_nan=False) + "\n")
+    write_json(out / "summary.json", summary, allow_nan=False)
     (out / "index.html").write_text(render_html(summary), encoding="utf-8")
     return summary

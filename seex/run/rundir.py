@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from seex.errors import SeexError
-from seex.jsonio import read_jsonl
+from seex.jsonio import read_jsonl, write_json
 
 #: Keys that may differ when a run directory is re-used (they do not change the run).
 VOLATILE = ("debug", "device", "logger.progress")
@@ -117,8 +117,8 @@ def tracked(run_dir: Path) -> Iterator[None]:
 def mark_running(run_dir: Path) -> None:
     """Record that this process works on ``run_dir`` (removed by :func:`mark_finished`)."""
     (run_dir / "error.txt").unlink(missing_ok=True)
-    (run_dir / "running.json").write_text(json.dumps(
-        {"host": socket.gethostname(), "pid": os.getpid(), "started": time.time()}))
+    write_json(run_dir / "running.json",
+               {"host": socket.gethostname(), "pid": os.getpid(), "started": time.time()})
 
 
 def mark_finished(run_dir: Path, error: BaseException | None = None) -> None:

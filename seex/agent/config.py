@@ -36,13 +36,13 @@ from seex.nets.config import OptimConfig
 from seex.options import check_choice, opt, rows
 from seex.world_model.config import DOMAIN_EXO_REC, MASK_SQUASHES, WorldModelConfig
 
-PRESETS = ("debug", "small", "paper")
 PRECISIONS = ("fp32", "bf16", "fp16")
 POLICY_INPUTS = ("endo", "both")
 
-__all__ = ["DOMAIN_EXO_REC", "INTRINSIC_TARGETS", "MASK_SQUASHES", "PRESETS", "AgentConfig",
-           "BehaviorConfig", "IntrinsicConfig", "OptimConfig", "WorldModelConfig",
-           "ablation_values", "describe", "load_agent_config", "preset_values", "valid_keys"]
+__all__ = ["CONFIG_GROUPS", "DOMAIN_EXO_REC", "INTRINSIC_TARGETS", "MASK_SQUASHES",
+           "AgentConfig", "BehaviorConfig", "IntrinsicConfig", "OptimConfig", "WorldModelConfig",
+           "describe", "group_order", "group_values", "load_agent_config", "preset_values",
+           "valid_keys"]
 
 
 @dataclass
@@ -78,45 +78,49 @@ class AgentConfig:
         return self.world_model.exo_rec_alpha(self.domain)
 
 
-def preset_values(preset: str) -> dict:
-    """The ``agent:`` section of a packaged preset (what differs from the defaults)."""
-    check_choice("preset", preset, PRESETS)
-    text = resources.files("seex").joinpath("configs", "preset", f"{preset}.yaml").read_text()
-    values = OmegaConf.to_container(OmegaConf.create(text)) or {}
-    return values.get("agent") or {}
+#: The config groups that set agent options, as the commands' defaults lists name them.
+CONFIG_GROUPS = ("agent", "preset", "ablation")
 
 
-def agent_values(agent: str) -> dict:
-    """The method settings of ``seex/configs/agent/<agent>.yaml`` (its ``agent:`` section
-    without ``name``; empty when the method has no file), as the CLI applies them."""
-    path = resources.files("seex").joinpath("configs", "agent", f"{agent}.yaml")
-    if not path.is_file():
-        return {}
-    values = OmegaConf.to_container(OmegaConf.create(path.read_text())) or {}
-    return {k: v for k, v in (values.get("agent") or {}).items() if k != "name"}
+def group_order() -> list[str]:
+    """:data:`CONFIG_GROUPS` in the order ``seex pretrain``'s defaults list
+    (``seex/configs/pretrain.yaml``) applies them: :func:`load_agent_config` merges in the same
+    order, so the order is written once."""
+    text = resources.files("seex").joinpath("configs", "pretrain.yaml").read_text()
+    defaults = OmegaConf.to_container(OmegaConf.create(text))["defaults"]
+    return [key for entry in defaults if isinstance(entry, dict) for key in entry
+            if key in CONFIG_GROUPS]
 
 
-def ablation_values(ablation: str) -> dict:
-    """The ``agent:`` section of ``seex/configs/ablation/<ablation>.yaml`` (``none``: empty).
+def group_values(group: str, choice: str) -> dict:
+    """The ``agent:`` section of ``seex/configs/<group>/<choice>.yaml`` (what the choice sets).
 
     Raises:
-        SeexError: no such ablation (the message lists the valid ones).
+        SeexError: no such preset or ablation (the message lists the valid ones); a method
+            without a file (a plug-in) has no settings of its own.
     """
-    folder = resources.files("seex").joinpath("configs", "ablation")
-    path = folder.joinpath(f"{ablation}.yaml")
+    folder = resources.files("seex").joinpath("configs", group)
+    path = folder.joinpath(f"{choice}.yaml")
     if not path.is_file():
+        if group == "agent":
+            return {}
         valid = sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
-        raise SeexError(f"unknown ablation {ablation!r}; valid: {valid}")
+        raise SeexError(f"unknown {group} {choice!r}; valid: {valid}")
     values = OmegaConf.to_container(OmegaConf.create(path.read_text())) or {}
     return values.get("agent") or {}
+
+
+def preset_values(preset: str) -> dict:
+    """The ``agent:`` section of a packaged preset (what differs from the defaults)."""
+    return group_values("preset", preset)
 
 
 def load_agent_config(preset: str, agent: str, domain: str,
                       overrides: tuple[str, ...] | list[str] = (),
                       ablation: str = "none") -> AgentConfig:
-    """Merge defaults ← method settings ← preset ← (name, domain) ← ablation ← ``key=value``
-    overrides into an AgentConfig (the order of the CLI's defaults list: agent yaml, preset,
-    ablation).
+    """Merge defaults ← the config groups in the order of the CLI's defaults list (method
+    settings with its name, preset, ablation: :func:`group_order`) ← the domain ←
+    ``key=value`` overrides into an AgentConfig.
 
     Args:
         preset: ``debug`` | ``small`` | ``paper``.
@@ -130,8 +134,11 @@ def load_agent_config(preset: str, agent: str, domain: str,
         SeexError: unknown key (the message lists the valid keys), bad type or bad choice.
     """
     schema = OmegaConf.structured(AgentConfig)
-    layers = [agent_values(agent), preset_values(preset), {"name": agent, "domain": domain},
-              ablation_values(ablation), OmegaConf.from_dotlist(list(overrides))]
+    choices = {"agent": agent, "preset": preset, "ablation": ablation}
+    groups = {group: group_values(group, choice) for group, choice in choices.items()}
+    groups["agent"] = {**groups["agent"], "name": agent}
+    layers = [*(groups[group] for group in group_order()), {"domain": domain},
+              OmegaConf.from_dotlist(list(overrides))]
     merged = schema
     for layer in layers:
         merged = _merge(merged, layer)

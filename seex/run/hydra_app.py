@@ -14,11 +14,11 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from seex.agent.config import CONFIG_GROUPS
 from seex.errors import SeexError
 from seex.options import check_key, help_text, one_line, unknown_key, wants_help
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
-GROUPS = ("agent", "preset", "ablation")
 MULTIRUN_FLAGS = ("-m", "--multirun")
 
 
@@ -74,8 +74,8 @@ def check_overrides(command: str, schema: type, overrides: list[str]) -> None:
     keys = valid_keys(schema)
     for item in overrides:
         key = check_key(command, item, []).lstrip("+~")
-        if key in GROUPS or key.startswith("hydra"):
-            if command == "eval" and key in GROUPS:
+        if key in CONFIG_GROUPS or key.startswith("hydra"):
+            if command == "eval" and key in CONFIG_GROUPS:
                 raise SeexError(f"'{key}' is not an option of seex eval: the snapshot "
                                 "defines the agent and preset")
             continue
@@ -87,7 +87,7 @@ def command_help(command: str, schema: type) -> str:
     """Every option of ``command`` with its default and help text, and the config groups."""
     groups = []
     if command != "eval":
-        for group in GROUPS:
+        for group in CONFIG_GROUPS:
             choices = sorted(p.stem for p in (CONFIG_DIR / group).glob("*.yaml"))
             if choices:
                 groups.append(f"  {group + '=<name>':<34}one of: {', '.join(choices)}")

@@ -156,7 +156,7 @@ def not_done(root: Path) -> list[dict[str, str]]:
     States are those of ``seex sweep status``: ``failed`` (with the last line of its
     ``error.txt``), ``stopped``, ``running``, and ``missing`` (expected by a sweep's grid).
     """
-    from seex.run.sweep import status
+    from seex.run.grid import status
 
     if not root.is_dir():
         return []

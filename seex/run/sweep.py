@@ -21,7 +21,6 @@ last error line) and, for a grid, missing.
 
 from __future__ import annotations
 
-import json
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -30,29 +29,15 @@ from pathlib import Path
 from seex.errors import SeexError
 from seex.jsonio import write_json
 from seex.options import help_text, opt, parse, wants_help
-from seex.run.rundir import run_state
+from seex.run.grid import (
+    GridConfig,
+    expected_snapshots,
+    grid_tasks,
+    load_grid,
+    status,
+)
 
-GRID_DIR = Path(__file__).resolve().parent.parent / "configs" / "grid"
 LAUNCHERS = ("basic", "joblib", "submitit_local", "submitit_slurm")
-
-
-@dataclass
-class GridConfig:
-    """A methods × tasks × seeds grid (``seex/configs/grid/*.yaml``)."""
-
-    domain: str = opt("walker", "domain: its primal task is pre-trained, its tasks fine-tuned")
-    agents: list[str] = opt(["seex"], "agents to pre-train")
-    ablations: list[str] = opt(["none"], "ablation presets (seex/configs/ablation/); none = "
-                                         "the full method")
-    seeds: list[int] = opt([0, 1, 2], "seeds (each pre-training seed is fine-tuned with it)")
-    distractors: str = opt("driving", "distractor set of both stages")
-    preset: str = opt("paper", "preset of both stages")
-    pretrain_frames: int = opt(2_000_000, "pre-training frames")
-    snapshots: list[int] = opt([100_000, 500_000, 1_000_000, 2_000_000], "snapshot frames")
-    finetune_from: list[int] = opt([2_000_000], "snapshot frames that are fine-tuned")
-    tasks: list[str] = opt([], "fine-tuning tasks (empty: the domain's four URLB tasks)")
-    finetune_frames: int = opt(100_000, "fine-tuning frames")
-    extra: list[str] = opt([], "further overrides given to both stages (e.g. render=fast)")
 
 
 @dataclass
@@ -87,34 +72,6 @@ def sweep(argv: list[str]) -> None:
     run_grid(grid, cfg)
 
 
-def load_grid(name: str, overrides: list[str]) -> GridConfig:
-    """A grid from its name or path, with ``key=value`` overrides of its fields."""
-    from omegaconf import OmegaConf
-
-    path = Path(name) if name.endswith(".yaml") else GRID_DIR / f"{name}.yaml"
-    if not path.is_file():
-        choices = ", ".join(sorted(p.stem for p in GRID_DIR.glob("*.yaml")))
-        raise SeexError(f"unknown grid {name!r}; valid grids: {choices} (or a .yaml file)")
-    values = OmegaConf.to_container(OmegaConf.load(path))
-    base = [f"{k}={_format(v)}" for k, v in values.items()]
-    return parse(GridConfig, base + overrides, "sweep run")
-
-
-def _format(value) -> str:
-    if isinstance(value, list):
-        return "[" + ",".join(str(v) for v in value) + "]"
-    return str(value)
-
-
-def grid_tasks(grid: GridConfig) -> list[str]:
-    from seex.envs import TASKS, domain_of
-
-    if grid.tasks:
-        return list(grid.tasks)
-    return [t for t in TASKS if domain_of(t) == grid.domain and grid.domain != "toy"] or [
-        t for t in TASKS if domain_of(t) == grid.domain]
-
-
 def stage_commands(grid: GridConfig, cfg: SweepRunConfig, root: Path) -> tuple[list, list]:
     """The two ``seex <command> -m ...`` argument lists (fine-tuning over existing snapshots)."""
     from seex.envs import PRIMAL_TASKS
@@ -133,41 +90,6 @@ def stage_commands(grid: GridConfig, cfg: SweepRunConfig, root: Path) -> tuple[l
                 f"task={','.join(grid_tasks(grid))}", f"frames={grid.finetune_frames}",
                 f"preset={grid.preset}", *grid.extra, *launch] if snapshots else []
     return pretrain, finetune
-
-
-def expected_snapshots(grid: GridConfig, root: Path) -> list[Path]:
-    return [run / "snapshots" / f"snapshot_{frames}.pt"
-            for run in _pretrain_runs(grid, root) for frames in grid.finetune_from]
-
-
-def _pretrain_runs(grid: GridConfig, root: Path) -> list[Path]:
-    """Pre-training run directories; an ablation that swaps the agent files under its name."""
-    runs = []
-    for agent in grid.agents:
-        for ablation in grid.ablations:
-            name = _ablation_agent(ablation) or agent
-            runs += [root / "pretrain" / name / ablation / f"s{seed}" for seed in grid.seeds]
-    return list(dict.fromkeys(runs))
-
-
-def _ablation_agent(ablation: str) -> str | None:
-    from omegaconf import OmegaConf
-
-    path = Path(__file__).resolve().parent.parent / "configs" / "ablation" / f"{ablation}.yaml"
-    if not path.is_file():
-        raise SeexError(f"unknown ablation {ablation!r} in the grid")
-    return OmegaConf.select(OmegaConf.load(path), "agent.name")
-
-
-def expected_runs(grid: GridConfig, root: Path) -> list[Path]:
-    """Every run directory the grid produces."""
-    runs = _pretrain_runs(grid, root)
-    for snapshot in expected_snapshots(grid, root):
-        seed = snapshot.parent.parent.name[1:]
-        frames = snapshot.stem.split("_")[1]
-        runs += [snapshot.parent.parent / "finetune" / f"{t}-f{frames}-s{seed}"
-                 for t in grid_tasks(grid)]
-    return runs
 
 
 def _launcher_overrides(cfg: SweepRunConfig, root: Path) -> list[str]:
@@ -206,17 +128,6 @@ def _stage(args: list[str]) -> int:
 
 
 # ------------------------------------------------------------------------------- status
-def status(root: Path) -> list[tuple[str, str, str]]:
-    """``(run_dir, state, detail)`` for every run below ``root`` (and the grid's missing ones)."""
-    if not root.is_dir():
-        raise SeexError(f"{root} is not a folder; give the sweep's root folder")
-    found = {p.parent for p in root.rglob("config.yaml")}
-    if (root / "grid.json").exists():
-        grid = GridConfig(**json.loads((root / "grid.json").read_text()))
-        found |= set(expected_runs(grid, root))
-    return [(str(p), *run_state(p)) for p in sorted(found)]
-
-
 def format_status(rows: list[tuple[str, str, str]]) -> str:
     counts: dict[str, int] = {}
     lines = []

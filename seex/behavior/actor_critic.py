@@ -29,7 +29,8 @@ from seex.nets.optim import Optimizer, frozen
 from seex.types import Imagined, State
 
 if TYPE_CHECKING:
-    from seex.agent.config import BehaviorConfig, OptimConfig
+    from seex.behavior.config import BehaviorConfig
+    from seex.nets.config import OptimConfig
     from seex.world_model.base import WorldModel
 
 _STD_OFFSET = 0.5413  # softplus⁻¹(1): the actor's std starts near 1 + min_std
@@ -80,12 +81,10 @@ class ActorCritic(nn.Module):
         self.critic = MLP(feat_size, 1, config.critic_layers, config.critic_units)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.register_buffer("updates", torch.zeros((), dtype=torch.long))
-        settings = {"eps": optim.eps, "clip": optim.clip, "weight_decay": optim.weight_decay,
-                    "scaler": scaler}
-        self.actor_optimizer = Optimizer("actor", self.actor.parameters(), optim.actor_lr,
-                                         **settings)
-        self.critic_optimizer = Optimizer("critic", self.critic.parameters(), optim.critic_lr,
-                                          **settings)
+        self.actor_optimizer = Optimizer.from_config("actor", self.actor.parameters(), optim,
+                                                     optim.actor_lr, scaler)
+        self.critic_optimizer = Optimizer.from_config("critic", self.critic.parameters(), optim,
+                                                      optim.critic_lr, scaler)
 
     def optimizers(self) -> dict[str, Optimizer]:
         """``{"actor": ..., "critic": ...}`` for checkpoints."""

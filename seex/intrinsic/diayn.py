@@ -33,7 +33,7 @@ from seex.nets.optim import Optimizer
 from seex.types import Imagined, WorldModelOutput, check_shape
 
 if TYPE_CHECKING:
-    from seex.agent.config import AgentConfig
+    from seex.intrinsic.config import PluginConfig
     from seex.world_model.base import WorldModel
     from seex.world_model.data import Batch
 
@@ -49,7 +49,7 @@ class DIAYN(nn.Module):
 
     skill_kind = "one_hot"
 
-    def __init__(self, config: AgentConfig, world_model: WorldModel, action_size: int,
+    def __init__(self, config: PluginConfig, world_model: WorldModel, action_size: int,
                  scaler=None):
         super().__init__()
         settings, optim = config.intrinsic, config.optim
@@ -57,8 +57,8 @@ class DIAYN(nn.Module):
         self.discriminator = MLP(self.feat_size, self.skill_size, settings.layers,
                                  settings.units)
         self.scale = settings.scale
-        self.optimizer = Optimizer("intrinsic", self.parameters(), optim.intrinsic_lr,
-                                   optim.eps, optim.clip, optim.weight_decay, scaler)
+        self.optimizer = Optimizer.from_config("intrinsic", self.parameters(), optim,
+                                               optim.intrinsic_lr, scaler)
 
     def optimizers(self) -> dict[str, Optimizer]:
         """``{"intrinsic": ...}`` for checkpoints."""

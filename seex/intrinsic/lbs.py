@@ -30,7 +30,7 @@ from seex.nets.optim import Optimizer
 from seex.types import Imagined, WorldModelOutput
 
 if TYPE_CHECKING:
-    from seex.agent.config import AgentConfig
+    from seex.intrinsic.config import PluginConfig
     from seex.world_model.base import WorldModel
     from seex.world_model.data import Batch
 
@@ -38,7 +38,7 @@ if TYPE_CHECKING:
 class LBS(nn.Module):
     """Regressor of the next step's KL(post ‖ prior) from the current feature and action."""
 
-    def __init__(self, config: AgentConfig, world_model: WorldModel, action_size: int,
+    def __init__(self, config: PluginConfig, world_model: WorldModel, action_size: int,
                  scaler=None):
         super().__init__()
         settings, optim = config.intrinsic, config.optim
@@ -46,8 +46,8 @@ class LBS(nn.Module):
         self.predictor = MLP(self.feat_size + action_size, 1, settings.layers, settings.units)
         self.norm = StreamNorm(settings.momentum) if settings.normalize else None
         self.scale = settings.scale
-        self.optimizer = Optimizer("intrinsic", self.parameters(), optim.intrinsic_lr,
-                                   optim.eps, optim.clip, optim.weight_decay, scaler)
+        self.optimizer = Optimizer.from_config("intrinsic", self.parameters(), optim,
+                                               optim.intrinsic_lr, scaler)
 
     def optimizers(self) -> dict[str, Optimizer]:
         """``{"intrinsic": ...}`` for checkpoints."""

@@ -1,9 +1,12 @@
 """``seex demo`` (what ``make demo`` runs): the main job end to end at a CPU-friendly size.
 
-SeeX pre-training on distracted walker → fine-tuning on walker_walk → evaluation → mask IoU,
-with the same commands a user types (printed before each step), then a short summary. The
-sizes are chosen to finish within about 20 minutes on a 2-core CPU; they show that the pipeline
-works, not the paper's scores (those need ``preset=paper`` and 2M frames on a GPU, see README).
+SeeX pre-training on distracted walker → fine-tuning on walker_walk → evaluation → the learned
+mask scored against the true walker mask → ``seex report`` over the two runs, with the same
+commands a user types (printed before each step), then a short summary. Pre-training makes more
+world-model updates per collected frame than the ``small`` preset (``train_every`` frames per
+update), so that the mask has found the walker by its end (``docs/separation.md``); the sizes
+finish within about 20 minutes on a 2-core CPU. They show the method's separation and the
+pipeline, not the paper's scores (those need ``preset=paper`` and 2M frames on a GPU).
 """
 
 from __future__ import annotations
@@ -18,22 +21,26 @@ from seex.options import help_text, opt, parse, wants_help
 
 @dataclass
 class DemoConfig:
-    """``seex demo``: pre-train → fine-tune → evaluate → separation, small and on the CPU."""
+    """``seex demo``: pre-train → fine-tune → evaluate → separation → report, on the CPU."""
 
-    out: str = opt("demo_runs", "folder for the two run directories and the summary")
+    out: str = opt("demo_runs", "folder for the two run directories, the report and the summary")
     task: str = opt("walker_walk", "fine-tuning task (pre-training uses its domain's primal task)")
     distractors: str = opt("driving", "distractor set of both phases")
     preset: str = opt("small", "preset of both phases")
+    ablation: str = opt("none", "ablation preset of the pre-training (e.g. exclusive)")
     pretrain_frames: int = opt(10000, "pre-training frames")
+    train_every: int = opt(6, "pre-training frames per update (the small preset: 20)")
     finetune_frames: int = opt(6000, "fine-tuning frames")
     eval_episodes: int = opt(2, "evaluation episodes")
+    separation_episodes: int = opt(2, "fresh episodes the mask is scored on")
     render: str = opt("fast", "render quality (fast keeps the demo within its time on a CPU)")
     seed: int = opt(0, "seed")
 
 
 def demo(argv: list[str]) -> dict:
     """Run the demo; returns the summary (also written to ``<out>/summary.json``)."""
-    from seex.analysis.commands import SeparationConfig, separation
+    from seex.analysis.commands import ReportConfig, SeparationConfig, separation
+    from seex.analysis.report import write_report
     from seex.envs import PRIMAL_TASKS, domain_of
     from seex.run.hydra_app import run_command
 
@@ -45,8 +52,9 @@ def demo(argv: list[str]) -> dict:
     pretrain_dir, finetune_dir = out / "pretrain", out / f"finetune_{cfg.task}"
     common = [f"distractors={cfg.distractors}", f"preset={cfg.preset}", f"seed={cfg.seed}",
               f"render={cfg.render}"]
-    pretrain = ["agent=seex", f"task={PRIMAL_TASKS[domain_of(cfg.task)]}",
-                f"frames={cfg.pretrain_frames}", f"snapshots=[{cfg.pretrain_frames}]",
+    pretrain = ["agent=seex", f"ablation={cfg.ablation}",
+                f"task={PRIMAL_TASKS[domain_of(cfg.task)]}", f"frames={cfg.pretrain_frames}",
+                f"snapshots=[{cfg.pretrain_frames}]", f"train.train_every={cfg.train_every}",
                 f"train.media_every={max(cfg.pretrain_frames // 2, 1)}",
                 f"run_dir={pretrain_dir}", *common]
     snapshot = pretrain_dir / "snapshots" / f"snapshot_{cfg.pretrain_frames}.pt"
@@ -54,27 +62,33 @@ def demo(argv: list[str]) -> dict:
                 f"train.eval_every={cfg.finetune_frames}",
                 f"train.eval_episodes={cfg.eval_episodes}", f"run_dir={finetune_dir}",
                 f"train.media_every={max(cfg.finetune_frames // 2, 1)}", *common]
+    masks_file, strip = out / "separation.json", out / "separation.png"
+    analyze = [f"snapshot={snapshot}", f"episodes={cfg.separation_episodes}",
+               f"out={masks_file}", f"strip={strip}"]
+    report = [f"runs={out}/**/result.json", f"out={out / 'report'}"]
     _say("seex pretrain " + " ".join(pretrain))
     run_command("pretrain", pretrain)
     _say("seex finetune " + " ".join(finetune))
     run_command("finetune", finetune)
-    _say(f"seex analyze separation snapshot={snapshot} episodes=1")
-    masks = separation(parse(SeparationConfig, [f"snapshot={snapshot}", "episodes=1",
-                                                f"out={out / 'separation.json'}"], "analyze"))
+    _say("seex analyze separation " + " ".join(analyze))
+    masks = separation(parse(SeparationConfig, analyze, "analyze"))
+    _say("seex report " + " ".join(report))
+    write_report(parse(ReportConfig, report, "report"))
     result = json.loads((finetune_dir / "result.json").read_text())
+    page = out / "report" / "index.html"
     summary = {"finetune": result, "separation": {k: masks[k] for k in (
-        "mask_iou", "soft_iou", "agent_area", "distractor_iou") if k in masks},
-        "media": sorted(str(p) for p in out.glob("*/media/*.png"))[-4:],
+        "mask_iou", "soft_iou", "agent_area", "mask_area", "action_nats") if k in masks},
+        "strip": str(strip), "report": str(page),
         "run_dirs": [str(pretrain_dir), str(finetune_dir)]}
     write_json(out / "summary.json", summary)
     _say("summary")
+    print(f"  learned mask IoU with the true agent mask: {masks['mask_iou']:.3f} "
+          f"(an all-ones mask scores {masks['agent_area']:.3f}; {cfg.separation_episodes} fresh "
+          f"episodes)")
     print(f"  normalised score on {cfg.task}: {result['normalized_score']:.3f} "
           f"(return {result['return_mean']:.1f} / expert; {cfg.finetune_frames} FT frames after "
           f"{cfg.pretrain_frames} PT frames)")
-    print(f"  learned mask IoU vs ground truth: {masks['mask_iou']:.3f} "
-          f"(an all-ones mask scores {masks['agent_area']:.3f})")
-    print(f"  reconstruction strips: {', '.join(summary['media']) or 'none'}")
-    print(f"  everything: {out}/ (summary.json, run directories explained in README.md)")
+    print(f"  report (strip o, ô, ô⁺, ô⁻, m, true mask; curves; numbers): {page}")
     return summary
 
 

@@ -11,6 +11,7 @@ imported inside the functions.
 from __future__ import annotations
 
 import json
+import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,6 +36,8 @@ class SeparationConfig:
     seed: int = opt(2000, "seed of the episodes")
     device: str = opt("auto", "torch device")
     out: str = opt("", "write the scores as JSON here (empty: print only)")
+    strip: str = opt("", "also write the reconstruction strip of one more fresh episode here "
+                         "(PNG; rows o, ô, ô+, ô-, m, true agent mask)")
 
 
 @dataclass
@@ -248,12 +251,31 @@ def separation(cfg: SeparationConfig) -> dict[str, Any]:
     task = cfg.task or snapshot.config.task
     distractors = cfg.distractors or snapshot.config.distractors
     env = snapshot.env(task, distractors, cfg.seed)
-    scores = separation_report(snapshot.agent(env, cfg.device), env, episodes=cfg.episodes,
-                               seed=cfg.seed, policy=cfg.policy)
+    agent = snapshot.agent(env, cfg.device)
+    scores = separation_report(agent, env, episodes=cfg.episodes, seed=cfg.seed,
+                               policy=cfg.policy)
     result = {"snapshot": cfg.snapshot, "task": task, "distractors": distractors,
               "episodes": cfg.episodes, "policy": cfg.policy, **scores}
+    if cfg.strip:
+        result["strip"] = _write_strip(agent, env, cfg)
     _save(cfg.out, result)
     return result
+
+
+def _write_strip(agent: Any, env: Any, cfg: SeparationConfig) -> str:
+    """The strip of episode ``seed + episodes`` at ``cfg.strip``; its path relative to the
+    JSON's folder when there is one (the report finds it from there)."""
+    from PIL import Image
+
+    from seex.analysis.separation import separation_rollouts, separation_strip
+
+    episode = separation_rollouts(agent, env, 1, cfg.seed + cfg.episodes, cfg.policy)[0]
+    path = Path(cfg.strip)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    Image.fromarray(separation_strip(agent, episode)).save(path)
+    if not cfg.out:
+        return str(path.resolve())
+    return os.path.relpath(path.resolve(), Path(cfg.out).resolve().parent)
 
 
 #: ``seex analyze <name>``: name → (options, runner).

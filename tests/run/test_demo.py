@@ -1,0 +1,30 @@
+"""``seex demo`` end to end at the debug preset on toy_reach: every phase runs, the summary,
+the strip (six rows) and the report page that shows it are written, and the IoU is printed."""
+
+import json
+
+from PIL import Image
+
+from seex.cli import main
+
+
+def test_demo_runs_every_phase_and_points_to_its_report(tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert main(["demo", f"out={out}", "task=toy_reach", "preset=debug", "pretrain_frames=600",
+                 "train_every=20", "finetune_frames=400", "eval_episodes=1",
+                 "separation_episodes=1"]) == 0
+    printed = capsys.readouterr().out
+    for command in ("seex pretrain", "train.train_every=20", "seex finetune",
+                    "seex analyze separation", "seex report"):
+        assert command in printed
+    summary = json.loads((out / "summary.json").read_text())
+    assert 0.0 <= summary["separation"]["mask_iou"] <= 1.0
+    assert f"mask IoU with the true agent mask: {summary['separation']['mask_iou']:.3f}" \
+        in printed
+    assert str(out / "report" / "index.html") in printed
+    with Image.open(out / "separation.png") as strip:
+        assert strip.size[1] == 6 * 64
+    page = (out / "report" / "index.html").read_text()
+    assert "true agent mask" in page and 'src="strips/separation_0.png"' in page
+    assert (out / "report" / "strips" / "separation_0.png").is_file()
+    assert summary["finetune"]["task"] == "toy_reach"

@@ -268,11 +268,11 @@ def run_coverage(run_dir: Path, episodes: int = 50, skip_seed: bool = True,
             actions, images = data["action"], data["image"]
             stored = int(data[SEED_KEY]) if SEED_KEY in data.files else None
         index = episode_index(path)
-        episode_seed = stored if stored is not None else find_seed(
+        start = stored if stored is not None else find_seed(
             env, int(cfg.seed), index, images[0], int(cfg.get("envs", 1)))
-        found, difference = replay_episode(env, episode_seed, actions, images)
+        found, difference = replay_episode(env, start, actions, images)
         states.append(found)
-        check.append({"episode": index, "seed": episode_seed, "steps": len(found),
+        check.append({"episode": index, "seed": start, "steps": len(found),
                       "mean_abs_diff": difference})
     sets = {"run": np.concatenate(states)}
     if baseline:

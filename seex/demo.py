@@ -4,9 +4,10 @@ SeeX pre-training on distracted walker → fine-tuning on walker_walk → evalua
 mask scored against the true walker mask → ``seex report`` over the two runs, with the same
 commands a user types (printed before each step), then a short summary. Pre-training makes more
 world-model updates per collected frame than the ``small`` preset (``train_every`` frames per
-update), so that the mask has found the walker by its end (``docs/separation.md``); the sizes
-finish within about 20 minutes on a 2-core CPU. They show the method's separation and the
-pipeline, not the paper's scores (those need ``preset=paper`` and 2M frames on a GPU).
+update), about 1300 updates, because ``bench/separation.py`` finds the walker's mask (IoU 0.43
+to 0.50 with the paper's values) after 900 to 1200 world-model updates (``docs/separation.md``);
+the sizes are meant for a 2-core CPU. They show the method's separation and the pipeline, not
+the paper's scores (those need ``preset=paper`` and 2M frames on a GPU).
 """
 
 from __future__ import annotations

@@ -17,8 +17,10 @@ from seex.agent import agent_names
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def run_bench(script: str, out: Path, *args: str, timeout: float = 120) -> dict:
-    """Run ``bench/<script>`` with one thread and ``--out``; returns the JSON it wrote."""
+def run_bench(script: str, out: Path, *args: str, timeout: float = 300) -> dict:
+    """Run ``bench/<script>`` with one thread and ``--out``; returns the JSON it wrote. The
+    timeout only catches a hang: on a busy machine the update benchmark of every agent (a child
+    process per agent for its peak memory) took over 120 s."""
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     result = subprocess.run([sys.executable, str(ROOT / "bench" / script), *args,
                              "--out", str(out)], cwd=ROOT, env=env, capture_output=True,

@@ -91,7 +91,8 @@ def test_each_job_of_a_finetune_sweep_gets_its_own_options(runs, tmp_path):
     snapshot = runs[0] / "snapshots" / "snapshot_400.pt"
     assert main(["finetune", "-m", f"snapshot={snapshot}", "task=toy_reach", "frames=100",
                  "train.eval_episodes=1", "agent.optim.actor_lr=8e-05,0.002",
-                 f"run_dir={tmp_path}/lr" + "${agent.optim.actor_lr}", *QUIET]) == 0
+                 f"run_dir={tmp_path}/lr" + "${agent.optim.actor_lr}",
+                 f"hydra.sweep.dir={tmp_path}/sweep", *QUIET]) == 0  # its multirun.yaml
     rates = {path.parent.name: OmegaConf.load(path).agent.optim.actor_lr
              for path in tmp_path.glob("*/config.yaml")}
     assert rates == {"lr8e-05": 8e-05, "lr0.002": 0.002}

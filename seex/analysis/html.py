@@ -9,7 +9,7 @@ from __future__ import annotations
 from html import escape
 from typing import Any
 
-from seex.analysis.html_analyses import analyses_section
+from seex.analysis.html_analyses import analyses_section, claims_section
 from seex.analysis.html_format import image, interval, number, paragraph, plus_minus, table
 
 STYLE = """
@@ -177,7 +177,8 @@ def render_html(summary: dict[str, Any]) -> str:
     sections = [header(summary), problems(summary)]
     sections += [domain_section(summary, d) for d in summary["domain_tasks"]]
     sections += [overall_section(summary), pretrain_section(summary), paper_section(summary),
-                 strips_section(summary), analyses_section(summary), runs_section(summary)]
+                 strips_section(summary), claims_section(summary), analyses_section(summary),
+                 runs_section(summary)]
     return ("<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\">"
             "<title>seex report</title>"
             f"<style>{STYLE}</style></head><body>{''.join(sections)}</body></html>\n")

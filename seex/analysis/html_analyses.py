@@ -8,6 +8,7 @@ from html import escape
 from pathlib import Path
 from typing import Any
 
+from seex.analysis.claims import VERDICT_RULE, claim_tables
 from seex.analysis.html_format import image, number, paragraph, plus_minus, table
 
 #: Row order of the uncertainty measures.
@@ -129,3 +130,15 @@ def _policy(file: dict[str, Any], result: dict[str, Any]) -> str:
 def _short(path: str, keep: int = 4) -> str:
     parts = Path(path).parts
     return str(Path(*parts[-keep:])) if len(parts) > keep else path
+
+
+
+def claims_section(summary: dict[str, Any]) -> str:
+    """The paper's claims that the analyses allow testing, each a table with its intervals and
+    verdicts (:mod:`seex.analysis.claims`); empty without data."""
+    tables = claim_tables(summary.get("claims") or {}, summary["confidence"])
+    if not tables:
+        return ""
+    return ("<h2>The paper's claims</h2>" + paragraph(VERDICT_RULE, "small")
+            + "".join(table(headers, rows, caption, left=left)
+                      for headers, rows, caption, left in tables))

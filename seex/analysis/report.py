@@ -15,11 +15,15 @@ Numbers (all in ``summary.json``, each with the run directories it came from):
 * ``pretrain``: when runs differ in pre-training frames, the final score against them (Fig. 4b);
 * ``analyses``: the JSON files of ``seex analyze separation | uncertainty | ood | coverage``
   found by the ``analyses`` glob, plus the OOD results aggregated per method (Fig. 6b);
+* ``claims``: the paper's claims the analyses allow testing (coverage under distractors,
+  Table 1's ordering, the OOD drop), SeeX against the others with intervals and a verdict
+  (:mod:`seex.analysis.claims`);
 * ``not_done`` and ``skipped``: unfinished run directories (failed, stopped, running, missing)
   and result files that could not be used, with the reason.
 
 Figures are PNG files under ``figures/`` and ``strips/``; ``index.html`` shows them all with
-relative links, so the folder can be copied and browsed anywhere.
+relative links, so the folder can be copied and browsed anywhere. ``tables.md`` holds the main
+tables in Markdown (:mod:`seex.analysis.markdown`).
 """
 
 from __future__ import annotations
@@ -35,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from seex.analysis import aggregate
+from seex.analysis.claims import claims
 from seex.analysis.runs import RunRecord, glob_root, load_runs, not_done
 from seex.errors import SeexError
 from seex.jsonio import write_json
@@ -467,6 +472,7 @@ def write_report(cfg) -> dict[str, Any]:
         SeexError: when nothing matches (no result, no unfinished run) or ``out`` is unusable.
     """
     from seex.analysis.html import render_html
+    from seex.analysis.markdown import tables_markdown
 
     out = Path(cfg.out)
     runs, skipped = load_runs(cfg.runs, cfg.score, cfg.method_keys)
@@ -482,6 +488,7 @@ def write_report(cfg) -> dict[str, Any]:
                "skipped": skipped}
     analyses = gather_analyses(cfg.analyses, root, out)
     summary["analyses"] = {**analyses, "ood_table": ood_table(analyses["ood"])}
+    summary["claims"] = claims(analyses, cfg.reps, cfg.confidence, cfg.seed)
     summary["figures"] = draw_figures(summary, out) if runs else {}
     summary["strips"] = draw_strips(runs, out)
     summary["paper"] = {"walker (Fig. 6a)": PAPER_WALKER}
@@ -492,4 +499,5 @@ def write_report(cfg) -> dict[str, Any]:
     summary = clean(summary)
     write_json(out / "summary.json", summary, allow_nan=False)
     (out / "index.html").write_text(render_html(summary), encoding="utf-8")
+    (out / "tables.md").write_text(tables_markdown(summary), encoding="utf-8")
     return summary

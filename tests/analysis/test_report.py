@@ -239,3 +239,16 @@ def test_refuses_unusable_output_and_empty_globs(tmp_path, capsys):
     for _ in range(2):  # a second report into the same folder replaces the first
         assert main(["report", f"runs={tmp_path}/runs/**/result.json",
                      f"out={tmp_path / 'r'}", "reps=50"]) == 0
+
+
+def test_tables_md_quotes_the_summary(report):
+    _, out, summary = report
+    text = (out / "tables.md").read_text()
+    seex = summary["domains"]["walker"]["seex"]
+    iqm = seex["iqm"]
+    assert (f"| seex | 6 | {iqm['point']:.3f} [{iqm['low']:.3f}, {iqm['high']:.3f}] |"
+            in text)
+    pair = next(p for p in summary["improvement"]["walker"] if p["x"] == "seex")
+    assert f"| seex | plan2explore | {pair['point']:.3f} [" in text
+    assert "| ? | walker_stand | ? | 0.421 | 0.060 |" in text  # the separation file's row
+    assert "The paper" not in text and "claimed side" not in text  # no claim without analyses

@@ -1,0 +1,103 @@
+"""The claims' tables: differences, intervals and verdicts on synthetic analysis results."""
+
+import numpy as np
+import pytest
+
+from seex.analysis.claims import (
+    claims,
+    coverage_claim,
+    ood_claim,
+    uncertainty_claim,
+    verdict,
+)
+
+
+@pytest.mark.parametrize(("low", "high", "claimed", "expected"), [
+    (-2.0, -1.0, "<", "holds"), (1.0, 2.0, "<", "contradicted"), (-1.0, 1.0, "<", "inconclusive"),
+    (1.0, 2.0, ">", "holds"), (-2.0, -1.0, ">", "contradicted"),
+    (float("nan"), 1.0, "<", "inconclusive")])
+def test_verdict(low, high, claimed, expected):
+    assert verdict(low, high, 0.0, claimed) == expected
+
+
+def _coverage(agent, distractors, value):
+    return {"analysis": "coverage", "agent": agent, "task": "toy_reach",
+            "distractors": distractors, "run": {"knn_entropy": value}}
+
+
+def test_coverage_claim_holds_when_distractors_cost_the_other_method_more():
+    results = [_coverage("seex", "none", v) for v in (2.0, 2.1, 1.9)]
+    results += [_coverage("seex", "driving", v) for v in (1.9, 2.0, 1.8)]  # change -0.1
+    results += [_coverage("plan2explore", "none", v) for v in (2.0, 2.2, 1.8)]
+    results += [_coverage("plan2explore", "driving", v) for v in (1.0, 1.1, 0.9)]  # change -1.0
+    found = coverage_claim(results, reps=500)
+    rows = {(r["agent"], r["distractors"]): r for r in found["rows"]}
+    assert rows[("seex", "none")]["point"] == pytest.approx(2.0)
+    assert rows[("plan2explore", "driving")]["n"] == 3
+    assert [r["agent"] for r in found["rows"]][:2] == ["seex", "seex"]  # SeeX first
+    changes = {r["agent"]: r for r in found["changes"]}
+    assert changes["seex"]["point"] == pytest.approx(-0.1)
+    assert changes["plan2explore"]["point"] == pytest.approx(-1.0)
+    (relative,) = found["relative"]
+    assert relative["agent"] == "plan2explore" and relative["point"] == pytest.approx(-0.9)
+    assert relative["low"] <= relative["point"] <= relative["high"] < 0
+    assert relative["verdict"] == "holds"
+
+
+def test_coverage_claim_is_contradicted_the_other_way_round():
+    results = [_coverage("seex", "none", v) for v in (2.0, 2.1, 1.9)]
+    results += [_coverage("seex", "driving", v) for v in (1.0, 1.1, 0.9)]
+    results += [_coverage("plan2explore", d, v) for d in ("none", "driving")
+                for v in (2.0, 2.1, 1.9)]
+    assert coverage_claim(results, reps=500)["relative"][0]["verdict"] == "contradicted"
+
+
+def _uncertainty(policy, seex_plus, seex_minus, p2e):
+    return {"analysis": "uncertainty", "policy": policy, "results": [
+        {"agent": "seex", "measures": {"U(s+)": {"mean": seex_plus},
+                                       "U(s-)": {"mean": seex_minus}}},
+        {"agent": "plan2explore", "measures": {"U(z)": {"mean": p2e}}}]}
+
+
+def test_uncertainty_claim_orders_per_seed_and_names_the_policy():
+    files = [_uncertainty("random", 1.0 + i, 5.0 + i, 3.0 + i) for i in range(3)]
+    files += [_uncertainty("runs/s0/snapshots/snapshot_10.pt", 4.0, 2.0, 3.0)]
+    rows = {r["policy"]: r for r in uncertainty_claim(files, reps=500)["rows"]}
+    random = rows["random"]
+    assert random["n"] == 3 and random["means"]["U(z)"] == pytest.approx(4.0)
+    assert random["U(s+) − U(z)"]["point"] == pytest.approx(-2.0)
+    assert random["U(s+) − U(z)"]["verdict"] == "holds"
+    assert random["U(z) − U(s-)"]["verdict"] == "holds"
+    own = rows["seex policy"]
+    assert own["n"] == 1 and own["U(s+) − U(z)"]["point"] == pytest.approx(1.0)
+    assert own["U(s+) − U(z)"]["verdict"] == "contradicted"  # one seed: a point interval
+
+
+def test_uncertainty_claim_needs_both_snapshots_of_a_seed():
+    lone = {"analysis": "uncertainty", "policy": "random", "results": [
+        {"agent": "seex", "measures": {"U(s+)": {"mean": 1.0}, "U(s-)": {"mean": 2.0}}}]}
+    assert uncertainty_claim([lone])["rows"] == []
+
+
+def _ood(agent, train, test):
+    return {"analysis": "ood", "agent": agent, "task": "toy_reach",
+            "train": {"distractors": "driving", "normalized_score": train},
+            "test": {"distractors": "random", "normalized_score": test}}
+
+
+def test_ood_claim_compares_each_method_s_change_with_seex():
+    results = [_ood("seex", 0.5, 0.45 + d) for d in (0.0, 0.01, -0.01)]
+    results += [_ood("dreamer", 0.5, 0.2 + d) for d in (0.0, 0.02, -0.02)]
+    found = ood_claim(results, reps=500)
+    changes = {r["agent"]: r for r in found["rows"]}
+    assert changes["seex"]["point"] == pytest.approx(-0.05)
+    assert changes["dreamer"]["values"] == pytest.approx([-0.3, -0.28, -0.32])
+    (relative,) = found["relative"]
+    assert relative["point"] == pytest.approx(-0.25) and relative["verdict"] == "holds"
+
+
+def test_claims_skip_what_has_no_data():
+    found = claims({"coverage": [], "uncertainty": [], "ood": [_ood("seex", 0.5, 0.4)]})
+    assert found["coverage"] == {} and found["uncertainty"] == {}
+    assert np.isclose(found["ood"]["rows"][0]["point"], -0.1)
+    assert found["ood"]["relative"] == []

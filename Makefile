@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 GL_PKGS := libegl1 libgl1 libgles2 libgl1-mesa-dri libosmesa6
 
-.PHONY: setup gl test test-fast demo lint bench bench-gpu bench-separation bench-separation-check clean
+.PHONY: setup gl test test-fast demo study lint bench bench-gpu bench-separation bench-separation-check clean
 
 setup: gl $(STAMP)
 
@@ -39,6 +39,11 @@ test-fast: setup
 
 demo: setup
 	$(BIN)/seex demo
+
+# The paper's claims in miniature (docs/results.md): runs, analyses and report into
+# results/cpu_study/; resumable (run it again to continue). About 100 minutes on 2 cores.
+study: setup
+	$(BIN)/seex study
 
 # Every benchmark whose figure the README quotes, in order; each writes bench/results/*.json.
 # Slow (the paper-preset updates take a while on a CPU); not part of `make test`.

@@ -29,6 +29,7 @@ commands:
   report                      tables, figures, index.html and summary.json from run directories
   sweep run | status          run a methods x tasks x seeds grid / show its runs' state
   demo                        the main job end to end at a CPU-friendly size
+  study                       the paper's claims in miniature: grids, analyses, report (resumable)
 
 `seex <command> --help` lists every option of a command with its help text.
 """
@@ -83,6 +84,12 @@ def _demo(argv: list[str]) -> None:
     demo(argv)
 
 
+def _study(argv: list[str]) -> None:
+    from seex.study import study
+
+    study(argv)
+
+
 COMMANDS: dict[str, Callable[[list[str]], None]] = {
     "tasks": _tasks,
     "env-preview": _env_preview,
@@ -93,6 +100,7 @@ COMMANDS: dict[str, Callable[[list[str]], None]] = {
     "report": _report,
     "sweep": _sweep,
     "demo": _demo,
+    "study": _study,
 }
 
 

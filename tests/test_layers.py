@@ -33,7 +33,7 @@ LAYERS = [
     ("seex.agent",),
     ("seex.run",),
     ("seex.analysis",),
-    ("seex.cli", "seex.demo"),
+    ("seex.cli", "seex.demo", "seex.study"),
 ]
 
 
@@ -212,7 +212,8 @@ def _light(*argv: str, cwd: Path | None = None) -> dict:
 
 @pytest.mark.parametrize("argv", [("--help",), ("tasks",), ("report", "--help"),
                                   ("sweep", "run", "--help"), ("analyze", "ood", "--help"),
-                                  ("env-preview", "--help"), ("demo", "--help")])
+                                  ("env-preview", "--help"), ("demo", "--help"),
+                                  ("study", "--help")])
 def test_light_commands_never_import_torch(argv):
     assert _light(*argv) == {"code": 0, "torch": False}
 

@@ -38,7 +38,7 @@ from seex.options import help_text, opt, parse, wants_help
 STUDY_DIR = Path(__file__).resolve().parent / "configs" / "study"
 ANALYSES = ("coverage", "separation", "uncertainty", "ood")
 #: What ``prune`` deletes below a run directory.
-MACHINERY = ("checkpoint", "snapshots", "replay", "tb")
+MACHINERY = ("checkpoints", "snapshots", "replay", "tb")
 
 
 @dataclass

@@ -11,10 +11,12 @@ from seex.cli import main
 def test_demo_runs_every_phase_and_points_to_its_report(tmp_path, capsys):
     out = tmp_path / "demo"
     assert main(["demo", f"out={out}", "task=toy_reach", "preset=debug", "pretrain_frames=600",
-                 "train_every=20", "finetune_frames=400", "eval_episodes=1",
+                 "train_every=20", "finetune_frames=400", "finetune_seed_frames=200",
+                 "eval_episodes=1",
                  "separation_episodes=1"]) == 0
     printed = capsys.readouterr().out
-    for command in ("seex pretrain", "train.train_every=20", "seex finetune",
+    for command in ("seex pretrain", "train.train_every=20", "separation_delay=100",
+                    "seex finetune", "train.seed_frames=200",
                     "seex analyze separation", "seex report"):
         assert command in printed
     summary = json.loads((out / "summary.json").read_text())

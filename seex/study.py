@@ -104,6 +104,11 @@ def load_study(name: str) -> StudySpec:
         parts.append(PartSpec(**entry))
     if not parts:
         raise SeexError(f"{path} has no parts; list them under parts:")
+    defaults = StudySpec()
+    for key, value in values.items():
+        wanted = type(getattr(defaults, key))
+        if type(value) is not wanted:
+            raise SeexError(f"{path}: {key}={value!r} must be of type {wanted.__name__}")
     return StudySpec(parts=parts, **values)
 
 
@@ -125,9 +130,11 @@ def study(argv: list[str]) -> None:
         raise SeexError(f"unknown part(s) {', '.join(unknown)}; this study has "
                         f"{', '.join(names)}")
     root = Path(cfg.root or f"results/{Path(cfg.study).stem}")
-    for part in spec.parts:
-        if not cfg.parts or part.name in cfg.parts:
-            run_part(part, spec, cfg, root, overrides)
+    chosen = [p for p in spec.parts if not cfg.parts or p.name in cfg.parts]
+    for part in chosen:
+        part_grid(part, overrides)  # every grid and override checked before anything runs
+    for part in chosen:
+        run_part(part, spec, cfg, root, overrides)
     _seex(["report", f"runs={root}/**/result.json", f"out={root}/report"], cfg)
     if cfg.prune and not cfg.dry_run:
         prune(root)

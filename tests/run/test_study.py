@@ -46,10 +46,16 @@ def test_study_files_with_unknown_keys_parts_or_analyses_are_refused(tmp_path, c
     bad.write_text("parts: [{name: a, grid: debug_toy, analyses: [speed]}]\n")
     with pytest.raises(SeexError, match="unknown analysis speed"):
         load_study(str(bad))
+    bad.write_text("parts: [{name: a, grid: debug_toy}]\nood_episodes: many\n")
+    with pytest.raises(SeexError, match="ood_episodes='many' must be of type int"):
+        load_study(str(bad))
     with pytest.raises(SeexError, match="unknown study 'nope'.*cpu_study"):
         load_study("nope")
     assert main(["study", "parts=[nope]", "dry_run=true"]) == 2
     assert "unknown part(s) nope" in capsys.readouterr().err
+    assert main(["study", "sedes=[0]", "dry_run=true"]) == 2  # a grid override: checked first
+    err = capsys.readouterr()
+    assert "sedes" in err.err and "seex sweep" not in err.out
 
 
 def test_analysis_commands_of_a_part(tmp_path):

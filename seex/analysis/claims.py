@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from seex.analysis.aggregate import stratified_bootstrap
-from seex.analysis.html_format import interval, number
+from seex.analysis.html_format import interval
 
 #: The coverage measure the claim is decided on (``seex analyze coverage``'s run numbers).
 COVERAGE_MEASURE = "knn_entropy"
@@ -192,6 +192,11 @@ def claims(analyses: dict[str, list[dict[str, Any]]], reps: int = 2000,
             if analyses.get("ood") else {}}
 
 
+def _significant(value: float) -> str:
+    """Three significant digits (the uncertainties are small numbers of any scale)."""
+    return f"{value:.3g}" if np.isfinite(value) else "n/a"
+
+
 #: A table of the claims: headers, rows of text cells, caption, left-aligned leading columns.
 Table = tuple[list[str], list[tuple], str, int]
 
@@ -217,9 +222,10 @@ def claim_tables(found: dict[str, Any], confidence: float) -> list[Table]:
     uncertainty = found.get("uncertainty")
     if uncertainty:
         pairs = ("U(s+) − U(z)", "U(z) − U(s-)", "U(s+) − U(s-)")
-        rows = [(r["policy"], r["n"], *(number(r["means"][k]) for k in ("U(s+)", "U(z)",
-                                                                         "U(s-)")),
-                 *(f"{interval(r[p])}: {r[p]['verdict']}" for p in pairs))
+        rows = [(r["policy"], r["n"], *(_significant(r["means"][k]) for k in (
+                    "U(s+)", "U(z)", "U(s-)")),
+                 *(f"{_significant(r[p]['point'])} [{_significant(r[p]['low'])}, "
+                   f"{_significant(r[p]['high'])}]: {r[p]['verdict']}" for p in pairs))
                 for r in uncertainty["rows"]]
         tables.append((["policy", "seeds", "U(s+)", "U(z)", "U(s-)", *pairs], rows,
                        "claim (Table 1): U(s+) < U(z) < U(s-). " + uncertainty["statistic"], 1))

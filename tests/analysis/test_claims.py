@@ -101,3 +101,15 @@ def test_claims_skip_what_has_no_data():
     assert found["coverage"] == {} and found["uncertainty"] == {}
     assert np.isclose(found["ood"]["rows"][0]["point"], -0.1)
     assert found["ood"]["relative"] == []
+
+
+def test_claim_tables_keep_three_significant_digits_of_small_uncertainties():
+    from seex.analysis.claims import claim_tables
+
+    files = [_uncertainty("random", 0.00123 + i * 1e-5, 0.0051, 0.0032) for i in range(3)]
+    (table,) = claim_tables({"uncertainty": uncertainty_claim(files, reps=200)}, 0.95)
+    headers, rows, caption, _ = table
+    assert headers[:5] == ["policy", "seeds", "U(s+)", "U(z)", "U(s-)"]
+    assert rows[0][:5] == ("random", 3, "0.00124", "0.0032", "0.0051")
+    assert rows[0][5].startswith("-0.00196 [") and rows[0][5].endswith(": holds")
+    assert "U(s+) < U(z) < U(s-)" in caption

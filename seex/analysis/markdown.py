@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from seex.analysis.claims import VERDICT_RULE, claim_tables
+from seex.analysis.claims import VERDICT_RULE, claim_tables, verdict
 from seex.analysis.html_format import interval, number
 
 
@@ -45,10 +45,12 @@ def finetune_tables(summary: dict[str, Any]) -> list[str]:
                  if p["x"].split(" · ")[0] == "seex" and p["y"].split(" · ")[0] != "seex"
                  and _setting(p["x"]) == _setting(p["y"])]
         if pairs:
-            rows = [(p["x"], p["y"], interval(p)) for p in pairs]
+            rows = [(p["x"], p["y"], f"{interval(p)}: "
+                     f"{verdict(p['low'], p['high'], 0.5, '>')}") for p in pairs]
             out.append(markdown_table(["X", "Y", f"P(X > Y) [{level} CI]"], rows,
                                       f"{domain}: probability of improvement of SeeX over each "
-                                      "method with the same settings (0.5: no difference)"))
+                                      "method with the same settings; the paper claims "
+                                      "P(X > Y) > 0.5 (holds when the interval lies above 0.5)"))
     return out
 
 

@@ -250,5 +250,6 @@ def test_tables_md_quotes_the_summary(report):
             in text)
     pair = next(p for p in summary["improvement"]["walker"] if p["x"] == "seex")
     assert f"| seex | plan2explore | {pair['point']:.3f} [" in text
+    assert "]: holds |" in text  # P = 1.0 [1.0, 1.0] lies above 0.5
     assert "| ? | walker_stand | ? | 0.421 | 0.060 |" in text  # the separation file's row
     assert "The paper" not in text and "claimed side" not in text  # no claim without analyses

@@ -11,11 +11,11 @@ the grids of ``seex sweep`` it runs and the analyses it makes of them:
    ``separation`` (with its strip) of every SeeX snapshot, ``uncertainty`` per seed on the SeeX
    and Plan2Explore snapshots (random policy and SeeX's policy), ``ood`` of every fine-tuned
    snapshot under ``ood_test``;
-3. ``seex report`` over ``<root>`` into ``<root>/report`` (the claims' tables with their
-   intervals, :mod:`seex.analysis.claims`);
-4. with ``prune=true``, the machinery's state is deleted (checkpoints, snapshots, replay,
-   TensorBoard files): what stays is every run's ``config.yaml``, ``result.json``,
-   ``eval.jsonl``, ``metrics.jsonl`` and media, the analyses' JSON and strips and the report.
+3. with ``prune=true``, the machinery's state is deleted (checkpoints, snapshots, replay,
+   TensorBoard files, the runs' media): what stays is every run's ``config.yaml``,
+   ``result.json``, ``eval.jsonl`` and ``metrics.jsonl``, and the analyses' JSON and strips;
+4. ``seex report`` over ``<root>`` into ``<root>/report`` (the claims' tables with their
+   intervals, :mod:`seex.analysis.claims`).
 
 Every step is skipped when its output exists (a finished run, an analysis JSON), so running the
 same command again continues a stopped study; a study whose runs are pruned only rewrites its
@@ -37,8 +37,9 @@ from seex.options import help_text, opt, parse, wants_help
 
 STUDY_DIR = Path(__file__).resolve().parent / "configs" / "study"
 ANALYSES = ("coverage", "separation", "uncertainty", "ood")
-#: What ``prune`` deletes below a run directory.
-MACHINERY = ("checkpoints", "snapshots", "replay", "tb")
+#: What ``prune`` deletes below a run directory (the runs' strips too: the separation analyses
+#: keep one per SeeX run, and the report shows them).
+MACHINERY = ("checkpoints", "snapshots", "replay", "tb", "media")
 
 
 @dataclass
@@ -135,9 +136,10 @@ def study(argv: list[str]) -> None:
         part_grid(part, overrides)  # every grid and override checked before anything runs
     for part in chosen:
         run_part(part, spec, cfg, root, overrides)
+    if cfg.prune and not cfg.dry_run:  # first, so that the report is what `seex report`
+        for part in chosen:            # makes of what is kept; only the parts that ran
+            prune(root / part.name)
     _seex(["report", f"runs={root}/**/result.json", f"out={root}/report"], cfg)
-    if cfg.prune and not cfg.dry_run:
-        prune(root)
 
 
 def part_grid(part: PartSpec, overrides: list[str]):

@@ -1,5 +1,7 @@
 """λ-returns (golden), what the actor and critic read, and that behaviour leaves the WM alone."""
 
+import math
+
 import pytest
 import torch
 
@@ -143,3 +145,27 @@ def test_prepared_batch_is_unchanged_by_behaviour():
     output = model.world_model.loss(data, use_reward=False)
     model.train_behavior(output, "intrinsic")
     torch.testing.assert_close(data.image, image)
+
+
+def test_trunc_normal_actor_keeps_its_mean_in_the_box_and_its_std_above_the_floor():
+    from seex.behavior.actor_critic import Actor
+    from seex.errors import SeexError
+    from seex.nets.distributions import TruncNormal
+
+    torch.manual_seed(0)
+    actor = Actor(8, 3, 1, 16, min_std=0.1, dist="trunc_normal")
+    dist = actor(100.0 * torch.randn(64, 8))  # saturating inputs
+    assert isinstance(dist, TruncNormal)
+    assert (dist.mean.abs() <= 1).all() and (dist.std >= 0.1).all() and (dist.std <= 2.1).all()
+    action, log_prob = dist.rsample()
+    assert action.shape == (64, 3) and log_prob.shape == (64,)
+    assert (-log_prob >= 3 * (0.5 * math.log(2 * math.pi * math.e) + math.log(0.1)) - 1e-5).all()
+    with pytest.raises(SeexError, match="actor_dist='beta' is not one of"):
+        Actor(8, 3, 1, 16, min_std=0.1, dist="beta")
+
+
+def test_agent_config_selects_the_actor_distribution():
+    config = load_agent_config("debug", "seex", "walker", ["behavior.actor_dist=trunc_normal"])
+    agent = make_agent(config, ACTIONS, "cpu")
+    assert agent.behavior.actor.dist == "trunc_normal"
+    assert load_agent_config("debug", "seex", "walker").behavior.actor_dist == "tanh_normal"

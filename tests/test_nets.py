@@ -8,6 +8,7 @@ import torch
 from seex.nets import MLP, ConvDecoder, ConvEncoder, EnsembleLinear, EnsembleMLP
 from seex.nets.distributions import (
     TanhNormal,
+    TruncNormal,
     categorical_kl,
     categorical_logits,
     gaussian_nll,
@@ -241,3 +242,19 @@ def test_optimizer_state_from_the_per_tensor_loop_loads_and_keeps_the_fused_kern
     assert all(group["fused"] for group in optimizer.adam.param_groups)
     optimizer.step(net(torch.randn(5, 4)).sum())
     assert all(state["step"] == 2 for state in optimizer.adam.state.values())
+
+
+def test_trunc_normal_clips_with_a_straight_through_gradient_and_the_normal_s_entropy():
+    torch.manual_seed(0)
+    mean = torch.tensor([[0.99, -0.5], [0.0, -0.99]], requires_grad=True)
+    std = torch.tensor([[0.5, 0.1], [1.0, 2.0]], requires_grad=True)
+    dist = TruncNormal(mean, std)
+    action, log_prob = dist.rsample()
+    assert (action.abs() < 1).all() and (action.abs() >= 1 - 2 * TruncNormal.EPS).sum() == 2
+    action.sum().backward()
+    torch.testing.assert_close(mean.grad, torch.ones_like(mean))  # clipped or not: 1
+    normal = torch.distributions.Normal(mean.detach(), std.detach())
+    torch.testing.assert_close(-log_prob.detach(), normal.entropy().sum(-1))
+    assert dist.entropy().detach()[0].item() == pytest.approx(
+        math.log(2 * math.pi * math.e) + math.log(0.5) + math.log(0.1))
+    torch.testing.assert_close(dist.mode(), mean)

@@ -23,8 +23,9 @@ import torch
 from torch import Tensor, nn
 
 from seex.behavior.returns import discount_weights, lambda_returns
+from seex.errors import SeexError
 from seex.nets import MLP
-from seex.nets.distributions import TanhNormal
+from seex.nets.distributions import TanhNormal, TruncNormal
 from seex.nets.optim import Optimizer, frozen
 from seex.types import Imagined, State
 
@@ -37,24 +38,39 @@ _STD_OFFSET = 0.5413  # softplus⁻¹(1): the actor's std starts near 1 + min_st
 
 
 class Actor(nn.Module):
-    """``π(a | feat)``: an MLP giving the mean and std of a tanh-squashed Normal.
+    """``π(a | feat)``: an MLP giving the mean and std of the actor's distribution.
+
+    ``tanh_normal``: a Normal over pre-squash actions with mean ``5 tanh(x / 5)`` and std
+    ``softplus(y + 0.54) + min_std``, squashed by ``tanh`` (URLB-pixels' ``tanh_normal``
+    layer). ``trunc_normal``: mean ``tanh(x)``, std ``2 sigmoid(y / 2) + min_std``, samples
+    clipped to [-1, 1] (URLB-pixels' actor, ``configs/dreamer.yaml``: ``dist: trunc_normal``).
+    Both start with a std near 1.1.
 
     Args:
         inputs: feature size.
         action_size: ``A``.
         layers: hidden layers.
         units: hidden width.
-        min_std: lower bound of the pre-tanh std.
+        min_std: lower bound of the Normal's std.
+        dist: ``tanh_normal`` or ``trunc_normal``.
     """
 
-    def __init__(self, inputs: int, action_size: int, layers: int, units: int, min_std: float):
-        super().__init__()
-        self.net = MLP(inputs, 2 * action_size, layers, units)
-        self.min_std = min_std
+    DISTS = ("tanh_normal", "trunc_normal")
 
-    def forward(self, feat: Tensor) -> TanhNormal:
+    def __init__(self, inputs: int, action_size: int, layers: int, units: int, min_std: float,
+                 dist: str = "tanh_normal"):
+        super().__init__()
+        if dist not in self.DISTS:
+            raise SeexError(f"agent.behavior.actor_dist={dist!r} is not one of "
+                            f"{', '.join(self.DISTS)}")
+        self.net = MLP(inputs, 2 * action_size, layers, units)
+        self.min_std, self.dist = min_std, dist
+
+    def forward(self, feat: Tensor) -> TanhNormal | TruncNormal:
         """The action distribution for features ``[..., F]`` (event ``[..., A]``)."""
         mean, std = self.net(feat).float().chunk(2, -1)
+        if self.dist == "trunc_normal":
+            return TruncNormal(torch.tanh(mean), 2.0 * torch.sigmoid(std / 2.0) + self.min_std)
         mean = 5.0 * torch.tanh(mean / 5.0)
         std = nn.functional.softplus(std + _STD_OFFSET) + self.min_std
         return TanhNormal(mean, std)
@@ -77,7 +93,7 @@ class ActorCritic(nn.Module):
         super().__init__()
         self.config, self.both = config, both
         self.actor = Actor(feat_size, action_size, config.actor_layers, config.actor_units,
-                           config.actor_min_std)
+                           config.actor_min_std, config.actor_dist)
         self.critic = MLP(feat_size, 1, config.critic_layers, config.critic_units)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.register_buffer("updates", torch.zeros((), dtype=torch.long))

@@ -19,5 +19,8 @@ class BehaviorConfig:
     critic_layers: int = opt(4, "hidden layers of the critic")
     critic_units: int = opt(400, "hidden width of the critic")
     actor_entropy: float = opt(1e-4, "weight of the actor's entropy bonus")
-    actor_min_std: float = opt(0.1, "minimum std of the actor's pre-tanh Normal")
+    actor_dist: str = opt("tanh_normal", "the actor's distribution: tanh_normal (a tanh-squashed "
+                                         "Normal) | trunc_normal (URLB-pixels': a Normal around "
+                                         "tanh(x), clipped to [-1, 1])")
+    actor_min_std: float = opt(0.1, "minimum std of the actor's Normal")
     target_every: int = opt(100, "updates between copies of the critic into its target")

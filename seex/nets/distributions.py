@@ -5,7 +5,10 @@
 * :func:`sample_one_hot` draws one-hot samples with straight-through gradients:
   ``sample + probs - stop_grad(probs)``.
 * :func:`categorical_kl` is KL(p ‖ q) between two sets of ``S`` independent categoricals.
-* :class:`TanhNormal` is the actor's distribution: a Normal squashed by ``tanh``.
+* :class:`TanhNormal` and :class:`TruncNormal` are the actor's two distributions: a Normal
+  squashed by ``tanh``, and URLB-pixels' ``trunc_normal`` (a Normal around ``tanh(x)``, its
+  samples clipped to the action box). ``rsample`` of both returns the action and a log-density
+  whose negative is the entropy bonus.
 """
 
 from __future__ import annotations
@@ -99,3 +102,38 @@ class TanhNormal:
     def mode(self) -> Tensor:
         """The squashed mean ``tanh(mean)`` ``[..., A]`` (the evaluation action)."""
         return torch.tanh(self.mean)
+
+
+class TruncNormal:
+    """URLB-pixels' actor distribution (``dist: trunc_normal``, DrQ-v2's ``TruncatedNormal``):
+    a Normal whose mean lies in [-1, 1], its samples clipped to ``[-1 + EPS, 1 - EPS]`` with a
+    straight-through gradient (the clipped sample's gradient is the unclipped one's).
+
+    Its entropy is the Normal's, ``Σ ½ log(2πe σ²)``, as the reference's ``policy.entropy()``:
+    bounded below by the std's floor, so some action noise always remains, however far the
+    mean goes towards the bounds.
+
+    Args:
+        mean: ``[..., A]`` mean, in [-1, 1].
+        std: ``[..., A]`` standard deviation (positive).
+    """
+
+    EPS = 1e-6
+
+    def __init__(self, mean: Tensor, std: Tensor):
+        self.mean, self.std = mean, std
+
+    def entropy(self) -> Tensor:
+        """The Normal's entropy, summed over actions: ``[...]``."""
+        return (0.5 * math.log(2 * math.pi * math.e) + self.std.log()).sum(-1)
+
+    def rsample(self) -> tuple[Tensor, Tensor]:
+        """A clipped reparameterised sample ``[..., A]`` and minus the entropy ``[...]`` (the
+        bonus reads the exact entropy, not a one-sample estimate)."""
+        sample = self.mean + self.std * torch.randn_like(self.mean)
+        clipped = sample.clamp(-1.0 + self.EPS, 1.0 - self.EPS)
+        return sample + (clipped - sample).detach(), -self.entropy()
+
+    def mode(self) -> Tensor:
+        """The mean ``[..., A]`` (the evaluation action)."""
+        return self.mean

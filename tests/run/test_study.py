@@ -114,7 +114,7 @@ def test_a_tiny_study_runs_analyses_reports_claims_prunes_and_resumes(tmp_path, 
     assert claims["ood"]["relative"][0]["verdict"] in ("holds", "contradicted", "inconclusive")
     assert "The paper&#x27;s claims" in (root / "report" / "index.html").read_text() or \
         "The paper's claims" in (root / "report" / "index.html").read_text()
-    for name in ("*.pt", "replay", "checkpoints", "tb"):  # pruned
+    for name in ("*.pt", "replay", "checkpoints", "tb", "media"):  # pruned
         assert not list(root.rglob(name)), name
     kept = {p.name for p in (root / "toy" / "pretrain" / "seex" / "none" / "s0").iterdir()}
     assert {"config.yaml", "metrics.jsonl"} <= kept

@@ -7,10 +7,10 @@ commands a user types (printed before each step), then a short summary.
 The sizes are meant for a 2-core CPU and chosen so that the learned mask finds the walker:
 ``bench/separation.py`` finds it (IoU 0.43 to 0.50 with the paper's values) after 900 to 1200
 world-model updates (``docs/separation.md``), so pre-training makes one update per 6 frames
-instead of the ``small`` preset's 20 (1200 updates) and ramps Exo-Rec in from update 100 over
-100 updates instead of 200 over 200; fine-tuning is short (100 updates), because the demo shows
-the separation and the pipeline, not the paper's scores (those need ``preset=paper`` and 2M
-frames on a GPU).
+instead of the ``small`` preset's 20 (1433 updates; with Exo-Rec ramped in from update 100
+instead of 200, 1200 updates left the mask empty, IoU 0.016). Fine-tuning is short (100
+updates): the demo shows the separation and the pipeline, not the paper's scores (those need
+``preset=paper`` and 2M frames on a GPU).
 """
 
 from __future__ import annotations
@@ -32,11 +32,8 @@ class DemoConfig:
     distractors: str = opt("driving", "distractor set of both phases")
     preset: str = opt("small", "preset of both phases")
     ablation: str = opt("none", "ablation preset of the pre-training (e.g. exclusive)")
-    pretrain_frames: int = opt(9200, "pre-training frames")
+    pretrain_frames: int = opt(10600, "pre-training frames")
     train_every: int = opt(6, "pre-training frames per update (the small preset: 20)")
-    separation_delay: int = opt(100, "pre-training updates before Exo-Rec ramps in (the small "
-                                     "preset: 200)")
-    separation_ramp: int = opt(100, "updates of Exo-Rec's ramp (the small preset: 200)")
     finetune_frames: int = opt(3000, "fine-tuning frames")
     finetune_seed_frames: int = opt(1000, "fine-tuning frames collected by the pre-trained actor "
                                           "before updates start (the small preset: 2000)")
@@ -64,8 +61,6 @@ def demo(argv: list[str]) -> dict:
     pretrain = ["agent=seex", f"ablation={cfg.ablation}",
                 f"task={PRIMAL_TASKS[domain_of(cfg.task)]}", f"frames={cfg.pretrain_frames}",
                 f"snapshots=[{cfg.pretrain_frames}]", f"train.train_every={cfg.train_every}",
-                f"agent.world_model.separation_delay={cfg.separation_delay}",
-                f"agent.world_model.separation_ramp={cfg.separation_ramp}",
                 f"train.media_every={max(cfg.pretrain_frames // 2, 1)}",
                 f"run_dir={pretrain_dir}", *common]
     snapshot = pretrain_dir / "snapshots" / f"snapshot_{cfg.pretrain_frames}.pt"

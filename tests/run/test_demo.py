@@ -15,8 +15,8 @@ def test_demo_runs_every_phase_and_points_to_its_report(tmp_path, capsys):
                  "eval_episodes=1",
                  "separation_episodes=1"]) == 0
     printed = capsys.readouterr().out
-    for command in ("seex pretrain", "train.train_every=20", "separation_delay=100",
-                    "seex finetune", "train.seed_frames=200",
+    for command in ("seex pretrain", "train.train_every=20", "seex finetune",
+                    "train.seed_frames=200",
                     "seex analyze separation", "seex report"):
         assert command in printed
     summary = json.loads((out / "summary.json").read_text())

@@ -59,8 +59,11 @@ def prepare(run_dir: Path, resolved: dict, kind: str) -> str:
         return "new"
     from omegaconf import OmegaConf
 
+    from seex.run.config import SCHEMAS
+
     previous = OmegaConf.to_container(OmegaConf.load(saved), resolve=True)
-    changed = sorted(differences(previous, resolved))
+    defaults = OmegaConf.to_container(OmegaConf.structured(SCHEMAS[kind]))
+    changed = sorted(differences(previous, resolved, defaults=defaults))
     if changed:
         shown = ", ".join(changed[:6]) + (" ..." if len(changed) > 6 else "")
         raise SeexError(f"run_dir={run_dir} holds a run with another config (differs in: {shown});"
@@ -68,14 +71,19 @@ def prepare(run_dir: Path, resolved: dict, kind: str) -> str:
     return "done" if final_file(run_dir, kind).exists() else "resume"
 
 
-def differences(a: Any, b: Any, prefix: str = "") -> list[str]:
-    """Dotted keys whose values differ between two nested dicts (:data:`VOLATILE` aside)."""
+def differences(a: Any, b: Any, prefix: str = "", defaults: Any = None) -> list[str]:
+    """Dotted keys whose values differ between a saved config ``a`` and a new one ``b``
+    (:data:`VOLATILE` aside). A key the saved config lacks is an option added to seex after the
+    run was made; at its default in ``defaults`` (the command's schema) it keeps the behaviour
+    the run had, so it is no difference."""
     if isinstance(a, dict) and isinstance(b, dict):
+        known = defaults if isinstance(defaults, dict) else {}
         out = []
         for key in set(a) | set(b):
             path = f"{prefix}{key}"
-            if path not in VOLATILE:
-                out += differences(a.get(key), b.get(key), path + ".")
+            if path in VOLATILE or (key not in a and key in known and b[key] == known[key]):
+                continue
+            out += differences(a.get(key), b.get(key), path + ".", known.get(key))
         return out
     return [] if a == b else [prefix.rstrip(".")]
 

@@ -1,0 +1,31 @@
+"""Re-using a run directory: an option added to seex since the run was made is no difference
+at its default, and a real difference is still refused."""
+
+import pytest
+from omegaconf import OmegaConf
+
+from seex.errors import SeexError
+from seex.run.config import SCHEMAS
+from seex.run.rundir import differences, prepare
+
+
+def _schema(kind="pretrain"):
+    return OmegaConf.to_container(OmegaConf.structured(SCHEMAS[kind]))
+
+
+def test_an_option_added_since_the_run_is_no_difference_at_its_default(tmp_path):
+    resolved, saved = _schema(), _schema()
+    resolved["run_dir"] = saved["run_dir"] = str(tmp_path)
+    del saved["agent"]["behavior"]["actor_dist"]  # a run made before the option existed
+    OmegaConf.save(OmegaConf.create(saved), tmp_path / "config.yaml")
+    assert prepare(tmp_path, resolved, "pretrain") == "resume"
+    resolved["agent"]["behavior"]["actor_dist"] = "trunc_normal"  # not the run's behaviour
+    with pytest.raises(SeexError, match=r"differs in: agent\.behavior\.actor_dist"):
+        prepare(tmp_path, resolved, "pretrain")
+
+
+def test_differences_without_defaults_and_volatile_keys():
+    assert differences({"a": {"b": 1}}, {"a": {"b": 2}}) == ["a.b"]
+    assert differences({"a": 1}, {"a": 1, "new": 0}) == ["new"]  # no schema: a difference
+    assert differences({"a": 1}, {"a": 1, "new": 0}, defaults={"new": 0}) == []
+    assert differences({"device": "cpu"}, {"device": "cuda"}) == []

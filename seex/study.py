@@ -146,8 +146,12 @@ def part_grid(part: PartSpec, overrides: list[str]):
     """The part's grid with the study's and the command line's overrides."""
     from seex.run.grid import load_grid
 
-    own = [f"distractors={part.distractors}"] if part.distractors else []
-    return load_grid(part.grid, own + overrides)
+    return load_grid(part.grid, _own(part) + overrides)
+
+
+def _own(part: PartSpec) -> list[str]:
+    """The grid overrides a part makes itself."""
+    return [f"distractors={part.distractors}"] if part.distractors else []
 
 
 def run_part(part: PartSpec, spec: StudySpec, cfg: StudyConfig, root: Path,
@@ -157,9 +161,8 @@ def run_part(part: PartSpec, spec: StudySpec, cfg: StudyConfig, root: Path,
 
     grid = part_grid(part, overrides)
     folder = root / part.name
-    own = [f"distractors={part.distractors}"] if part.distractors else []
     _seex(["sweep", "run", f"grid={part.grid}", f"root={folder}", "launcher=joblib",
-           f"jobs={cfg.jobs}", *own, *overrides], cfg)
+           f"jobs={cfg.jobs}", *_own(part), *overrides], cfg)
     for command in analysis_commands(part, spec, grid, folder, expected_snapshots(grid, folder)):
         out = Path(command[-1].split("=", 1)[1])
         if not out.is_file():

@@ -7,10 +7,16 @@ commands a user types (printed before each step), then a short summary.
 The sizes are meant for a 2-core CPU and chosen so that the learned mask finds the walker:
 ``bench/separation.py`` finds it (IoU 0.43 to 0.50 with the paper's values) after 900 to 1200
 world-model updates (``docs/separation.md``), so pre-training makes one update per 6 frames
-instead of the ``small`` preset's 20 (1433 updates; with Exo-Rec ramped in from update 100
-instead of 200, 1200 updates left the mask empty, IoU 0.016). Fine-tuning is short (100
-updates): the demo shows the separation and the pipeline, not the paper's scores (those need
+instead of the ``small`` preset's 20 (1433 updates). Fine-tuning is short (100 updates): the
+demo shows the separation and the pipeline, not the paper's scores (those need
 ``preset=paper`` and 2M frames on a GPU).
+
+Measured with ``make demo`` from fresh clones on a 2-core machine (seed 0): 1333 pre-training
+updates and 200 fine-tuning updates took 22 minutes and scored IoU 0.414; 1200 updates with
+Exo-Rec ramped in from update 100 took 16 minutes and scored 0.016; these sizes took 18.5
+minutes and scored 0.122. The mask the training loop reaches at these sizes depends on the
+run: the exploring actor collapses to saturated actions (``docs/results.md``), and then the
+walker barely moves.
 """
 
 from __future__ import annotations

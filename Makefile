@@ -41,7 +41,7 @@ demo: setup
 	$(BIN)/seex demo
 
 # The paper's claims in miniature (docs/results.md): runs, analyses and report into
-# results/cpu_study/; resumable (run it again to continue). About 100 minutes on 2 cores.
+# results/cpu_study/; resumable (run it again to continue). 78 minutes on 2 cores (measured).
 study: setup
 	$(BIN)/seex study
 

@@ -132,7 +132,6 @@ def _short(path: str, keep: int = 4) -> str:
     return str(Path(*parts[-keep:])) if len(parts) > keep else path
 
 
-
 def claims_section(summary: dict[str, Any]) -> str:
     """The paper's claims that the analyses allow testing, each a table with its intervals and
     verdicts (:mod:`seex.analysis.claims`); empty without data."""

@@ -115,6 +115,15 @@ def coverage_claim(results: list[dict[str, Any]], reps: int = 2000, confidence: 
                          "resamples); the paper claims relative < 0"}
 
 
+def _policy_label(file: dict[str, Any]) -> str:
+    """Who collected the states of an uncertainty file: ``random``, ``own policies`` or
+    ``<method> policy`` (a snapshot's policy for all)."""
+    policy = file.get("policy")
+    if policy in ("random", "agent"):
+        return "random" if policy == "random" else "own policies"
+    return f"{(file.get('results') or [{}])[0].get('policy_agent', '?')} policy"
+
+
 def uncertainty_claim(results: list[dict[str, Any]], reps: int = 2000, confidence: float = 0.95,
                       seed: int = 0) -> dict[str, Any]:
     """Table 1's ordering U(s+) < U(z) < U(s-) per policy, over the analysed files (seeds)."""
@@ -130,8 +139,7 @@ def uncertainty_claim(results: list[dict[str, Any]], reps: int = 2000, confidenc
             elif "U(z)" in measures and r.get("agent") == "plan2explore":
                 found["U(z)"] = float(measures["U(z)"]["mean"])
         if len(found) == 3:  # a pair from one file: SeeX and Plan2Explore of one seed
-            policy = "random" if f.get("policy") == "random" else "seex policy" if str(
-                f.get("policy", "")).endswith(".pt") else str(f.get("policy"))
+            policy = _policy_label(f)
             for name, value in found.items():
                 per_policy[policy][name].append(value)
     rows = []

@@ -53,10 +53,12 @@ def test_coverage_claim_is_contradicted_the_other_way_round():
 
 
 def _uncertainty(policy, seex_plus, seex_minus, p2e):
+    actor = "random" if policy == "random" else "seex"
     return {"analysis": "uncertainty", "policy": policy, "results": [
-        {"agent": "seex", "measures": {"U(s+)": {"mean": seex_plus},
-                                       "U(s-)": {"mean": seex_minus}}},
-        {"agent": "plan2explore", "measures": {"U(z)": {"mean": p2e}}}]}
+        {"agent": "seex", "policy_agent": actor,
+         "measures": {"U(s+)": {"mean": seex_plus}, "U(s-)": {"mean": seex_minus}}},
+        {"agent": "plan2explore", "policy_agent": actor,
+         "measures": {"U(z)": {"mean": p2e}}}]}
 
 
 def test_uncertainty_claim_orders_per_seed_and_names_the_policy():

@@ -31,6 +31,7 @@ import numpy as np
 
 from seex.analysis.aggregate import stratified_bootstrap
 from seex.analysis.html_format import interval
+from seex.analysis.runs import method_order
 
 #: The coverage measure the claim is decided on (``seex analyze coverage``'s run numbers).
 COVERAGE_MEASURE = "knn_entropy"
@@ -70,10 +71,6 @@ def _mean_interval(values: list[float], reps: int, confidence: float,
     return _difference_interval([values], [1.0], reps, confidence, seed)
 
 
-def _others_first_seex(agents) -> list[str]:
-    return sorted(agents, key=lambda a: (a != SEEX, a))
-
-
 def coverage_claim(results: list[dict[str, Any]], reps: int = 2000, confidence: float = 0.95,
                    seed: int = 0, measure: str = COVERAGE_MEASURE) -> dict[str, Any]:
     """Coverage per (task, agent, distractors), its change with distractors and the change
@@ -85,7 +82,7 @@ def coverage_claim(results: list[dict[str, Any]], reps: int = 2000, confidence: 
             values[(r["task"], r["agent"], r.get("distractors", "?"))].append(float(value))
     rows, changes, relative = [], [], []
     for task in sorted({k[0] for k in values}):
-        agents = _others_first_seex({k[1] for k in values if k[0] == task})
+        agents = method_order({k[1] for k in values if k[0] == task})
         sets = sorted({k[2] for k in values if k[0] == task}, key=lambda d: (d != "none", d))
         for agent in agents:
             for d in sets:
@@ -169,7 +166,7 @@ def ood_claim(results: list[dict[str, Any]], reps: int = 2000, confidence: float
         change[key].append(float(r["test"]["normalized_score"] - r["train"]["normalized_score"]))
     rows, relative = [], []
     for setting in sorted({k[:3] for k in change}):
-        agents = _others_first_seex({k[3] for k in change if k[:3] == setting})
+        agents = method_order({k[3] for k in change if k[:3] == setting})
         for agent in agents:
             rows.append({"task": setting[0], "train": setting[1], "test": setting[2],
                          "agent": agent, "values": change[(*setting, agent)],

@@ -40,7 +40,7 @@ import numpy as np
 
 from seex.analysis import aggregate
 from seex.analysis.claims import claims
-from seex.analysis.runs import RunRecord, glob_root, load_runs, not_done
+from seex.analysis.runs import RunRecord, glob_root, load_runs, method_order, not_done
 from seex.errors import SeexError
 from seex.jsonio import write_json
 
@@ -53,11 +53,6 @@ PAPER_WALKER = {"seex": {"walker_stand": 0.99, "walker_walk": 0.91, "walker_run"
 
 
 # ---------------------------------------------------------------------------- grouping
-def method_order(methods: set[str] | list[str]) -> list[str]:
-    """SeeX first, then alphabetical."""
-    return sorted(set(methods), key=lambda m: (not m.startswith("seex"), m))
-
-
 def task_order(tasks: list[str]) -> list[str]:
     """Tasks in the registry's order (URLB's: stand, walk, run, flip, ...)."""
     from seex.envs import TASKS

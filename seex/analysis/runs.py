@@ -29,6 +29,11 @@ from seex.jsonio import read_jsonl
 SPLIT_KEYS = ("ablation_name", "preset", "distractors", "pretrain_frames")
 
 
+def method_order(methods) -> list[str]:
+    """SeeX first (every method whose name starts with it), then alphabetical."""
+    return sorted(set(methods), key=lambda m: (not m.startswith("seex"), m))
+
+
 @dataclass
 class RunRecord:
     """One finished fine-tuning run.

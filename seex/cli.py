@@ -31,7 +31,8 @@ commands:
   demo                        the main job end to end at a CPU-friendly size
   study                       the paper's claims in miniature: grids, analyses, report (resumable)
 
-`seex <command> --help` lists every option of a command with its help text.
+`seex <command> --help` lists every option of a command with its help text;
+`seex --version` prints the version and the machine (CPU, cores, native bf16, torch).
 """
 
 
@@ -90,6 +91,21 @@ def _study(argv: list[str]) -> None:
     study(argv)
 
 
+def _version() -> None:
+    import json
+
+    import torch
+
+    from seex.machine import describe, resolve_precision, summary
+
+    device = "cuda" if torch.cuda.is_available() else "cpu"
+    info = describe(device)
+    print(f"seex {info['seex']} on {summary(info)}")
+    precision, reason = resolve_precision("auto", device)
+    print(f"precision=auto on {device}: {precision} ({reason})")
+    print(json.dumps(info))
+
+
 COMMANDS: dict[str, Callable[[list[str]], None]] = {
     "tasks": _tasks,
     "env-preview": _env_preview,
@@ -111,6 +127,9 @@ def main(argv: list[str] | None = None) -> int:
         print(USAGE)
         return 0 if argv else 2
     command, rest = argv[0], argv[1:]
+    if command == "--version":
+        _version()
+        return 0
     if command not in COMMANDS:
         print(f"seex: error: unknown command '{command}'. Valid commands: "
               f"{', '.join(COMMANDS)}", file=sys.stderr)

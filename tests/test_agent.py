@@ -59,7 +59,7 @@ def test_unknown_key_lists_valid_keys():
 
 
 def test_bad_choices_are_errors_naming_the_choices():
-    with pytest.raises(SeexError, match=r"precision='fp8'.*\['fp32', 'bf16', 'fp16'\]"):
+    with pytest.raises(SeexError, match=r"precision='fp8'.*\['auto', 'fp32', 'bf16', 'fp16'\]"):
         load_agent_config("debug", "seex", "toy", ["precision=fp8"])
     with pytest.raises(SeexError, match="unknown|not valid"):
         load_agent_config("debug", "nosuch", "toy")

@@ -13,14 +13,18 @@ on the predicted reward. ``dreamer`` with ``reward="intrinsic"`` has nothing to 
 imagination: only its world model is trained and the actor stays as it is; it is meant to be
 pre-trained on random actions (or with ``reward="extrinsic"``) and fine-tuned.
 
-Precision. ``bf16`` runs the forward passes under ``torch.autocast`` (CPU or GPU; losses and
-distributions in fp32); ``fp16`` (GPU only) adds a gradient scaler; ``fp32`` disables autocast.
+Precision. ``auto`` (the default) is bf16 where the device computes it natively, else fp32
+(:func:`seex.machine.resolve_precision`; the agent keeps the resolved value in
+:attr:`Agent.precision`). ``bf16`` runs the forward passes under ``torch.autocast`` (CPU or GPU;
+losses and distributions in fp32); ``fp16`` (CUDA only) adds a gradient scaler; ``fp32``
+disables autocast. ``bf16`` asked for on a CPU that only emulates it runs, with one warning.
 """
 
 from __future__ import annotations
 
 import contextlib
 import functools
+import warnings
 from typing import Any
 
 import numpy as np
@@ -32,6 +36,7 @@ from seex.behavior.actor_critic import ActorCritic, with_skill
 from seex.errors import SeexError
 from seex.intrinsic import registry
 from seex.intrinsic.skills import Skills
+from seex.machine import resolve_precision, slow_precision_warning
 from seex.memory import retain_freed_memory
 from seex.nets.optim import Optimizer
 from seex.rssm import RSSM
@@ -75,10 +80,13 @@ class Agent(nn.Module):
 
     def __init__(self, config: AgentConfig, action_size: int, device: torch.device):
         super().__init__()
-        if config.precision == "fp16" and device.type != "cuda":
-            raise SeexError("precision=fp16 needs a CUDA device; use bf16 or fp32 on CPU")
         self.config, self.action_size, self.device = config, action_size, device
-        scaler = torch.amp.GradScaler("cuda") if config.precision == "fp16" else None
+        #: the precision it computes in (``auto`` resolved for ``device``) and why
+        self.precision, self.precision_reason = resolve_precision(config.precision, device)
+        warning = slow_precision_warning(self.precision, device)
+        if warning:
+            warnings.warn(warning, stacklevel=3)
+        scaler = torch.amp.GradScaler("cuda") if self.precision == "fp16" else None
         self.both = config.policy_input == "both"
         self.world_model = build_world_model(config, action_size)
         if self.both and not isinstance(self.world_model, SeparatedWorldModel):
@@ -106,10 +114,10 @@ class Agent(nn.Module):
 
     # ------------------------------------------------------------------------- training
     def autocast(self) -> contextlib.AbstractContextManager:
-        """The mixed-precision context of this agent's precision setting."""
-        if self.config.precision == "fp32":
+        """The mixed-precision context of this agent's (resolved) precision."""
+        if self.precision == "fp32":
             return contextlib.nullcontext()
-        dtype = torch.bfloat16 if self.config.precision == "bf16" else torch.float16
+        dtype = torch.bfloat16 if self.precision == "bf16" else torch.float16
         return torch.autocast(self.device.type, dtype=dtype)
 
     def prepare(self, batch: dict[str, Tensor]) -> Batch:

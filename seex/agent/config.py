@@ -32,11 +32,11 @@ from seex.behavior.config import BehaviorConfig
 from seex.errors import SeexError
 from seex.intrinsic import registry
 from seex.intrinsic.config import INTRINSIC_TARGETS, IntrinsicConfig
+from seex.machine import PRECISIONS
 from seex.nets.config import OptimConfig
 from seex.options import check_choice, opt, rows
 from seex.world_model.config import DOMAIN_EXO_REC, MASK_SQUASHES, WorldModelConfig
 
-PRECISIONS = ("fp32", "bf16", "fp16")
 POLICY_INPUTS = ("endo", "both")
 
 __all__ = ["CONFIG_GROUPS", "DOMAIN_EXO_REC", "INTRINSIC_TARGETS", "MASK_SQUASHES",
@@ -53,7 +53,11 @@ class AgentConfig:
                     "| diayn | aps, an installed plug-in (entry points 'seex.intrinsic') or a "
                     "plug-in's import string package.module:Class")
     domain: str = opt("walker", "domain (walker | quadruped | jaco | toy): picks α")
-    precision: str = opt("bf16", "bf16 | fp32 (| fp16 with a grad scaler, GPU only)")
+    precision: str = opt("auto", "auto (bf16 where the device computes it natively, else fp32) "
+                         "| bf16 | fp32 (| fp16 with a grad scaler, CUDA only)")
+    precision_auto: bool = opt(False, "set by seex: the run's precision was resolved from auto "
+                                      "on its machine, so a snapshot of it resolves auto again "
+                                      "where it is loaded")
     channels_last: bool = opt(False, "run convolutions in channels_last memory format")
     batch_size: int = opt(50, "sequences per update B")
     batch_length: int = opt(50, "steps per sequence T")

@@ -16,9 +16,10 @@ from typing import Any
 
 from seex.errors import SeexError
 from seex.jsonio import read_jsonl, write_json
+from seex.machine import describe
 from seex.options import help_text, opt, parse, wants_help
 from seex.run import rundir
-from seex.run.snapshot import Snapshot, build_agent, open_snapshot, transfer
+from seex.run.snapshot import Snapshot, build_agent, device, open_snapshot, transfer
 
 
 # ------------------------------------------------------------------------------ commands
@@ -91,13 +92,29 @@ def execute(cfg, phase, kind: str, source: Snapshot | None = None) -> dict[str, 
     from omegaconf import OmegaConf
 
     run_dir = Path(cfg.run_dir)
+    reason = resolve_precision(cfg)
     resolved = OmegaConf.to_container(cfg, resolve=True)
     with rundir.tracked(run_dir):
         if rundir.prepare(run_dir, resolved, kind) == "done":
             print(f"seex {kind}: {run_dir} already holds a finished run; nothing to do")
             return json.loads(rundir.final_file(run_dir, kind).read_text())
+        print(f"seex {kind}: precision {cfg.agent.precision} ({reason})", file=sys.stderr)
         run = make_run(cfg, run_dir, resolved, kind, source)
+        run.logger.header(run.counters.frame, {"machine": describe(device(cfg.device)),
+                                               "precision": cfg.agent.precision,
+                                               "precision_reason": reason})
         return _train(cfg, run, phase, kind)
+
+
+def resolve_precision(cfg) -> str:
+    """Set ``cfg.agent.precision`` to what this machine computes in (``auto`` resolved by
+    :func:`seex.machine.resolve_precision`; ``precision_auto`` remembers that it was ``auto``,
+    so that a resumed run or a snapshot loaded elsewhere resolves it again); returns why."""
+    from seex.machine import resolve_precision as resolve
+
+    cfg.agent.precision_auto = cfg.agent.precision == "auto"
+    cfg.agent.precision, reason = resolve(cfg.agent.precision, device(cfg.device))
+    return reason
 
 
 def make_run(cfg, run_dir: Path, resolved: dict, kind: str, source: Snapshot | None = None):
@@ -201,6 +218,8 @@ def finetune_config(cfg, source, given: list[str] = ()):
     for key in keys:
         OmegaConf.update(options, key[len("agent."):], OmegaConf.select(cfg, key), merge=False)
     merged = OmegaConf.merge(OmegaConf.structured(AgentConfig), source.agent, options)
+    if merged.precision_auto and "agent.precision" not in keys:
+        merged.precision = "auto"  # resolved again on this machine
     cfg = OmegaConf.merge(cfg, {"agent": merged})
     OmegaConf.set_struct(cfg, False)
     cfg.distractors = cfg.distractors or source.distractors

@@ -1,7 +1,9 @@
 """One logger, several outputs: ``metrics.jsonl`` always, TensorBoard by default, wandb opt-in.
 
 Keys are namespaced ``phase/component/name`` (``pretrain/wm/endo/kl``, ``episode/return``,
-``perf/fps``). Each call to :meth:`Logger.write` is one JSON line with the ``frame``. The logger's
+``perf/fps``). Each call to :meth:`Logger.write` is one JSON line with the ``frame``. Each start
+of a run (new or resumed) first writes a header line (:meth:`Logger.header`: ``machine``,
+``precision``, ``precision_reason``). The logger's
 position (the byte length of ``metrics.jsonl``) goes into checkpoints: resuming truncates the
 file there, so no frame is duplicated or missing past the resume point.
 """
@@ -64,6 +66,13 @@ class Logger:
                     self._tb.add_scalar(key, value, frame)
         if self._wandb is not None:
             self._wandb.log(clean, step=frame)
+
+    def header(self, frame: int, record: dict[str, Any]) -> None:
+        """One JSON line of non-numeric facts about the process that continues the run from
+        ``frame`` (its machine, its precision and why): the first line of a new run's
+        ``metrics.jsonl``, and the first after each resume. Not sent to TensorBoard or wandb."""
+        self._file.write(json.dumps({"frame": int(frame), **record}) + "\n")
+        self._file.flush()
 
     def close(self) -> None:
         """Flush and close every output."""

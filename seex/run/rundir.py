@@ -62,6 +62,7 @@ def prepare(run_dir: Path, resolved: dict, kind: str) -> str:
     from seex.run.config import SCHEMAS
 
     previous = OmegaConf.to_container(OmegaConf.load(saved), resolve=True)
+    _follow_machine(previous, resolved)
     defaults = OmegaConf.to_container(OmegaConf.structured(SCHEMAS[kind]))
     changed = sorted(differences(previous, resolved, defaults=defaults))
     if changed:
@@ -69,6 +70,15 @@ def prepare(run_dir: Path, resolved: dict, kind: str) -> str:
         raise SeexError(f"run_dir={run_dir} holds a run with another config (differs in: {shown});"
                         " use a new run_dir, or the same options to resume it")
     return "done" if final_file(run_dir, kind).exists() else "resume"
+
+
+def _follow_machine(previous: dict, resolved: dict) -> None:
+    """A run whose precision was resolved from ``auto`` resumes in what ``auto`` resolves to
+    on this machine: the saved precision is no difference then (``config.yaml`` is rewritten
+    with the precision in use)."""
+    old, new = previous.get("agent") or {}, resolved.get("agent") or {}
+    if old.get("precision_auto") and new.get("precision_auto"):
+        old["precision"] = new.get("precision")
 
 
 def differences(a: Any, b: Any, prefix: str = "", defaults: Any = None) -> list[str]:

@@ -118,6 +118,8 @@ def build_agent(agent_config: Any, env, device_name: str = "auto"):
 
     config = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(AgentConfig),
                                                  agent_config))
+    if config.precision_auto:  # the run chose its precision from its machine: so does this one
+        config.precision = "auto"
     return make_agent(config, action_dim=env.action_space.shape[0], device=device(device_name))
 
 

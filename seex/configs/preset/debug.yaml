@@ -1,7 +1,7 @@
 # @package _global_
 # debug: tiny sizes, seconds per update on a CPU (used by the tests).
 agent:
-  precision: fp32
+  precision: fp32           # not auto: the tests compute the same numbers on every machine
   batch_size: 2
   batch_length: 8
   world_model:

@@ -1,7 +1,6 @@
 # @package _global_
 # small: CPU-friendly sizes (see the README's separation and speed figures).
-agent:
-  precision: bf16
+agent:                    # precision: auto (the default): bf16 where native, else fp32
   batch_size: 8
   batch_length: 32
   world_model:

@@ -15,12 +15,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
+from timing import machine
 
 from seex.agent import load_agent_config, make_agent
 from seex.envs import domain_of
@@ -76,7 +76,7 @@ def main() -> None:
     print(f"collection: {args.task}, render={args.render}, seex policy at preset={args.preset}")
     for n, sps in rows.items():
         print(f"  {n} worker(s): {sps:8.1f} agent steps/s  ({ratio[n]:.2f}x)")
-    result = {"machine": platform.platform(), "torch_threads": torch.get_num_threads(),
+    result = {"machine": machine(), "torch_threads": torch.get_num_threads(),
               "args": vars(args), "steps_per_second": rows, "ratio_over_first": ratio}
     if {1, 2} <= set(rows):
         result["envs2_over_envs1"] = rows[2] / rows[1]

@@ -20,7 +20,7 @@ import json
 from pathlib import Path
 
 import torch
-from timing import interleaved_ms
+from timing import interleaved_ms, machine
 
 from seex.agent import load_agent_config
 from seex.nets import ConvDecoder
@@ -83,7 +83,8 @@ def main() -> None:
                          "sequential_over_seex": ms["sequential"] / ms["seex"]}
             print(f"{outputs} channels {precision}: seex {ms['seex']:7.1f} ms, bias inside the "
                   f"convs {ms['sequential']:7.1f} ms ({rows[key]['sequential_over_seex']:.2f}×)")
-    result = {"preset": args.preset, "frames": frames, "threads": args.threads,
+    result = {"machine": machine(),
+              "preset": args.preset, "frames": frames, "threads": args.threads,
               "torch": torch.__version__, "forward_backward": rows}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=1))

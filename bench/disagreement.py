@@ -26,7 +26,7 @@ import json
 from pathlib import Path
 
 import torch
-from timing import interleaved_ms
+from timing import interleaved_ms, machine
 
 from seex.agent import load_agent_config
 from seex.intrinsic.disagreement import _Disagreement, disagreement
@@ -107,7 +107,8 @@ def main() -> None:
     ms = time_variants(shape, args.repeats)
     ratios = {key.replace("_", "_over_blocked_", 1): value / ms["blocked" + key[key.index("_"):]]
               for key, value in ms.items() if not key.startswith("blocked")}
-    result = {"preset": args.preset, "shape": list(shape), "threads": args.threads,
+    result = {"machine": machine(),
+              "preset": args.preset, "shape": list(shape), "threads": args.threads,
               "torch": torch.__version__, "ms": ms, "over_blocked": ratios}
     print(f"predictions [K, N, E] = {list(shape)} ({args.preset}), {args.threads} thread(s)")
     for precision in ("bf16", "fp32"):

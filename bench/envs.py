@@ -14,11 +14,11 @@ Usage: ``.venv/bin/python bench/envs.py [--steps 100] [--tasks walker_walk] [--r
 import argparse
 import json
 import os
-import platform
 import time
 from pathlib import Path
 
 import numpy as np
+from timing import machine
 
 from seex.envs import make_env
 from seex.envs.gl import gl_backend
@@ -115,7 +115,7 @@ def main() -> None:
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({
-        "gl_backend": gl_backend(), "machine": platform.platform(), "cpus": os.cpu_count(),
+        "gl_backend": gl_backend(), "machine": machine(), "cpus": os.cpu_count(),
         "steps": args.steps, "rows": rows,
         "fast_over_paper": speedups, "toy_reach_steps_per_s": toy}, indent=2) + "\n")
     print(f"wrote {out}")

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import peak
 import torch
+from timing import machine
 
 from seex.agent import load_agent_config, make_agent
 
@@ -72,7 +73,8 @@ def main() -> None:
         row = results[name]
         print(f"{name:>15}: page faults {row['faults']}, seconds "
               f"{[round(s, 2) for s in row['seconds']]}, peak {row['peak_mb']:.0f} MiB")
-    result = {"preset": args.preset, "agent": args.agent, "overrides": args.overrides,
+    result = {"machine": machine(),
+              "preset": args.preset, "agent": args.agent, "overrides": args.overrides,
               "threads": args.threads, "results": results}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=1))

@@ -3,8 +3,9 @@
 Two parts, each measured by another benchmark's own code:
 
 1. ``bench/update.py`` at ``--preset`` (``paper``) for SeeX, Dreamer and Plan2Explore in
-   ``--precision`` (bf16) on ``--device``: ms per update split into its phases, each agent's
-   peak memory (CUDA: the allocator's peak) and the ratios between the agents;
+   ``--precision`` (``auto``: bf16 on a card that computes it natively) on ``--device``: ms
+   per update split into its phases, each agent's peak memory (CUDA: the allocator's peak) and
+   the ratios between the agents;
 2. ``bench/pipeline.py``: a real ``seex pretrain`` of SeeX on ``--task`` with ``--envs``
    environment worker processes (collection overlaps the updates): frames/s, updates/s and the
    shares of time spent acting, stepping the environments and updating. The first quarter of
@@ -35,6 +36,7 @@ from pathlib import Path
 import pipeline
 import torch
 import update
+from timing import machine
 
 from seex.run.config import TrainConfig
 
@@ -50,7 +52,8 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--preset", default="paper", help="agent preset")
     parser.add_argument("--agents", nargs="+", default=AGENTS, help="agents of the update "
                         "part (bench/update.py's NAME[:REWARD][@KEY=VALUE...])")
-    parser.add_argument("--precision", default="bf16", help="bf16 | fp32 | fp16 (CUDA only)")
+    parser.add_argument("--precision", default="auto", help="auto (bf16 where native, else "
+                        "fp32) | bf16 | fp32 | fp16 (CUDA only)")
     parser.add_argument("--repeats", type=int, default=10, help="timed updates per agent")
     parser.add_argument("--warmup", type=int, default=3, help="untimed updates first")
     parser.add_argument("--threads", type=int, default=4, help="torch CPU threads")
@@ -132,7 +135,8 @@ def main(argv: list[str] | None = None) -> dict:
         pretraining = time_pretraining(args, Path(tmp))
     seconds["pipeline"] = time.perf_counter() - start - seconds["update"]
     seconds["total"] = time.perf_counter() - start
-    data = {"device_name": name, "device": args.device, "torch": torch.__version__,
+    data = {"device_name": name, "device": args.device, "machine": machine(args.device),
+            "torch": torch.__version__,
             "args": vars(args), **summary(args, updates, pretraining), "seconds": seconds,
             "update": updates, "pipeline": pretraining}
     target, hours = data["target"], data["pretrain_2m_hours"]

@@ -20,11 +20,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 from pathlib import Path
 
 import peak
 import torch
+from timing import machine
 from torch.utils.benchmark import Timer
 
 from seex.intrinsic.knn import dense_knn_distances, knn_distances
@@ -53,7 +53,7 @@ def main() -> None:
                              "memory": args.memory_mb}).timeit(1).median
     extra = peak.peak_mb(device) - before
     dense_mb = args.points**2 * 4 / 2**20
-    result = {"machine": platform.node(), "device": str(device), "points": args.points,
+    result = {"machine": machine(str(device)), "device": str(device), "points": args.points,
               "dims": args.dims, "k": args.k, "knn_memory_mb": args.memory_mb,
               "seconds": seconds, "peak_extra_mb": extra, "dense_matrix_mb": dense_mb,
               "max_abs_error_vs_dense": error, "checked_points": args.check}

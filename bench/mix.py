@@ -34,7 +34,7 @@ from pathlib import Path
 
 import torch
 import torch.nn.functional as F
-from timing import interleaved_ms
+from timing import interleaved_ms, machine
 
 from seex.nets.mix import mix_logits
 from seex.world_model.separated import MaskMixer, autograd_image_losses, mixed_image_losses
@@ -104,7 +104,8 @@ def main() -> None:
     ms = interleaved_ms({name: functools.partial(
         lambda f: f(endo, exo, weight, bias).backward(grad), function)
         for name, function in variants().items()}, args.repeats)
-    result = {"frames": args.frames, "threads": args.threads, "torch": torch.__version__,
+    result = {"machine": machine(),
+              "frames": args.frames, "threads": args.threads, "torch": torch.__version__,
               "ms_forward_backward": ms,
               "over_bmm": {name: value / ms["bmm"] for name, value in ms.items()}}
     for name, value in ms.items():

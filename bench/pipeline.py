@@ -27,7 +27,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
 import subprocess
 import sys
@@ -37,6 +36,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import torch
+from timing import machine
 
 from seex.run.logger import read_metrics
 
@@ -209,7 +209,7 @@ def main(argv: list[str] | None = None) -> dict:
             over_baseline[render] = row["fps"] / baseline["results"][render]["fps"]
             print(f"fps over baseline ({render}): {row['fps']:.1f} / "
                   f"{baseline['results'][render]['fps']:.1f} = {over_baseline[render]:.2f}x")
-    data = {"machine": platform.platform(), "torch_threads": torch.get_num_threads(),
+    data = {"machine": machine(), "torch_threads": torch.get_num_threads(),
             "commit": head_commit(), "args": vars(args), "results": rows, "fps_ratio": ratio,
             **({"baseline": baseline, "fps_over_baseline": over_baseline} if baseline else {})}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)

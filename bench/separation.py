@@ -34,6 +34,7 @@ import time
 from pathlib import Path
 
 import torch
+from timing import machine
 
 from seex.agent import load_agent_config, make_agent
 from seex.analysis.separation import (
@@ -179,7 +180,8 @@ def main() -> None:
         torch.save(agent.state_dict(), args.checkpoint)
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(json.dumps({"args": vars(args), "curve": curve}, indent=1))
+        Path(args.out).write_text(json.dumps({"machine": machine(), "args": vars(args),
+                                              "curve": curve}, indent=1))
     if args.check:
         sys.exit(check(curve[-1], args.zero_actions))
 

@@ -14,6 +14,14 @@ from typing import Any
 import torch
 from torch.utils.benchmark import Timer
 
+from seex.machine import describe
+
+
+def machine(device: str = "cpu") -> dict:
+    """Where a benchmark ran, for its JSON: :func:`seex.machine.describe` (CPU model, cores,
+    native bf16, torch) and this process's torch threads."""
+    return {**describe(str(device)), "torch_threads": torch.get_num_threads()}
+
 
 def interleaved_ms(functions: dict[str, Callable[[], Any]], repeats: int) -> dict[str, float]:
     """Median milliseconds of one call of each function over ``repeats`` turns."""

@@ -53,7 +53,6 @@ import contextlib
 import functools
 import json
 import multiprocessing
-import platform
 import statistics
 import time
 from pathlib import Path
@@ -61,6 +60,7 @@ from pathlib import Path
 import numpy as np
 import peak
 import torch
+from timing import machine
 
 from seex.agent import agent_names, load_agent_config, make_agent
 
@@ -220,14 +220,14 @@ def measure_round(preset: str, specs: list[str], args: argparse.Namespace,
         for spec, (agent, batch, reward, *_) in built.items():
             runs[spec].append(timed_update(agent, batch, reward))
     rows = {}
-    for spec, (_, _, reward, config, overrides) in built.items():
+    for spec, (agent, _, reward, config, overrides) in built.items():
         median = {key: statistics.median(run[key] for run in runs[spec])
                   for key in runs[spec][0]}
         rows[spec] = {
             "ms_per_update": median["total"],
             **{f"ms_{key}": value for key, value in median.items() if key != "total"},
             "peak_mb": peaks[spec][0], "peak_source": peaks[spec][1],
-            "precision": config.precision, "batch": [config.batch_size, config.batch_length],
+            "precision": agent.precision, "batch": [config.batch_size, config.batch_length],
             "reward": reward, "overrides": overrides, "repeats": args.repeats,
             "warmup": args.warmup}
     del built
@@ -254,14 +254,6 @@ def ratios(results: dict[str, dict[str, dict]]) -> dict[str, dict[str, float]]:
     return out
 
 
-def machine(device: str, threads: int) -> str:
-    """A one-line description of where this ran."""
-    if device.startswith("cuda"):
-        return f"{torch.cuda.get_device_name(torch.device(device))}, torch {torch.__version__}"
-    return (f"{platform.processor() or platform.machine()}, {threads} torch threads, "
-            f"torch {torch.__version__}")
-
-
 def previous_results(path: Path, where: str) -> dict[str, dict[str, dict]]:
     """The results of an earlier run written to ``path`` on the same machine, else none."""
     try:
@@ -278,7 +270,7 @@ def main(argv: list[str] | None = None) -> dict:
     """Time every (preset, agent), print a table and the ratios, write JSON; returns it."""
     args = parse(argv)
     torch.set_num_threads(args.threads)
-    where, out = machine(args.device, args.threads), Path(args.out)
+    where, out = machine(args.device), Path(args.out)
     results = previous_results(out, where) if args.merge else {}
     print(f"{'preset':<7}{'agent':<26}{'ms/update':>10}{'wm':>9}{'intr':>8}{'reward':>8}"
           f"{'behav':>9}{'peak MB':>9}")

@@ -13,8 +13,10 @@ from pathlib import Path
 import pytest
 
 from seex.agent import agent_names
+from seex.machine import resolve_precision
 
 ROOT = Path(__file__).resolve().parents[1]
+MACHINE = {"cpu", "cores", "cpu_native_bf16", "torch", "torch_threads"}
 
 
 def run_bench(script: str, out: Path, *args: str, timeout: float = 300) -> dict:
@@ -26,7 +28,9 @@ def run_bench(script: str, out: Path, *args: str, timeout: float = 300) -> dict:
                              "--out", str(out)], cwd=ROOT, env=env, capture_output=True,
                             text=True, timeout=timeout)
     assert result.returncode == 0, result.stdout + result.stderr
-    return json.loads(out.read_text())
+    data = json.loads(out.read_text())
+    assert MACHINE <= set(data["machine"]), data["machine"]  # every number names its machine
+    return data
 
 
 def positive(value) -> bool:
@@ -238,7 +242,7 @@ def test_gpu_bench_cpu_path_times_the_updates_and_a_pretraining_with_workers(tmp
     rows = data["update"]["results"]["debug"]
     assert set(rows) == {"seex", "dreamer", "plan2explore"}
     for spec, row in rows.items():
-        assert row["precision"] == "bf16", spec
+        assert row["precision"] == resolve_precision("auto", "cpu")[0], spec  # never "auto"
         for key in ("ms_per_update", "ms_world_model", "ms_behavior", "peak_mb"):
             assert positive(row[key]), (spec, key, row[key])
     assert positive(data["update"]["seex_over_dreamer"]["debug"])

@@ -98,8 +98,8 @@ def execute(cfg, phase, kind: str, source: Snapshot | None = None) -> dict[str, 
         if rundir.prepare(run_dir, resolved, kind) == "done":
             print(f"seex {kind}: {run_dir} already holds a finished run; nothing to do")
             return json.loads(rundir.final_file(run_dir, kind).read_text())
-        print(f"seex {kind}: precision {cfg.agent.precision} ({reason})", file=sys.stderr)
         run = make_run(cfg, run_dir, resolved, kind, source)
+        print(f"seex {kind}: precision {cfg.agent.precision} ({reason})", file=sys.stderr)
         run.logger.header(run.counters.frame, {"machine": describe(device(cfg.device)),
                                                "precision": cfg.agent.precision,
                                                "precision_reason": reason})

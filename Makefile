@@ -5,7 +5,8 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 GL_PKGS := libegl1 libgl1 libgles2 libgl1-mesa-dri libosmesa6
 
-.PHONY: setup gl test test-fast demo study lint bench bench-gpu bench-separation bench-separation-check clean
+.PHONY: setup gl test test-fast demo study lint bench bench-gpu bench-separation bench-separation-check \
+  bench-separation-objects clean
 
 setup: gl $(STAMP)
 
@@ -93,6 +94,14 @@ bench-separation-check: setup
 	$(BIN)/python bench/separation.py --threads 2 --updates 700 --eval-every 700 --check
 	$(BIN)/python bench/separation.py --threads 2 --updates 700 --eval-every 700 --zero-actions \
 	  --check
+
+# The learning criterion of the separation (a benchmark, not a test: 500 small-preset updates
+# take 12 minutes of one core of a CPU without native bf16): after 500 updates with Exo-Rec
+# ramped in over updates 100-200, the mask takes the two moving discs (IoU >= 0.5) and leaves
+# the video (mask area <= 0.25). Exits 1 while it is not met.
+bench-separation-objects: setup
+	$(BIN)/python bench/separation.py --threads 1 --updates 500 --eval-every 500 --target objects \
+	  --check world_model.separation_delay=100 world_model.separation_ramp=100
 
 lint: setup
 	$(BIN)/ruff check seex tests bench

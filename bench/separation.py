@@ -15,6 +15,9 @@ the schedules), so that later phases can be tried from one trained model. ``--ch
 research target on the final row and exits 1 when it is not met: the mask picks the agent (IoU
 ≥ 0.5 and ≥ 5 × the all-ones mask's) and not its look-alike (IoU with it ≤ 0.2); with
 ``--zero-actions`` the target is the opposite, the control must not separate.
+``--target objects`` checks the weaker property instead (with or without ``--zero-actions``),
+that the mask takes the moving objects (the agent and its look-alike together: IoU ≥ 0.5) and
+leaves the video to the exogenous branch (mask area ≤ 0.25): ``make bench-separation-objects``.
 
     python bench/separation.py --preset small --minutes 30
     python bench/separation.py --preset small --updates 1500 --zero-actions
@@ -85,6 +88,10 @@ def parse() -> argparse.Namespace:
                         "sizes; overrides of loss weights and schedules may differ)")
     parser.add_argument("--check", action="store_true", help="exit 1 unless the final row "
                         "meets the research target (see above)")
+    parser.add_argument("--target", default="agent", choices=TARGETS,
+                        help="what --check scores: agent (the mask takes the agent, not its "
+                             "look-alike) | objects (the mask takes the moving objects and "
+                             "leaves the video)")
     parser.add_argument("overrides", nargs="*", help="agent config overrides key=value")
     return parser.parse_args()
 
@@ -95,8 +102,22 @@ def separates(scores: dict[str, float]) -> bool:
             and scores.get("distractor_iou", 0.0) <= 0.2)
 
 
-def check(row: dict[str, float], zero_actions: bool) -> int:
+def takes_the_objects(scores: dict[str, float]) -> bool:
+    """The weaker target: the mask takes both moving objects and leaves the video to s⁻."""
+    return scores["objects_iou"] >= 0.5 and scores["mask_area"] <= 0.25
+
+
+TARGETS = ("agent", "objects")
+
+
+def check(row: dict[str, float], zero_actions: bool, target: str = "agent") -> int:
     """Print whether ``row`` meets the target (the control's: not to separate); 0 if so."""
+    if target == "objects":  # both objects move with or without the actions: no control
+        met = takes_the_objects(row)
+        print(f"check at update {row['updates']}: IoU with the moving objects "
+              f"{row['objects_iou']:.3f} (target >= 0.5), mask area {row['mask_area']:.3f} "
+              f"(target <= 0.25) -> {'target met' if met else 'target NOT met'}")
+        return 0 if met else 1
     met = separates(row) != zero_actions
     print(f"check at update {row['updates']}: mask IoU {row['mask_iou']:.3f} (target >= 0.5 and "
           f">= 5 x all-ones {row['agent_area']:.3f}), look-alike IoU "
@@ -183,7 +204,7 @@ def main() -> None:
         Path(args.out).write_text(json.dumps({"machine": machine(), "args": vars(args),
                                               "curve": curve}, indent=1))
     if args.check:
-        sys.exit(check(curve[-1], args.zero_actions))
+        sys.exit(check(curve[-1], args.zero_actions, args.target))
 
 
 if __name__ == "__main__":

@@ -86,20 +86,11 @@ def test_separation_needs_the_separated_world_model(toy):
         separation_scores(agent, toy, episodes=1, seed=0)
 
 
-# The learning test: one SeeX world model, trained once for the session on toy_reach at the small
-# preset (tests/conftest.py, ``separation_run``), shared by every assertion on a trained model.
-# Measured on it: the mask takes the two moving discs and leaves the video to the exo branch. It
-# does not yet tell the agent from its look-alike; that research target is a benchmark criterion,
-# not a test: ``make bench-separation-check`` (``bench/separation.py --check``, and with
-# ``--zero-actions`` for the control).
-@pytest.mark.slow
-def test_mask_takes_the_moving_objects_and_leaves_the_video(separation_run):
-    scores = separation_run.scores
-    # measured: 0.63 (an all-ones mask scores the objects' area, ≈ 0.12; untrained ≈ 0.02)
-    assert scores["objects_iou"] >= 0.5, scores
-    assert scores["mask_area"] <= 0.25, scores  # the video background stays with s-
-
-
+# Learning is a benchmark criterion, not a test (500 ``small`` updates are 12 minutes of one core
+# without native bf16): ``make bench-separation-objects`` (the mask takes the two moving discs and
+# leaves the video) and ``make bench-separation-check`` (it takes the agent and not its
+# look-alike, and the zero-action control does not). The test below runs that benchmark, its
+# criteria included, at the debug preset.
 def test_separation_benchmark_runs_at_a_tiny_size(tmp_path):
     """``bench/separation.py`` end to end at the debug preset: the curve's rows and a strip."""
     import json

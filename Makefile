@@ -42,7 +42,8 @@ demo: setup
 	$(BIN)/seex demo
 
 # The paper's claims in miniature (docs/results.md): runs, analyses and report into
-# results/cpu_study/; resumable (run it again to continue). 78 minutes on 2 cores (measured).
+# results/cpu_study/; resumable (run it again to continue). 78 minutes on 2 cores with native bf16
+# (measured; docs/results.md).
 study: setup
 	$(BIN)/seex study
 
@@ -96,7 +97,7 @@ bench-separation-check: setup
 	  --check
 
 # The learning criterion of the separation (a benchmark, not a test: 500 small-preset updates
-# take 12 minutes of one core of a CPU without native bf16): after 500 updates with Exo-Rec
+# take 11 minutes of one core of a CPU without native bf16): after 500 updates with Exo-Rec
 # ramped in over updates 100-200, the mask takes the two moving discs (IoU >= 0.5) and leaves
 # the video (mask area <= 0.25). Exits 1 while it is not met.
 bench-separation-objects: setup

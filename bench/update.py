@@ -209,15 +209,18 @@ def _peak_here(preset: str, spec: str, args: argparse.Namespace) -> tuple[float,
 def measure_round(preset: str, specs: list[str], args: argparse.Namespace,
                   peaks: dict[str, tuple[float, str]]) -> dict[str, dict]:
     """One round: every agent built and warmed up, then their timed updates in turn (agent 1,
-    agent 2, …, agent 1, …) so that the machine's drift hits every agent alike; median phase
-    times per agent, with the peak memory measured for it alone (``peaks``)."""
+    agent 2, …, agent 1, …, the first place rotating) so that the machine's drift hits every
+    agent alike; median phase times per agent, with the peak memory measured for it alone
+    (``peaks``)."""
     built = {spec: build(preset, spec, args) for spec in specs}
     for agent, batch, reward, *_ in built.values():
         for _ in range(args.warmup):
             timed_update(agent, batch, reward)
     runs: dict[str, list[dict]] = {spec: [] for spec in specs}
-    for _ in range(args.repeats):
-        for spec, (agent, batch, reward, *_) in built.items():
+    order = list(built.items())
+    for repeat in range(args.repeats):  # who goes first rotates: two identical agents were
+        turn = repeat % len(order)      # 7-13 % apart when the same one always went first
+        for spec, (agent, batch, reward, *_) in order[turn:] + order[:turn]:
             runs[spec].append(timed_update(agent, batch, reward))
     rows = {}
     for spec, (agent, _, reward, config, overrides) in built.items():
@@ -240,6 +243,12 @@ RATIOS = {  # name: (numerator, denominator, the timings compared)
     "seex_over_plan2explore": ("seex", "plan2explore", ("ms_per_update",)),
     "intrinsic_k10_over_k5": (K10, "seex", ("ms_intrinsic", "ms_intrinsic_reward")),
     "update_k10_over_k5": (K10, "seex", ("ms_per_update",)),
+    # the default precision (auto) against fp32 and bf16 given: auto's choice, measured
+    "seex_default_over_fp32": ("seex", "seex@precision=fp32", ("ms_per_update",)),
+    "seex_default_over_bf16": ("seex", "seex@precision=bf16", ("ms_per_update",)),
+    "seex_bf16_over_fp32": ("seex@precision=bf16", "seex@precision=fp32", ("ms_per_update",)),
+    "dreamer_bf16_over_fp32": ("dreamer@precision=bf16", "dreamer@precision=fp32",
+                               ("ms_per_update",)),
 }
 
 

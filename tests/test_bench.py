@@ -218,8 +218,8 @@ def test_update_round_times_the_agents_in_turn(monkeypatch):
     rows = update.measure_round("debug", args.agents, args, {"seex": (1.0, "x"),
                                                              "dreamer": (2.0, "x")})
     first, second = order[0], order[1]
-    assert first != second
-    assert order == [first, second] + [first, second] * 3  # warm-ups, then alternating
+    assert first != second  # warm-ups, then in turn, who goes first rotating
+    assert order == [first, second] + [first, second, second, first, first, second]
     assert rows["seex"]["peak_mb"] == 1.0 and rows["dreamer"]["peak_mb"] == 2.0
     assert rows["seex"]["repeats"] == 3 and positive(rows["dreamer"]["ms_per_update"])
 

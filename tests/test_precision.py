@@ -112,3 +112,13 @@ def test_a_bf16_snapshot_fine_tunes_on_a_cpu_without_it(cpu_bf16, tmp_path, caps
     assert main(["pretrain", "agent=dreamer", *TOY, "frames=300", "train.train_every=50",
                  "snapshots=[]", f"run_dir={pretrain}"]) == 0
     assert "already holds a finished run" in capsys.readouterr().out
+
+
+def test_version_names_the_machine_and_what_auto_resolves_to(capsys):
+    assert main(["--version"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    info = json.loads(out[-1])
+    assert {"cpu", "cores", "cpu_native_bf16", "torch", "seex"} <= set(info)
+    assert info["cpu"] == machine.cpu_model() and info["cpu"] in out[0]
+    expected = "bf16" if info["cpu_native_bf16"] else "fp32"
+    assert out[1].startswith(f"precision=auto on cpu: {expected} (auto:"), out[1]

@@ -33,7 +33,7 @@ from seex.errors import SeexError
 PRECISIONS = ("auto", "fp32", "bf16", "fp16")
 #: The slowdown of bf16 autocast over fp32 measured on a CPU without native bf16 (``small``
 #: SeeX update, docs/benchmarks.md): what the warning for an explicit ``precision=bf16`` says.
-CPU_EMULATED_BF16_SLOWDOWN = "about 10-13x"
+CPU_EMULATED_BF16_SLOWDOWN = "about 10-14x"
 #: ``ONEDNN_MAX_CPU_ISA`` values (prefixes) that still allow oneDNN's native bf16 kernels.
 _BF16_ISAS = ("ALL", "DEFAULT", "AVX512_CORE_BF16", "AVX512_CORE_FP16", "AVX512_CORE_AMX",
               "AVX10")

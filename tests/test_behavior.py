@@ -147,6 +147,31 @@ def test_prepared_batch_is_unchanged_by_behaviour():
     torch.testing.assert_close(data.image, image)
 
 
+
+def test_policy_metrics_average_the_imagined_steps_distributions():
+    from seex.behavior.actor_critic import policy_metrics
+    from seex.nets.distributions import TruncNormal, action_entropy
+
+    steps = [TruncNormal(torch.tensor([[0.5, -1.0]]), torch.tensor([[0.2, 0.4]])),
+             TruncNormal(torch.tensor([[0.0, 0.25]]), torch.tensor([[0.6, 0.8]]))]
+    metrics = policy_metrics(steps)
+    assert metrics["actor/mean_abs"].item() == pytest.approx((0.5 + 1.0 + 0.0 + 0.25) / 4)
+    assert metrics["actor/std"].item() == pytest.approx(0.5)
+    entropies = torch.cat([action_entropy(step) for step in steps])
+    assert metrics["actor/action_entropy"].item() == pytest.approx(entropies.mean().item())
+
+
+@pytest.mark.parametrize("dist", ["tanh_normal", "trunc_normal"])
+def test_an_update_reports_the_policy_and_the_reward_norm(dist):
+    model = agent("seex", f"behavior.actor_dist={dist}")
+    metrics = model.update(fake_batch())
+    assert metrics["intrinsic/norm_magnitude"] == pytest.approx(
+        model.intrinsic.norm.magnitude.item())
+    assert metrics["intrinsic/norm_magnitude"] != 1.0  # the batch was folded in
+    assert metrics["actor/std"] == pytest.approx(1.1, abs=0.3)  # both start near 1.1
+    assert 0.0 < metrics["actor/action_entropy"] < math.log(20)
+    assert "intrinsic/norm_magnitude" not in agent("dreamer").update(fake_batch())
+
 def test_trunc_normal_actor_keeps_its_mean_in_the_box_and_its_std_above_the_floor():
     from seex.behavior.actor_critic import Actor
     from seex.errors import SeexError

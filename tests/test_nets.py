@@ -7,8 +7,10 @@ import torch
 
 from seex.nets import MLP, ConvDecoder, ConvEncoder, EnsembleLinear, EnsembleMLP
 from seex.nets.distributions import (
+    ACTION_BINS,
     TanhNormal,
     TruncNormal,
+    action_entropy,
     categorical_kl,
     categorical_logits,
     gaussian_nll,
@@ -148,6 +150,29 @@ def test_tanh_normal_log_prob_matches_torch_transformed_distribution():
     assert (action.abs() < 1).all()
     torch.testing.assert_close(TanhNormal(mean, std).mode(), torch.tanh(mean))
 
+
+
+@pytest.mark.parametrize("kind", [TanhNormal, TruncNormal])
+def test_action_entropy_is_the_entropy_of_the_sampled_actions_histogram(kind):
+    """The closed form against 400k sampled (squashed or clipped) actions per distribution: the
+    plug-in estimate's standard error is about sqrt(Var[ln p] / n) ≤ 0.002 nats."""
+    torch.manual_seed(0)
+    mean = torch.tensor([0.0, 0.9, -2.0 if kind is TanhNormal else -1.0, 0.3])
+    std = torch.tensor([1.1, 0.1, 0.5, 2.0])
+    exact = action_entropy(kind(mean, std))
+    actions = kind(mean.expand(400_000, -1), std.expand(400_000, -1)).rsample()[0]
+    for dim in range(4):
+        counts = torch.histc(actions[:, dim], ACTION_BINS, -1.0, 1.0)
+        p = counts[counts > 0] / counts.sum()
+        assert exact[dim].item() == pytest.approx(-(p * p.log()).sum().item(), abs=6e-3), dim
+    assert (exact >= 0).all() and (exact <= math.log(ACTION_BINS)).all()
+
+
+def test_action_entropy_is_zero_when_every_action_sits_at_a_bound():
+    saturated = action_entropy(TruncNormal(torch.tensor([1.0, -1.0]), torch.tensor([1e-3] * 2)))
+    torch.testing.assert_close(saturated, torch.zeros(2), atol=1e-4, rtol=0)
+    squashed = action_entropy(TanhNormal(torch.tensor([5.0]), torch.tensor([0.1])))
+    assert squashed.item() < 1e-3
 
 def test_decoder_first_layer_equals_its_transposed_conv():
     decoder = ConvDecoder(10, depth=4, outputs=6)

@@ -29,6 +29,7 @@ from torch import Tensor, nn
 
 from seex.agent.config import AgentConfig
 from seex.behavior.actor_critic import ActorCritic, with_skill
+from seex.behavior.returns import StreamNorm
 from seex.errors import SeexError
 from seex.intrinsic import registry
 from seex.intrinsic.skills import Skills
@@ -140,6 +141,8 @@ class Agent(nn.Module):
             if reward == "intrinsic" and self.intrinsic is not None:
                 metrics |= self.train_intrinsic(data, output, skill)
             metrics |= self.train_behavior(output, reward, skill)
+            if reward == "intrinsic":
+                metrics |= self.reward_norm()
         self.updates += 1
         return to_floats(metrics)
 
@@ -190,6 +193,16 @@ class Agent(nn.Module):
             label, frozen = self.world_model.imagined_reward, ()
         with self.autocast():
             return self.behavior.update(self.world_model, start, label, frozen, skill=starts)
+
+    def reward_norm(self) -> dict[str, Tensor]:
+        """``intrinsic/norm_magnitude``: the running mean of the raw intrinsic reward's
+        magnitude that divides it (the plug-in's ``norm``, a :class:`StreamNorm`: disagreement,
+        ICM, RND, LBS), after this update's imagination folded its batch in; nothing for
+        plug-ins without one (APT and APS scale kNN distances instead, DIAYN not at all)."""
+        norm = getattr(self.intrinsic, "norm", None)
+        if not isinstance(norm, StreamNorm):
+            return {}
+        return {"intrinsic/norm_magnitude": norm.magnitude.detach()}
 
     # ------------------------------------------------------------------------ acting
     @torch.no_grad()

@@ -25,7 +25,7 @@ from torch import Tensor, nn
 from seex.behavior.returns import discount_weights, lambda_returns
 from seex.errors import SeexError
 from seex.nets import MLP
-from seex.nets.distributions import TanhNormal, TruncNormal
+from seex.nets.distributions import TanhNormal, TruncNormal, action_entropy
 from seex.nets.optim import Optimizer, frozen
 from seex.types import Imagined, State
 
@@ -122,13 +122,14 @@ class ActorCritic(nn.Module):
                 ``feat ⊕ skill``; ``None`` for the other methods.
 
         Returns:
-            detached scalar metrics under ``behavior/``, ``actor/``, ``critic/``.
+            detached scalar metrics under ``behavior/``, ``actor/`` (with the policy's
+            :func:`policy_metrics`), ``critic/``.
         """
         if int(self.updates) % self.config.target_every == 0:
             self.critic_target.load_state_dict(self.critic.state_dict())
         self.updates += 1
         with frozen(world_model, *frozen_modules):
-            imagined, log_prob = self._imagine(world_model, start, skill)
+            imagined, log_prob, policies = self._imagine(world_model, start, skill)
             feat = with_skill(imagined.policy_feat(), skill)
             rewards = reward(imagined).float()
             value = self.critic_target(feat).squeeze(-1).float()
@@ -145,24 +146,46 @@ class ActorCritic(nn.Module):
                     "behavior/return": returns.mean().detach(),
                     "behavior/entropy": entropy.mean().detach(),
                     "behavior/value": predicted.mean().detach()}
-        return metrics
+        return metrics | policy_metrics(policies)
 
     def _imagine(self, world_model: WorldModel,
-                 start: dict[str, State], skill: Tensor | None) -> tuple[Imagined, Tensor]:
+                 start: dict[str, State], skill: Tensor | None
+                 ) -> tuple[Imagined, Tensor, list[TanhNormal | TruncNormal]]:
         log_probs: list[Tensor] = []
+        policies: list[TanhNormal | TruncNormal] = []
 
         def policy(feat: Tensor) -> Tensor:
-            action, log_prob = self.actor(with_skill(feat, skill)).rsample()
+            distribution = self.actor(with_skill(feat, skill))
+            action, log_prob = distribution.rsample()
             log_probs.append(log_prob)
+            policies.append(distribution)
             return action
 
         imagined = world_model.imagine(start, self.config.horizon, policy, self.both)
-        return imagined, torch.stack(log_probs, 1)
+        return imagined, torch.stack(log_probs, 1), policies
 
     def act(self, feat: Tensor, sample: bool) -> Tensor:
         """An action ``[N, A]`` for features ``[N, F]``: a sample, or the mean (``tanh(μ)``)."""
         distribution = self.actor(feat)
         return distribution.rsample()[0] if sample else distribution.mode()
+
+
+@torch.no_grad()
+def policy_metrics(policies: list[TanhNormal | TruncNormal]) -> dict[str, Tensor]:
+    """What the actor's distributions along imagined trajectories (one per step, ``[N, A]``
+    each) say about its behaviour, averaged over starts, steps and action dimensions:
+
+    * ``actor/mean_abs``: ``|μ|`` of the Normal (before the squash for ``tanh_normal``, whose
+      ``μ`` lies in [-5, 5]; in [-1, 1] for ``trunc_normal``);
+    * ``actor/std``: the Normal's ``σ``;
+    * ``actor/action_entropy``: :func:`~seex.nets.distributions.action_entropy`, nats per
+      action dimension (``ln 20`` ≈ 3.00 for uniform random actions), comparable across both
+      distributions.
+    """
+    mean, std = (torch.stack([getattr(p, name) for p in policies], 1) for name in ("mean", "std"))
+    joined = type(policies[0])(mean, std)
+    return {"actor/mean_abs": joined.mean.abs().mean(), "actor/std": joined.std.mean(),
+            "actor/action_entropy": action_entropy(joined).mean()}
 
 
 def with_skill(feat: Tensor, skill: Tensor | None) -> Tensor:

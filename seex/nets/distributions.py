@@ -8,7 +8,8 @@
 * :class:`TanhNormal` and :class:`TruncNormal` are the actor's two distributions: a Normal
   squashed by ``tanh``, and URLB-pixels' ``trunc_normal`` (a Normal around ``tanh(x)``, its
   samples clipped to the action box). ``rsample`` of both returns the action and a log-density
-  whose negative is the entropy bonus.
+  whose negative is the entropy bonus; ``action_cdf`` gives both the same footing in action
+  space, for :func:`action_entropy`.
 """
 
 from __future__ import annotations
@@ -76,6 +77,30 @@ def gaussian_nll(target: Tensor, mean: Tensor, dims: int) -> Tensor:
     return 0.5 * error.flatten(-dims).sum(-1)
 
 
+#: Bins per action dimension of :func:`action_entropy`: width 0.1 on [-1, 1].
+ACTION_BINS = 20
+
+
+def action_entropy(policy: TanhNormal | TruncNormal, bins: int = ACTION_BINS) -> Tensor:
+    """Entropy (nats) of each action dimension put into ``bins`` equal bins of [-1, 1]:
+    ``[..., A]`` parameters → ``[..., A]``, in ``[0, ln bins]``.
+
+    One number for both actor distributions, in action space. Their own entropies are not
+    comparable: a clipped Normal has atoms at the bounds (its differential entropy is -∞),
+    ``TruncNormal``'s bonus is the unclipped Normal's (unchanged however much mass the clip
+    piles on a bound), and ``TanhNormal``'s is a one-sample estimate that falls without limit
+    as actions pile up at ±1. Binned, both are exact (closed form from ``μ`` and ``σ``, which
+    the actor's update already computes: no sampling, no extra forward pass), bounded, equal
+    to ``ln bins`` for uniform random actions, and near 0 when every action lands in the bin
+    next to a bound — the saturation this measures.
+    """
+    inner = torch.linspace(-1.0, 1.0, bins + 1, device=policy.mean.device)[1:-1]
+    cdf = policy.action_cdf(inner)
+    edge = cdf.new_zeros(*cdf.shape[:-1], 1)
+    probs = torch.cat([edge, cdf, edge + 1.0], -1).diff(dim=-1).clamp(min=0.0)
+    return -(probs * probs.clamp(min=1e-12).log()).sum(-1)
+
+
 class TanhNormal:
     """A Normal over pre-squash actions ``u`` mapped to ``a = tanh(u)`` in (-1, 1).
 
@@ -102,6 +127,11 @@ class TanhNormal:
     def mode(self) -> Tensor:
         """The squashed mean ``tanh(mean)`` ``[..., A]`` (the evaluation action)."""
         return torch.tanh(self.mean)
+
+    def action_cdf(self, points: Tensor) -> Tensor:
+        """``P(a ≤ x)`` at points ``x [P]`` inside (-1, 1): ``[..., A, P]``."""
+        z = (torch.atanh(points) - self.mean[..., None]) / self.std[..., None]
+        return torch.special.ndtr(z)
 
 
 class TruncNormal:
@@ -137,3 +167,8 @@ class TruncNormal:
     def mode(self) -> Tensor:
         """The mean ``[..., A]`` (the evaluation action)."""
         return self.mean
+
+    def action_cdf(self, points: Tensor) -> Tensor:
+        """``P(a ≤ x)`` of the clipped action at points ``x [P]`` inside (-1, 1):
+        ``[..., A, P]`` (the clipped mass sits at the bounds, outside every such point)."""
+        return torch.special.ndtr((points - self.mean[..., None]) / self.std[..., None])

@@ -6,11 +6,18 @@ frames, whether snapshots or evaluations are due); :func:`train` reads like the 
     until the frame budget is spent:
         act (random / pre-trained actor during the seed frames, the agent after), step, store
         every `train_every` frames after the seed frames: one agent update on a replay batch
-        every `log_every` frames: a metrics line; at snapshot frames: a snapshot
+        every `log_every` frames: a metrics line (means over the window); at snapshot frames:
+        a snapshot
         every `eval_every` frames (fine-tuning): evaluate; every `media_every`: a strip PNG
         at an episode end after `checkpoint_every` frames: a resumable checkpoint
 
 Frames are environment frames (agent steps × action repeat), as in URLB.
+
+A metrics line holds the mean of every update metric over the updates of its window (since the
+previous line; a line with none has none), and, over the window's actions after the seed
+frames, ``<phase>/action/mean_abs`` (mean ``|a|`` over action components) and
+``<phase>/action/saturated`` (the share of components with ``|a| >`` :data:`SATURATED`). A
+resumed run's first window starts at the checkpoint.
 """
 
 from __future__ import annotations
@@ -38,6 +45,8 @@ from seex.run.media import write_strip
 #: physics initialisation or a video offset.
 SEED_STRIDE = 1_000_003
 SEED_OFFSETS = {"pretrain": 0, "finetune": 250_000, "eval": 500_000, "baseline": 900_000}
+#: An action component beyond this magnitude counts as saturated (at the bound of [-1, 1]).
+SATURATED = 0.99
 
 
 def episode_seed(run_seed: int, use: str, index: int) -> int:
@@ -61,6 +70,33 @@ class Every:
         crossed = frame // self.period - self.last // self.period
         self.last = frame
         return max(crossed, 0)
+
+
+class Window:
+    """Weighted means of named values over a logging window; :meth:`means` empties it."""
+
+    def __init__(self):
+        self.sums: dict[str, float] = {}
+        self.weights: dict[str, float] = {}
+
+    def add(self, values: dict[str, float], weight: float = 1.0) -> None:
+        """Fold ``values`` in, each counting ``weight`` times."""
+        for key, value in values.items():
+            self.sums[key] = self.sums.get(key, 0.0) + weight * value
+            self.weights[key] = self.weights.get(key, 0.0) + weight
+
+    def means(self) -> dict[str, float]:
+        """The mean of each value since the last call."""
+        means = {key: total / self.weights[key] for key, total in self.sums.items()}
+        self.sums, self.weights = {}, {}
+        return means
+
+
+def action_metrics(actions: np.ndarray, phase: str) -> dict[str, float]:
+    """Mean ``|a|`` and the share of saturated components of actions ``[N, A]``."""
+    magnitude = np.abs(actions)
+    return {f"{phase}/action/mean_abs": float(magnitude.mean()),
+            f"{phase}/action/saturated": float((magnitude > SATURATED).mean())}
 
 
 class Until:
@@ -149,8 +185,7 @@ def train(run: Run, phase: Phase) -> None:
         cfg.media_every, start)
     evaluate = Every(cfg.eval_every if phase.evaluate else 0, start)
     checkpoint_due = Every(cfg.checkpoint_every, start)
-    pending_checkpoint, until = False, Until(phase.frames)
-    metrics: dict[str, float] = {}
+    pending_checkpoint, until, window = False, Until(phase.frames), Window()
     episodes = [_Episode(run, worker, phase.name) for worker in range(run.env.size)]
     state, clock, step = None, _Clock(c.frame, c.updates), run.env.size * run.action_repeat
     while until(c.frame):
@@ -158,18 +193,20 @@ def train(run: Run, phase: Phase) -> None:
         with clock.timing("act"):
             actions, state, extras = _act(run, phase, episodes, state, seeding)
         run.env.step_async(actions)
+        if not seeding:
+            window.add(action_metrics(actions, phase.name), weight=actions.size)
         c.frame += step
         for _ in range(update.count(c.frame)):
             if not seeding and run.replay.can_sample():
                 with clock.timing("update"):
-                    metrics = _update(run, phase)
+                    window.add(_update(run, phase))
         with clock.timing("env"):
             results = run.env.step_wait()
         ended = [e for i, (e, result) in enumerate(zip(episodes, results, strict=True))
                  if e.record(actions[i], result, cfg.max_episode_frames,
                              {key: value[i] for key, value in extras.items()})]
         if log(c.frame):
-            run.logger.write(c.frame, {**metrics, **clock.perf(c.frame, c.updates)})
+            run.logger.write(c.frame, {**window.means(), **clock.perf(c.frame, c.updates)})
         if phase.evaluate and evaluate(c.frame):
             evaluation(run, phase)
         if media(c.frame) and run.replay.can_sample():

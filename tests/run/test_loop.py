@@ -151,3 +151,35 @@ def test_agent_extras_are_stored_with_each_step(tmp_path):
     first, second = run.replay.episode(0)["skill"], run.replay.episode(1)["skill"]
     assert first.shape == (41, 2) and (first[0] == 0).all()  # nothing chose o_0's action
     assert (first[1:] == [1.0, 0.0]).all() and (second[1:] == [0.0, 1.0]).all()
+
+
+class SaturatedAgent(FakeAgent):
+    """Acts with one component at the bound and one inside it."""
+
+    def act(self, obs, state, mode):
+        return np.asarray([[1.0, -0.2]], np.float32), state
+
+
+def test_metrics_lines_hold_window_means_and_the_actions_after_the_seed_frames(tmp_path):
+    run = _run(tmp_path)
+    run.agent = SaturatedAgent()
+    phase = loop.Phase("pretrain", frames=150, reward="intrinsic", seed_policy="random")
+    loop.train(run, phase)
+    run.logger.close()
+    lines = {line["frame"]: line for line in read_metrics(tmp_path) if "perf/fps" in line}
+    assert "pretrain/wm/loss" not in lines[50] and "pretrain/action/mean_abs" not in lines[50]
+    # updates 1 ... 8 happen at frames 65 ... 100, updates 9 ... 18 at 105 ... 150; the fake's
+    # metric is the update's number
+    assert lines[100]["pretrain/wm/loss"] == pytest.approx(4.5)
+    assert lines[150]["pretrain/wm/loss"] == pytest.approx(13.5)
+    for frame in (100, 150):  # the agent's actions only: random ones before frame 60
+        assert lines[frame]["pretrain/action/mean_abs"] == pytest.approx(0.6)
+        assert lines[frame]["pretrain/action/saturated"] == 0.5
+
+
+def test_window_weighs_each_value():
+    window = loop.Window()
+    window.add({"a": 1.0, "b": 4.0})
+    window.add({"a": 4.0}, weight=3.0)
+    assert window.means() == {"a": pytest.approx(13.0 / 4.0), "b": 4.0}
+    assert window.means() == {}

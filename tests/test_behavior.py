@@ -150,15 +150,17 @@ def test_prepared_batch_is_unchanged_by_behaviour():
 
 def test_policy_metrics_average_the_imagined_steps_distributions():
     from seex.behavior.actor_critic import policy_metrics
-    from seex.nets.distributions import TruncNormal, action_entropy
+    from seex.nets.distributions import TruncNormal, action_entropy, saturated_share
 
     steps = [TruncNormal(torch.tensor([[0.5, -1.0]]), torch.tensor([[0.2, 0.4]])),
              TruncNormal(torch.tensor([[0.0, 0.25]]), torch.tensor([[0.6, 0.8]]))]
     metrics = policy_metrics(steps)
     assert metrics["actor/mean_abs"].item() == pytest.approx((0.5 + 1.0 + 0.0 + 0.25) / 4)
     assert metrics["actor/std"].item() == pytest.approx(0.5)
-    entropies = torch.cat([action_entropy(step) for step in steps])
-    assert metrics["actor/action_entropy"].item() == pytest.approx(entropies.mean().item())
+    for key, measure in (("action_entropy", action_entropy),
+                         ("saturated", lambda p: saturated_share(p, 0.99))):
+        values = torch.cat([measure(step) for step in steps])
+        assert metrics[f"actor/{key}"].item() == pytest.approx(values.mean().item()), key
 
 
 @pytest.mark.parametrize("dist", ["tanh_normal", "trunc_normal"])

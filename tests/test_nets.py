@@ -15,6 +15,7 @@ from seex.nets.distributions import (
     categorical_logits,
     gaussian_nll,
     sample_one_hot,
+    saturated_share,
 )
 
 torch.set_num_threads(1)
@@ -153,9 +154,10 @@ def test_tanh_normal_log_prob_matches_torch_transformed_distribution():
 
 
 @pytest.mark.parametrize("kind", [TanhNormal, TruncNormal])
-def test_action_entropy_is_the_entropy_of_the_sampled_actions_histogram(kind):
-    """The closed form against 400k sampled (squashed or clipped) actions per distribution: the
-    plug-in estimate's standard error is about sqrt(Var[ln p] / n) ≤ 0.002 nats."""
+def test_action_entropy_and_saturation_are_those_of_the_sampled_actions(kind):
+    """The closed forms against 400k sampled (squashed or clipped) actions per distribution:
+    the plug-in entropy's standard error is about sqrt(Var[ln p] / n) ≤ 0.002 nats, a share's
+    at most 0.5 / sqrt(n) < 0.001."""
     torch.manual_seed(0)
     mean = torch.tensor([0.0, 0.9, -2.0 if kind is TanhNormal else -1.0, 0.3])
     std = torch.tensor([1.1, 0.1, 0.5, 2.0])
@@ -166,6 +168,8 @@ def test_action_entropy_is_the_entropy_of_the_sampled_actions_histogram(kind):
         p = counts[counts > 0] / counts.sum()
         assert exact[dim].item() == pytest.approx(-(p * p.log()).sum().item(), abs=6e-3), dim
     assert (exact >= 0).all() and (exact <= math.log(ACTION_BINS)).all()
+    torch.testing.assert_close(saturated_share(kind(mean, std), 0.99),
+                               (actions.abs() > 0.99).float().mean(0), atol=4e-3, rtol=0)
 
 
 def test_action_entropy_is_zero_when_every_action_sits_at_a_bound():

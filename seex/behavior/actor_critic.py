@@ -25,7 +25,7 @@ from torch import Tensor, nn
 from seex.behavior.returns import discount_weights, lambda_returns
 from seex.errors import SeexError
 from seex.nets import MLP
-from seex.nets.distributions import TanhNormal, TruncNormal, action_entropy
+from seex.nets.distributions import TanhNormal, TruncNormal, action_entropy, saturated_share
 from seex.nets.optim import Optimizer, frozen
 from seex.types import Imagined, State
 
@@ -35,6 +35,8 @@ if TYPE_CHECKING:
     from seex.world_model.base import WorldModel
 
 _STD_OFFSET = 0.5413  # softplus⁻¹(1): the actor's std starts near 1 + min_std
+#: An action component beyond this magnitude counts as saturated (at the bound of [-1, 1]).
+SATURATED = 0.99
 
 
 class Actor(nn.Module):
@@ -178,6 +180,9 @@ def policy_metrics(policies: list[TanhNormal | TruncNormal]) -> dict[str, Tensor
     * ``actor/mean_abs``: ``|μ|`` of the Normal (before the squash for ``tanh_normal``, whose
       ``μ`` lies in [-5, 5]; in [-1, 1] for ``trunc_normal``);
     * ``actor/std``: the Normal's ``σ``;
+    * ``actor/saturated``: the probability that an action component lies beyond
+      :data:`SATURATED` in magnitude (what ``<phase>/action/saturated`` counts in the
+      collected actions, here exact and in imagination);
     * ``actor/action_entropy``: :func:`~seex.nets.distributions.action_entropy`, nats per
       action dimension (``ln 20`` ≈ 3.00 for uniform random actions), comparable across both
       distributions.
@@ -185,6 +190,7 @@ def policy_metrics(policies: list[TanhNormal | TruncNormal]) -> dict[str, Tensor
     mean, std = (torch.stack([getattr(p, name) for p in policies], 1) for name in ("mean", "std"))
     joined = type(policies[0])(mean, std)
     return {"actor/mean_abs": joined.mean.abs().mean(), "actor/std": joined.std.mean(),
+            "actor/saturated": saturated_share(joined, SATURATED).mean(),
             "actor/action_entropy": action_entropy(joined).mean()}
 
 

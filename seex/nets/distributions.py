@@ -101,6 +101,13 @@ def action_entropy(policy: TanhNormal | TruncNormal, bins: int = ACTION_BINS) ->
     return -(probs * probs.clamp(min=1e-12).log()).sum(-1)
 
 
+def saturated_share(policy: TanhNormal | TruncNormal, bound: float) -> Tensor:
+    """``P(|a| > bound)`` of each action dimension, ``[..., A]`` (closed form, as
+    :func:`action_entropy`)."""
+    cdf = policy.action_cdf(torch.tensor([-bound, bound], device=policy.mean.device))
+    return cdf[..., 0] + 1.0 - cdf[..., 1]
+
+
 class TanhNormal:
     """A Normal over pre-squash actions ``u`` mapped to ``a = tanh(u)`` in (-1, 1).
 

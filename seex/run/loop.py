@@ -33,6 +33,7 @@ import numpy as np
 import torch
 
 from seex.augment import augment_batch
+from seex.behavior.actor_critic import SATURATED
 from seex.envs import EXPERT_SCORES
 from seex.jsonio import append_jsonl
 from seex.replay import pins, to_device
@@ -45,8 +46,6 @@ from seex.run.media import write_strip
 #: physics initialisation or a video offset.
 SEED_STRIDE = 1_000_003
 SEED_OFFSETS = {"pretrain": 0, "finetune": 250_000, "eval": 500_000, "baseline": 900_000}
-#: An action component beyond this magnitude counts as saturated (at the bound of [-1, 1]).
-SATURATED = 0.99
 
 
 def episode_seed(run_seed: int, use: str, index: int) -> int:

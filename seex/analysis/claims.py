@@ -11,7 +11,9 @@ it contains the boundary (0 for a difference, 0.5 for a probability of improveme
   mean coverage of pre-training (``seex analyze coverage``, kNN entropy of the visited states),
   the change from the first set to each other one, and the change of each method minus
   SeeX's. The paper: Plan2Explore's coverage falls with distractors more than SeeX's, so the
-  difference (other − SeeX) is < 0.
+  difference (other − SeeX) is < 0. The same tables for the grid coverage (the share of a
+  position grid visited) when the coverage files have it, each row with the random-action
+  baseline's value beside it and the run's margin over it (paired per file; claimed > 0).
 * :func:`uncertainty_claim` — Table 1: U(s+) < U(z) < U(s-), each difference over the analysed
   seeds (SeeX's and Plan2Explore's snapshots of one seed form a pair, in one file).
 * :func:`ood_claim` — Fig. 6b: the change of the normalised score from the training to the
@@ -35,6 +37,9 @@ from seex.analysis.runs import method_order
 
 #: The coverage measure the claim is decided on (``seex analyze coverage``'s run numbers).
 COVERAGE_MEASURE = "knn_entropy"
+#: The second coverage measure, shown with the random-action baseline when files have it.
+GRID_MEASURE = "grid_coverage"
+UNITS = {COVERAGE_MEASURE: "nats", GRID_MEASURE: "share of the grid's cells"}
 SEEX = "seex"
 VERDICT_RULE = ("Verdict: holds when the interval lies on the claimed side of 0, contradicted "
                 "when it lies on the other side, inconclusive when it contains 0. Fine-tuning: "
@@ -76,19 +81,28 @@ def coverage_claim(results: list[dict[str, Any]], reps: int = 2000, confidence: 
     """Coverage per (task, agent, distractors), its change with distractors and the change
     relative to SeeX's (module docstring). Sets are ordered ``none`` first."""
     values: dict[tuple[str, str, str], list[float]] = defaultdict(list)
+    pairs: dict[tuple[str, str, str], list[tuple[float, float]]] = defaultdict(list)
     for r in results:
-        value = (r.get("run") or {}).get(measure)
-        if value is not None and np.isfinite(value):
-            values[(r["task"], r["agent"], r.get("distractors", "?"))].append(float(value))
+        value, base = (_finite((r.get(side) or {}).get(measure)) for side in ("run", "baseline"))
+        if value is not None:
+            key = (r["task"], r["agent"], r.get("distractors", "?"))
+            values[key].append(value)
+            if base is not None:
+                pairs[key].append((value, base))
     rows, changes, relative = [], [], []
     for task in sorted({k[0] for k in values}):
         agents = method_order({k[1] for k in values if k[0] == task})
         sets = sorted({k[2] for k in values if k[0] == task}, key=lambda d: (d != "none", d))
         for agent in agents:
             for d in sets:
-                found = values.get((task, agent, d), [])
+                found, paired = values.get((task, agent, d), []), pairs.get((task, agent, d), [])
+                margin = _mean_interval([v - b for v, b in paired], reps, confidence, seed)
                 rows.append({"task": task, "agent": agent, "distractors": d,
-                             "values": found, **_mean_interval(found, reps, confidence, seed)})
+                             "values": found, **_mean_interval(found, reps, confidence, seed),
+                             "random": _mean_interval([b for _, b in paired], reps, confidence,
+                                                      seed),
+                             "above_random": {**margin, "verdict": verdict(
+                                 margin["low"], margin["high"], 0.0, ">")}})
         for d in sets[1:]:
             base = sets[0]
             for agent in agents:
@@ -106,10 +120,15 @@ def coverage_claim(results: list[dict[str, Any]], reps: int = 2000, confidence: 
                 relative.append({"task": task, "agent": agent, "from": base, "to": d, **entry,
                                  "verdict": verdict(entry["low"], entry["high"], 0.0, "<")})
     return {"measure": measure, "rows": rows, "changes": changes, "relative": relative,
-            "statistic": f"mean {measure} (nats) over runs; change = mean(to) − mean(from); "
+            "statistic": f"mean {measure} ({UNITS.get(measure, 'as measured')}) over runs; "
+                         "change = mean(to) − mean(from); "
                          f"relative = (change of the method) − (change of SeeX); "
                          f"{confidence:.0%} stratified-bootstrap intervals over runs ({reps} "
                          "resamples); the paper claims relative < 0"}
+
+
+def _finite(value: Any) -> float | None:
+    return float(value) if value is not None and np.isfinite(value) else None
 
 
 def _policy_label(file: dict[str, Any]) -> str:
@@ -189,8 +208,11 @@ def ood_claim(results: list[dict[str, Any]], reps: int = 2000, confidence: float
 def claims(analyses: dict[str, list[dict[str, Any]]], reps: int = 2000,
            confidence: float = 0.95, seed: int = 0) -> dict[str, Any]:
     """Every claim the gathered analyses allow (an empty dict for a claim without data)."""
-    return {"coverage": coverage_claim(analyses.get("coverage", []), reps, confidence, seed)
-            if analyses.get("coverage") else {},
+    coverage = analyses.get("coverage", [])
+    grid = [r for r in coverage if (r.get("run") or {}).get(GRID_MEASURE) is not None]
+    return {"coverage": coverage_claim(coverage, reps, confidence, seed) if coverage else {},
+            "grid_coverage": coverage_claim(grid, reps, confidence, seed, GRID_MEASURE)
+            if grid else {},
             "uncertainty": uncertainty_claim(analyses.get("uncertainty", []), reps, confidence,
                                              seed) if analyses.get("uncertainty") else {},
             "ood": ood_claim(analyses.get("ood", []), reps, confidence, seed)
@@ -206,24 +228,43 @@ def _significant(value: float) -> str:
 Table = tuple[list[str], list[tuple], str, int]
 
 
+def coverage_tables(coverage: dict[str, Any], level: str,
+                    against_random: bool = False) -> list[Table]:
+    """A coverage claim's tables: the mean per method and distractor set (with the random
+    actions' and the margin over them when ``against_random``), and the changes."""
+    measure = coverage["measure"]
+    headers = ["task", "method", "distractors", "runs", f"{measure} [{level} CI]"]
+    rows = [(r["task"], r["agent"], r["distractors"], r["n"], interval(r))
+            for r in coverage["rows"]]
+    caption = f"coverage of pre-training: mean over runs [{level} CI]"
+    if against_random:
+        headers += [f"random actions [{level} CI]", f"run − random [{level} CI]"]
+        rows = [(*row, interval(r["random"]),
+                 f"{interval(r['above_random'])}: {r['above_random']['verdict']}")
+                for row, r in zip(rows, coverage["rows"], strict=True)]
+        caption = (f"{measure} of pre-training ({UNITS[measure]} ever visited) and of as "
+                   "many episodes of uniform random actions: mean over runs, run − random "
+                   f"paired per run [{level} CI]; holds when the run covers more")
+    changes = [(r["task"], r["agent"], f"{r['from']} → {r['to']}", interval(r))
+               for r in coverage["changes"]]
+    changes += [(r["task"], f"{r['agent']} − seex", f"{r['from']} → {r['to']}",
+                 f"{interval(r)}: {r['verdict']}") for r in coverage["relative"]]
+    tables: list[Table] = [(headers, rows, caption, 3)]
+    if changes:  # only with several distractor sets
+        tables.append((["task", "method", "distractors", f"change [{level} CI]"], changes,
+                       "claim: distractors lower the coverage of other methods more than "
+                       f"SeeX's (method − seex < 0). {coverage['statistic']}", 3))
+    return tables
+
+
 def claim_tables(found: dict[str, Any], confidence: float) -> list[Table]:
     """The claims as text tables (what the report shows in HTML and in ``tables.md``)."""
     level = f"{confidence:.0%}"
     tables: list[Table] = []
-    coverage = found.get("coverage")
-    if coverage:
-        rows = [(r["task"], r["agent"], r["distractors"], r["n"], interval(r))
-                for r in coverage["rows"]]
-        tables.append((["task", "method", "distractors", "runs",
-                        f"{coverage['measure']} [{level} CI]"], rows,
-                       f"coverage of pre-training: mean over runs [{level} CI]", 3))
-        rows = [(r["task"], r["agent"], f"{r['from']} → {r['to']}", interval(r))
-                for r in coverage["changes"]]
-        rows += [(r["task"], f"{r['agent']} − seex", f"{r['from']} → {r['to']}",
-                  f"{interval(r)}: {r['verdict']}") for r in coverage["relative"]]
-        tables.append((["task", "method", "distractors", f"change [{level} CI]"], rows,
-                       "claim: distractors lower the coverage of other methods more than "
-                       f"SeeX's (method − seex < 0). {coverage['statistic']}", 3))
+    if found.get("coverage"):
+        tables += coverage_tables(found["coverage"], level)
+    if found.get("grid_coverage"):
+        tables += coverage_tables(found["grid_coverage"], level, against_random=True)
     uncertainty = found.get("uncertainty")
     if uncertainty:
         pairs = ("U(s+) − U(z)", "U(z) − U(s-)", "U(s+) − U(s-)")

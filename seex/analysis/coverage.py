@@ -25,6 +25,19 @@ left out (e.g. toy_reach's fixed goal):
   ``k``-th neighbour (floored at ``EPS_FLOOR`` so repeated states, such as a body resting
   against a wall, stay finite), on at most ``max_states`` subsampled states;
   ``particle_entropy``: APT's bounded variant ``mean ln(1 + ε_i)``.
+* ``grid_coverage``: the share of the cells of a fixed position grid (``grid``: :data:`GRIDS`,
+  20 × 20 cells) that any state visited. The kNN entropy is an entropy of the *visit
+  distribution*: an agent that reaches the far corners and then stays there scores below one
+  that dithers in the middle. The grid says how much of the space was reached at all. Its
+  bounds are fixed per domain (not taken from the states, as the histograms' are), so runs,
+  baselines and analyses of other runs share the same cells; a state beyond them counts in the
+  edge cell. ``toy``: the disc centre's ``x`` × ``y`` over the whole range it can take, ``[9,
+  54] / 64`` of the image (its radius from each edge). ``walker``: the torso's height × its
+  angle from upright, ``atan2(xz, xx)`` of its orientation: height ``[0, 1.5]`` m (measured
+  under random actions: 0.06 lying on the floor, a median of 0.14, 1.30 at the start, standing;
+  the stand task's target is 1.2), angle ``[-π, π]`` (every orientation, flips included;
+  random actions reach ±2.3). No grid for
+  quadruped and jaco (``grid`` is ``None`` and the sets have no ``grid_coverage``).
 * ``baseline``: the same numbers for as many episodes of uniform random actions (seeds
   ``seed * 1_000_003 + 900_000 + i``), cut to the same lengths.
 """
@@ -33,6 +46,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Callable
+from dataclasses import dataclass
 from math import lgamma, log, pi
 from pathlib import Path
 from typing import Any
@@ -40,6 +54,9 @@ from typing import Any
 import numpy as np
 from scipy.special import digamma
 
+from seex.envs import domain_of
+from seex.envs.spaces import IMAGE_SIZE
+from seex.envs.toy import POSITION_RANGE
 from seex.errors import SeexError
 from seex.replay import SEED_KEY
 from seex.run.loop import episode_seed
@@ -49,6 +66,61 @@ TOLERANCE = 1.0
 #: Floor of kNN distances in standardised units.
 EPS_FLOOR = 1e-3
 _EPISODE = re.compile(r"^(\d{6})-(\d+)\.npz$")
+
+
+# ---------------------------------------------------------------------------------- grids
+@dataclass(frozen=True)
+class Grid:
+    """A position grid over fixed bounds (module docstring).
+
+    Attributes:
+        dims: the names of the two positions.
+        low, high: their bounds.
+        position: ``info["state"]`` rows ``[N, S]`` → the positions ``[N, 2]``.
+        cells: cells per position.
+    """
+
+    dims: tuple[str, str]
+    low: tuple[float, float]
+    high: tuple[float, float]
+    position: Callable[[np.ndarray], np.ndarray]
+    cells: int = 20
+
+    def visited(self, states: np.ndarray) -> np.ndarray:
+        """Which cells the states ``[N, S]`` visited: bool ``[cells, cells]``."""
+        low, high = np.asarray(self.low), np.asarray(self.high)
+        where = (self.position(np.asarray(states, np.float64)) - low) / (high - low)
+        index = np.clip(np.floor(where * self.cells), 0, self.cells - 1).astype(int)
+        visited = np.zeros((self.cells, self.cells), bool)
+        visited[index[:, 0], index[:, 1]] = True
+        return visited
+
+    def coverage(self, states: np.ndarray) -> float:
+        """The share of cells that the states ``[N, S]`` visited."""
+        return float(self.visited(states).mean())
+
+    def describe(self) -> dict[str, Any]:
+        """What the coverage JSON says about the grid."""
+        return {"dims": list(self.dims), "low": list(self.low), "high": list(self.high),
+                "cells": self.cells}
+
+
+def _torso(states: np.ndarray) -> np.ndarray:
+    """Walker: the torso's height and angle from upright (``orientations`` holds each body's
+    ``xx, xz`` first, the torso's first of all; ``height`` follows the 14 of them)."""
+    return np.stack([states[:, 14], np.arctan2(states[:, 1], states[:, 0])], 1)
+
+
+_DISC = tuple(bound / IMAGE_SIZE for bound in POSITION_RANGE)  # info["state"] is px / 64
+#: The grid of each domain that has one (module docstring).
+GRIDS = {"toy": Grid(("x", "y"), (_DISC[0], _DISC[0]), (_DISC[1], _DISC[1]),
+                     lambda states: states[:, :2]),
+         "walker": Grid(("torso height", "torso angle"), (0.0, -np.pi), (1.5, np.pi), _torso)}
+
+
+def grid_of(task: str) -> Grid | None:
+    """The position grid of ``task``'s domain, or ``None``."""
+    return GRIDS.get(domain_of(task))
 
 
 # ------------------------------------------------------------------------------ entropies
@@ -128,8 +200,9 @@ def coverage_numbers(states: np.ndarray, low: np.ndarray, high: np.ndarray, scal
 
 
 def compare_coverage(sets: dict[str, np.ndarray], bins: int, k: int, max_states: int,
-                     seed: int) -> dict[str, Any]:
-    """Coverage of each named set of states ``[N, S]`` on shared bins and standardisation."""
+                     seed: int, grid: Grid | None = None) -> dict[str, Any]:
+    """Coverage of each named set of states ``[N, S]`` on shared bins and standardisation, and
+    on ``grid`` when one is given."""
     pooled = np.concatenate(list(sets.values()))
     varying = np.flatnonzero(pooled.max(0) > pooled.min(0))
     if varying.size == 0:
@@ -142,10 +215,13 @@ def compare_coverage(sets: dict[str, np.ndarray], bins: int, k: int, max_states:
                            "dims_used": varying.tolist(), "bins": bins, "k": k,
                            "histogram_entropy_max": log(bins),
                            "edges": [np.linspace(a, b, bins + 1).tolist()
-                                     for a, b in zip(low, high, strict=True)]}
+                                     for a, b in zip(low, high, strict=True)],
+                           "grid": grid.describe() if grid is not None else None}
     for name, states in sets.items():
         out[name] = coverage_numbers(states[:, varying], low, high, scale, centre, bins, k,
                                      max_states, rng)
+        if grid is not None:
+            out[name]["grid_coverage"] = grid.coverage(states)
     return out
 
 
@@ -285,7 +361,8 @@ def run_coverage(run_dir: Path, episodes: int = 50, skip_seed: bool = True,
     return {"analysis": "coverage", "run_dir": str(run_dir), "agent": cfg.agent.name,
             "task": cfg.task, "distractors": cfg.distractors, "frames": _frames(run_dir),
             "episodes_replayed": len(chosen), "skip_seed_frames": skip, "verified": verified,
-            "replay_check": check, **compare_coverage(sets, bins, k, max_states, seed)}
+            "replay_check": check,
+            **compare_coverage(sets, bins, k, max_states, seed, grid_of(cfg.task))}
 
 
 def _frames(run_dir: Path) -> int | None:

@@ -86,13 +86,16 @@ def coverage_table(results: list[dict[str, Any]]) -> str:
                      f" (max {number(r['histogram_entropy_max'])})",
                      f"{number(run.get('joint_entropy'))} / {number(base.get('joint_entropy'))}",
                      f"{number(run['knn_entropy'])} / {number(base.get('knn_entropy'))}",
-                     _short(r["run_dir"])))
+                     f"{number(run.get('grid_coverage'))} / "
+                     f"{number(base.get('grid_coverage'))}", _short(r["run_dir"])))
     return table(["agent", "task", "PT frames", "episodes", "states", "replay verified",
                   "histogram entropy run / random", "joint entropy run / random",
-                  "kNN entropy run / random", "run"], rows,
-                 "state-space coverage of pre-training (nats; higher = more of the "
-                 "proprioceptive state space visited) against as many uniform-random-action "
-                 "episodes", left={0, 1, 9})
+                  "kNN entropy run / random", "grid coverage run / random", "run"], rows,
+                 "state-space coverage of pre-training (entropies in nats; grid coverage: the "
+                 "share of a fixed position grid's cells ever visited, n/a for files that "
+                 "predate it or domains without a grid; higher = more of the proprioceptive "
+                 "state space visited) against as many uniform-random-action episodes",
+                 left={0, 1, 10})
 
 
 def analyses_section(summary: dict[str, Any]) -> str:

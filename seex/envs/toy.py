@@ -38,6 +38,8 @@ BORDER_COLOUR = np.array([20, 20, 20], np.uint8)
 GOAL_COLOUR = np.array([40, 230, 80], np.uint8)
 PLAIN_BACKGROUND = np.array([70, 70, 90], np.uint8)
 _LOW, _HIGH = RADIUS, IMAGE_SIZE - RADIUS - 1  # discs stay whole on the canvas
+#: The range of each coordinate of a disc's centre, in pixels.
+POSITION_RANGE = (_LOW, _HIGH)
 _YY, _XX = np.mgrid[0:IMAGE_SIZE, 0:IMAGE_SIZE].astype(np.float32) + 0.5
 
 

@@ -119,9 +119,11 @@ def test_coverage_command(pretrained, coverage):
     steps = sum(int(p.stem.split("-")[1]) for p in episodes)
     assert result["run"]["states"] == result["baseline"]["states"] == steps
     assert result["dims"] == 4 and result["dims_used"] == [0, 1]  # the goal never moves
+    assert result["grid"]["dims"] == ["x", "y"] and result["grid"]["cells"] == 20
     for side in ("run", "baseline"):
         assert 0 < result[side]["histogram_entropy"] <= result["histogram_entropy_max"]
         assert np.isfinite(result[side]["knn_entropy"])
+        assert 1 / 400 <= result[side]["grid_coverage"] <= min(1.0, steps / 400)
 
 
 @pytest.mark.parametrize("argv, named", [

@@ -52,6 +52,35 @@ def test_coverage_claim_is_contradicted_the_other_way_round():
     assert coverage_claim(results, reps=500)["relative"][0]["verdict"] == "contradicted"
 
 
+
+def test_grid_coverage_is_compared_with_random_actions_when_files_have_it():
+    from seex.analysis.claims import claim_tables
+
+    def grid(agent, run, random):
+        entry = _coverage(agent, "none", 1.0)
+        entry["run"]["grid_coverage"], entry["baseline"] = run, {"grid_coverage": random,
+                                                                 "knn_entropy": 2.0}
+        return entry
+
+    results = [grid("seex", 0.5 + d, 0.3 + d) for d in (0.0, 0.02, -0.02)]  # +0.2 each
+    results += [grid("plan2explore", 0.1, 0.3 + d) for d in (0.0, 0.02, -0.02)]
+    results.append(_coverage("seex", "none", 1.0))  # an older file, without the grid
+    found = claims({"coverage": results}, reps=500)
+    rows = {r["agent"]: r for r in found["grid_coverage"]["rows"]}
+    assert rows["seex"]["n"] == 3 and rows["seex"]["point"] == pytest.approx(0.5)
+    assert rows["seex"]["random"]["point"] == pytest.approx(0.3)
+    assert rows["seex"]["above_random"]["point"] == pytest.approx(0.2)
+    assert rows["seex"]["above_random"]["verdict"] == "holds"
+    assert rows["plan2explore"]["above_random"]["verdict"] == "contradicted"
+    assert found["coverage"]["rows"][0]["n"] == 4  # the kNN entropy of every file
+    tables = claim_tables(found, 0.95)
+    assert len(tables) == 2  # one distractor set: no table of changes
+    headers, body, caption, _ = tables[1]
+    assert headers[-2:] == ["random actions [95% CI]", "run − random [95% CI]"]
+    assert body[0][:4] == ("toy_reach", "seex", "none", 3) and body[0][-1].endswith(": holds")
+    assert "uniform random actions" in caption
+    assert claims({"coverage": [_coverage("seex", "none", 1.0)]})["grid_coverage"] == {}
+
 def _uncertainty(policy, seex_plus, seex_minus, p2e):
     actor = "random" if policy == "random" else "seex"
     return {"analysis": "uncertainty", "policy": policy, "results": [

@@ -68,6 +68,41 @@ def test_constant_dimensions_are_left_out():
                                   seed=0)
 
 
+
+def test_grid_coverage_counts_the_cells_ever_visited():
+    grid = coverage.GRIDS["toy"]
+    low, high = grid.low[0], grid.high[0]
+    assert (low, high) == (9 / 64, 54 / 64)  # the disc centre's whole range
+    corner = np.array([[low, low, 0.7, 0.3]] * 50)  # 50 states in one cell (the goal: ignored)
+    assert grid.coverage(corner) == 1 / 400
+    side = np.linspace(low, high, 20, endpoint=False) + (high - low) / 40  # every cell centre
+    xx, yy = np.meshgrid(side, side)
+    every = np.stack([xx.ravel(), yy.ravel(), xx.ravel(), yy.ravel()], 1)
+    assert grid.coverage(every) == 1.0
+    beyond = np.array([[-1.0, 2.0, 0, 0], [low, high, 0, 0]])  # clipped into the edge cell
+    assert grid.coverage(beyond) == 1 / 400
+    assert grid.visited(beyond)[0, -1]
+    result = coverage.compare_coverage({"run": every, "baseline": corner[:20] + 1e-4 * np.arange(
+        20)[:, None]}, bins=5, k=3, max_states=500, seed=0, grid=grid)
+    assert (result["run"]["grid_coverage"], result["baseline"]["grid_coverage"]) == (1.0, 1 / 400)
+    assert result["grid"] == {"dims": ["x", "y"], "low": [low, low], "high": [high, high],
+                              "cells": 20}
+
+
+def test_walker_grid_reads_the_torso_height_and_angle():
+    grid = coverage.grid_of("walker_walk")
+    assert coverage.grid_of("toy_reach") is coverage.GRIDS["toy"]
+    assert coverage.grid_of("quadruped_run") is None and coverage.grid_of("jaco_reach_top_left") \
+        is None
+    states = np.zeros((3, 24))
+    angles = np.array([0.0, np.pi / 2, -3.0])
+    states[:, 0], states[:, 1] = np.cos(angles), np.sin(angles)  # the torso's xx, xz
+    states[:, 14] = [1.3, 0.1, 0.74]  # standing, lying, kneeling
+    np.testing.assert_allclose(grid.position(states), np.stack([states[:, 14], angles], 1))
+    visited = np.argwhere(grid.visited(states))
+    # height cells of 0.075 m, angle cells of 2π / 20
+    assert sorted(map(tuple, visited)) == [(1, 15), (9, 0), (17, 10)]
+
 def test_choose_episodes_skips_seed_frames_and_spaces_evenly():
     files = [Path(f"{i:06d}-11.npz") for i in range(10)]  # 10 agent steps each
     # action repeat 2: episode i ends at frame 20 * (i + 1); seed frames 40 drop episodes 0, 1

@@ -13,9 +13,9 @@ frames, whether snapshots or evaluations are due); :func:`train` reads like the 
 
 Frames are environment frames (agent steps × action repeat), as in URLB.
 
-A metrics line holds the mean of every update metric over the updates of its window (since the
-previous line; a line with none has none), and, over the window's actions after the seed
-frames, ``<phase>/action/mean_abs`` (mean ``|a|`` over action components) and
+A metrics line holds each update metric's mean over the updates of its window (since the
+previous line) that reported it (a line without updates has none), and, over the window's actions
+after the seed frames, ``<phase>/action/mean_abs`` (mean ``|a|`` over action components) and
 ``<phase>/action/saturated`` (the share of components with ``|a| >`` :data:`SATURATED`). A
 resumed run's first window starts at the checkpoint.
 """

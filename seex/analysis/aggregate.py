@@ -49,6 +49,16 @@ def mean_stderr(values: Sequence[float]) -> tuple[float, float]:
     return float(x.mean()), se
 
 
+def frame_curve(points: Mapping[int, Sequence[float]]) -> dict[str, list]:
+    """A curve over runs from ``{frame: [one value per run]}``: ``frames`` (sorted), ``mean``,
+    ``std`` (``ddof=1``; 0 for one run) and ``n`` at each frame."""
+    frames = sorted(points)
+    return {"frames": frames, "mean": [float(np.mean(points[f])) for f in frames],
+            "std": [float(np.std(points[f], ddof=1)) if len(points[f]) > 1 else 0.0
+                    for f in frames],
+            "n": [len(points[f]) for f in frames]}
+
+
 def domain_mean_stderr(by_task: Mapping[str, Sequence[float]]) -> tuple[float, float]:
     """Mean over tasks of the task means and its standard error ``sqrt(Σ se_t²) / T``.
 

@@ -82,9 +82,10 @@ def panel_curves(title: str, tasks: Sequence[str], methods: Sequence[str],
                  curves: Mapping[str, Mapping[str, Mapping[str, list]]],
                  colors: Mapping[str, tuple], path: Path,
                  xlabel: str = "fine-tuning frames (thousands)", spread: str = "std",
-                 log_x: bool = False, reference: float | None = None) -> Path:
-    """Lines with a shaded spread, one panel per task: learning curves (Fig. 3 style) or
-    score vs pre-training frames (Fig. 4b style).
+                 log_x: bool = False, reference: float | None = None,
+                 ylabel: str = SCORE_LABEL, share_y: bool = True) -> Path:
+    """Lines with a shaded spread, one panel per task: learning curves (Fig. 3 style),
+    score vs pre-training frames (Fig. 4b style), or one panel per metric.
 
     Args:
         title: figure title (names the statistic and what the shading is).
@@ -97,11 +98,13 @@ def panel_curves(title: str, tasks: Sequence[str], methods: Sequence[str],
         spread: the key of the shaded half-width (``std`` or ``stderr``).
         log_x: logarithmic x axis.
         reference: a dotted horizontal line (e.g. 0.9 of expert).
+        ylabel: the y axis of the first column.
+        share_y: one y scale for all panels (scores), or one per panel (metrics).
     """
     columns = 2 if len(tasks) == 4 else min(3, len(tasks))
     rows = math.ceil(len(tasks) / columns)
     fig = _figure(max(8.0, 3.3 * columns + 2.4), 2.9 * rows + 0.6)
-    axes = fig.subplots(rows, columns, squeeze=False, sharey=True)
+    axes = fig.subplots(rows, columns, squeeze=False, sharey=share_y)
     for ax, task in zip(axes.flat, tasks, strict=False):
         for method in methods:
             curve = curves.get(task, {}).get(method)
@@ -116,14 +119,16 @@ def panel_curves(title: str, tasks: Sequence[str], methods: Sequence[str],
             ax.axhline(reference, color="red", linestyle=":", linewidth=1)
         if log_x:
             ax.set_xscale("log")
-        ax.set_title(task.replace("_", " "), fontsize=10)
+        ax.set_title(textwrap.fill(task.replace("_", " "), 44), fontsize=10)
         ax.set_xlabel(xlabel)
         ax.grid(alpha=0.3)
     for ax in axes[:, 0]:
-        ax.set_ylabel(SCORE_LABEL)
+        ax.set_ylabel(ylabel)
     for ax in list(axes.flat)[len(tasks):]:
         ax.set_visible(False)
-    handles, labels = axes.flat[0].get_legend_handles_labels()
+    legend = {label: handle for ax in axes.flat
+              for handle, label in zip(*ax.get_legend_handles_labels(), strict=True)}
+    handles, labels = list(legend.values()), list(legend)
     fig.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 4),
                fontsize=8)
     fig.suptitle(textwrap.fill(title, 90), fontsize=11)

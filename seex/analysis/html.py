@@ -114,7 +114,7 @@ def improvement_matrix(summary: dict[str, Any], domain: str, methods: list[str])
 
 def _figures_of(summary: dict[str, Any], domain: str) -> list[str]:
     parts = []
-    for section in ("bars", "curves", "iqm", "improvement"):
+    for section in ("bars", "curves", "behaviour", "iqm", "improvement"):
         for entry in summary["figures"].get(section, []):
             if entry["file"].endswith(f"_{domain}.png"):
                 parts.append(image(entry["file"], entry["title"]))

@@ -13,6 +13,8 @@ Numbers (all in ``summary.json``, each with the run directories it came from):
 * ``curves``: per task and method, the score at each fine-tuning evaluation frame, mean and
   std over the runs that reached that frame;
 * ``pretrain``: when runs differ in pre-training frames, the final score against them (Fig. 4b);
+* ``behaviour``: per domain, the exploring actor's behaviour metrics over pre-training frames,
+  mean and std over each method's pre-training runs (:mod:`seex.analysis.exploration`);
 * ``analyses``: the JSON files of ``seex analyze separation | uncertainty | ood | coverage``
   found by the ``analyses`` glob, plus the OOD results aggregated per method (Fig. 6b);
 * ``claims``: the paper's claims the analyses allow testing (coverage under distractors,
@@ -40,6 +42,7 @@ import numpy as np
 
 from seex.analysis import aggregate
 from seex.analysis.claims import claims
+from seex.analysis.exploration import METRICS, behaviour_table
 from seex.analysis.runs import RunRecord, glob_root, load_runs, method_order, not_done
 from seex.errors import SeexError
 from seex.jsonio import write_json
@@ -164,14 +167,9 @@ def curve_table(runs: list[RunRecord]) -> dict[str, dict[str, dict[str, list]]]:
         for run in group:
             for frame, score in run.curve:
                 points[frame].append(score)
-        if not points:
-            continue
-        frames = sorted(points)
-        table[task][method] = {
-            "frames": frames, "mean": [float(np.mean(points[f])) for f in frames],
-            "std": [float(np.std(points[f], ddof=1)) if len(points[f]) > 1 else 0.0
-                    for f in frames],
-            "n": [len(points[f]) for f in frames], "runs": [r.run_dir for r in group]}
+        if points:
+            table[task][method] = {**aggregate.frame_curve(points),
+                                   "runs": [r.run_dir for r in group]}
     return dict(table)
 
 
@@ -348,6 +346,7 @@ def draw_figures(summary: dict[str, Any], out: Path) -> dict[str, list[dict[str,
                                  colors, out / "figures" / f"bars_{domain}.png")
         drawn["bars"].append({"file": _relative(path, out), "title": title})
         _curves(summary, domain, tasks, colors, out, drawn)
+        _behaviour(summary, domain, colors, out, drawn)
         _intervals(summary, domain, colors, out, drawn)
     _pretrain(summary, colors, out, drawn)
     return dict(drawn)
@@ -363,6 +362,22 @@ def _curves(summary, domain, tasks, colors, out, drawn) -> None:
     path = panel_curves(title, tasks, summary["methods"], summary["curves"], colors,
                         out / "figures" / f"curves_{domain}.png")
     drawn["curves"].append({"file": _relative(path, out), "title": title})
+
+
+def _behaviour(summary, domain, colors, out, drawn) -> None:
+    from seex.analysis.figures import panel_curves
+
+    table = summary["behaviour"].get(domain)
+    if not table:
+        return
+    curves = {METRICS[metric]: table[metric] for metric in METRICS if metric in table}
+    title = (f"{domain}: the exploring actor during pre-training, means over logging windows, "
+             "mean over seeds (shaded: ±1 std)")
+    path = panel_curves(title, list(curves), summary["methods"], curves, colors,
+                        out / "figures" / f"behaviour_{domain}.png",
+                        xlabel="pre-training frames (thousands)", ylabel="window mean",
+                        share_y=False)
+    drawn["behaviour"].append({"file": _relative(path, out), "title": title})
 
 
 def _intervals(summary, domain, colors, out, drawn) -> None:
@@ -433,6 +448,7 @@ def build_summary(runs: list[RunRecord], cfg) -> dict[str, Any]:
         "tasks": task_table(runs), "domains": domain_table(runs, cfg),
         "overall": overall_table(runs, cfg), "improvement": improvement_table(runs, cfg),
         "curves": curve_table(runs), "pretrain": pretrain_table(runs),
+        "behaviour": behaviour_table(runs),
     }
 
 

@@ -212,6 +212,40 @@ def test_runs_of_other_pretraining_budgets_are_separate_methods(tmp_path):
     assert (tmp_path / "r" / "figures" / "pretrain_frames.png").is_file()
 
 
+
+def test_behaviour_curves_from_the_pretraining_runs_metrics(tmp_path, report_page):
+    """Two SeeX seeds, each fine-tuned on two tasks from its own pre-training run, and a
+    Dreamer run whose pre-training logged only the collected actions."""
+    root = tmp_path / "runs"
+    for agent, seed, std in (("seex", 0, 1.0), ("seex", 1, 0.5), ("dreamer", 0, None)):
+        pretrain = root / agent / f"pt{seed}"
+        pretrain.mkdir(parents=True)
+        lines = [{"frame": frame, "pretrain/action/saturated": 0.1 * seed, "perf/fps": 9.0,
+                  **({"pretrain/actor/std": std * frame / 100} if std else {})}
+                 for frame in (100, 200)]
+        (pretrain / "metrics.jsonl").write_text("".join(json.dumps(x) + "\n" for x in lines))
+        for task in ("walker_stand", "walker_walk"):  # one pre-training run, counted once
+            run_dir = fake_run(root, agent, task, seed, 0.5)
+            result = json.loads((run_dir / "result.json").read_text())
+            result["snapshot"] = str(pretrain / "snapshots" / "snapshot_2000000.pt")
+            (run_dir / "result.json").write_text(json.dumps(result))
+    out = tmp_path / "r"
+    assert main(["report", f"runs={root}/**/result.json", f"out={out}", "reps=50"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    behaviour = summary["behaviour"]["walker"]
+    assert set(behaviour) == {"pretrain/action/saturated", "pretrain/actor/std"}
+    assert list(behaviour["pretrain/actor/std"]) == ["seex"]  # Dreamer's runs have no actor
+    std = behaviour["pretrain/actor/std"]["seex"]
+    assert std["frames"] == [100, 200] and std["n"] == [2, 2] and len(std["runs"]) == 2
+    assert std["mean"] == pytest.approx([0.75, 1.5])
+    assert std["std"] == pytest.approx([np.std([1.0, 0.5], ddof=1), np.std([2.0, 1.0], ddof=1)])
+    assert behaviour["pretrain/action/saturated"]["dreamer"]["mean"] == [0.0, 0.0]
+    (figure,) = summary["figures"]["behaviour"]
+    assert figure["file"] == "figures/behaviour_walker.png"
+    page = report_page(out)
+    assert figure["file"] in [link for kind, link in page.links if kind == "img"]
+
+
 def test_score_from_eval_jsonl_and_runs_without_it(tmp_path):
     root = tmp_path / "runs"
     fake_run(root, "seex", "walker_stand", 0, 0.5, top30=0.7)

@@ -78,7 +78,8 @@ class OODConfig:
 @dataclass
 class CoverageConfig:
     """``seex analyze coverage``: how much of the proprioceptive state space a pre-training run
-    visited (histogram and kNN entropies), against random actions."""
+    visited (histogram and kNN entropies, the share of a position grid), against random
+    actions."""
 
     run_dir: str = opt("???", "a pre-training run directory (with replay/ and config.yaml)")
     episodes: int = opt(50, "replay episodes to replay, evenly spaced (0: all)")

@@ -1,7 +1,7 @@
 """The JSON files seex writes: result, summary and analysis files, and JSON-lines logs.
 
-A JSON file is written atomically (a temporary file in the same folder, then a rename), so a
-reader never sees half a result, and indented for people. A JSON-lines file holds one object a
+A JSON file is written atomically (:func:`seex.files.write_atomic`), so a reader never sees half
+a result, and indented for people. A JSON-lines file holds one object a
 line (``metrics.jsonl``, ``eval.jsonl``).
 """
 
@@ -11,6 +11,8 @@ import json
 from pathlib import Path
 from typing import Any
 
+from seex.files import space_checked, write_atomic
+
 
 def write_json(path: str | Path, data: Any, allow_nan: bool = True) -> Path:
     """Write ``data`` as indented JSON at ``path`` (folders created, atomically).
@@ -19,13 +21,8 @@ def write_json(path: str | Path, data: Any, allow_nan: bool = True) -> Path:
         allow_nan: write ``NaN`` / ``Infinity`` for non-finite floats; ``False`` makes them an
             error (strict JSON, for files read by other tools).
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     text = json.dumps(data, indent=1, allow_nan=allow_nan) + "\n"
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
-    return path
+    return write_atomic(path, text.encode())
 
 
 def read_jsonl(path: str | Path) -> list[dict[str, Any]]:
@@ -37,6 +34,7 @@ def read_jsonl(path: str | Path) -> list[dict[str, Any]]:
 
 
 def append_jsonl(path: str | Path, record: dict[str, Any]) -> None:
-    """Add one object as a line at the end of a JSON-lines file."""
-    with open(path, "a", encoding="utf-8") as handle:
-        handle.write(json.dumps(record) + "\n")
+    """Add one object as a line at the end of a JSON-lines file (a full disk: one error line)."""
+    line = json.dumps(record) + "\n"
+    with space_checked(path, len(line)), open(path, "a", encoding="utf-8") as handle:
+        handle.write(line)

@@ -1,9 +1,11 @@
 """Episode replay: whole episodes on disk as they complete, compactly in memory, uniform chunks.
 
 Layout on disk: ``<directory>/<index:06d>-<length>.npz``, one file per finished episode, written
-atomically (temporary file + rename) so that a killed process leaves either the whole episode
-or nothing. Re-opening the directory loads every complete episode in index order, which is how
-a resumed run gets its data back.
+atomically (:func:`seex.files.write_atomic`) so that a killed process leaves either the whole
+episode or nothing. Re-opening the directory loads every episode in index order, which is how a
+resumed run gets its data back; a file that cannot be read (damaged by something else than seex,
+a failing disk, a copy cut short) is set aside as ``<name>.damaged`` with a warning, and the
+others are loaded. Episode indices are never reused, so a set-aside episode leaves a gap.
 
 In memory, all steps of all episodes live in one contiguous array per key (grown by doubling),
 so sampling ``B`` chunks of length ``T`` is a single fancy-indexing gather, not a loop over the
@@ -17,14 +19,16 @@ led to it (``a_{t-1}``, zeros at the first step), the reward received with it an
 
 from __future__ import annotations
 
-import os
+import io
 import re
+import sys
+from bisect import bisect_left
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from seex.errors import SeexError
+from seex.files import write_atomic
 
 #: Keys every stored step has; extra keys (e.g. a skill) are stored if present in every step.
 CORE_KEYS = ("image", "action", "reward", "is_first", "is_terminal")
@@ -50,6 +54,8 @@ class Replay:
         self._size = 0  # steps stored
         self._starts: list[int] = []  # first step index of each episode
         self._lengths: list[int] = []
+        self._indices: list[int] = []  # file index of each episode (increasing)
+        self.next_index = 0  # the index of the next episode written (and the files' watermark)
         self._current: dict[int, dict[str, list]] = {}  # episodes in flight, per worker
         if self.directory is not None:
             self.directory.mkdir(parents=True, exist_ok=True)
@@ -84,18 +90,17 @@ class Replay:
         if len(set(lengths.values())) != 1:
             raise ValueError(f"episode arrays differ in length: {lengths}")
         if write and self.directory is not None:
-            self._write(episode, len(self._lengths), n, seed)
-        self._append(episode)
+            self._write(episode, self.next_index, n, seed)
+        self._append(episode, self.next_index)
 
     def _write(self, episode: dict[str, np.ndarray], index: int, n: int,
                seed: int | None) -> None:
-        path = self.directory / f"{index:06d}-{n}.npz"
-        tmp = path.with_suffix(".tmp.npz")
         extra = {} if seed is None else {SEED_KEY: np.int64(seed)}
-        np.savez(tmp, **episode, **extra)
-        os.replace(tmp, path)
+        buffer = io.BytesIO()
+        np.savez(buffer, **episode, **extra)
+        write_atomic(self.directory / f"{index:06d}-{n}.npz", buffer.getbuffer())
 
-    def _append(self, episode: dict[str, np.ndarray]) -> None:
+    def _append(self, episode: dict[str, np.ndarray], index: int) -> None:
         n = len(episode["image"])
         if not self._store:
             self._store = {k: np.empty((max(1024, n),) + v.shape[1:], v.dtype)
@@ -109,6 +114,8 @@ class Replay:
             self._store[key][self._size:self._size + n] = value
         self._starts.append(self._size)
         self._lengths.append(n)
+        self._indices.append(index)
+        self.next_index = index + 1
         self._size += n
 
     def _reserve(self, size: int) -> None:
@@ -127,17 +134,15 @@ class Replay:
             match = _FILE.match(path.name)
             if match is None:
                 continue
-            if int(match.group(1)) != len(self._lengths):
-                raise SeexError(f"replay directory {self.directory} has a gap before {path.name};"
-                                " the run directory is damaged: start a new run_dir")
+            index = int(match.group(1))
             try:
                 with np.load(path) as data:
                     episode = {key: data[key] for key in data.files if key != SEED_KEY}
-            except Exception as error:  # a truncated file from a crash mid-write
-                raise SeexError(f"replay episode {path} is unreadable ({error}); delete it and "
-                                "the later episodes to resume, or start a new run_dir"
-                                ) from None
-            self._append(episode)
+            except Exception as error:  # noqa: BLE001 - any unreadable file is set aside
+                _set_aside(path, error)
+                self.next_index = index + 1
+                continue
+            self._append(episode, index)
 
     # ---------------------------------------------------------------------------- reading
     @property
@@ -151,16 +156,18 @@ class Replay:
         return self._size
 
     def truncate(self, episodes: int) -> None:
-        """Drop every episode after the first ``episodes`` (memory and disk), for resuming."""
-        if episodes >= self.episodes:
-            return
+        """Drop every episode of index ``episodes`` or later (memory and disk), for resuming
+        from a checkpoint taken when :attr:`next_index` was ``episodes``."""
         if self.directory is not None:
             for path in self.directory.glob("*.npz"):
                 match = _FILE.match(path.name)
                 if match and int(match.group(1)) >= episodes:
                     path.unlink()
-        self._size = self._starts[episodes] if episodes < len(self._starts) else self._size
-        del self._starts[episodes:], self._lengths[episodes:]
+        keep = bisect_left(self._indices, episodes)
+        if keep < len(self._starts):
+            self._size = self._starts[keep]
+        del self._starts[keep:], self._lengths[keep:], self._indices[keep:]
+        self.next_index = min(self.next_index, episodes)
 
     def can_sample(self) -> bool:
         """True once at least one finished episode is as long as a chunk."""
@@ -196,6 +203,14 @@ class Replay:
         """One stored episode as arrays ``[L, ...]`` (a view into the store)."""
         start, n = self._starts[index], self._lengths[index]
         return {key: array[start:start + n] for key, array in self._store.items()}
+
+
+def _set_aside(path: Path, error: Exception) -> None:
+    """Rename an unreadable episode file to ``<name>.damaged`` and say so on stderr."""
+    aside = path.with_name(path.name + ".damaged")
+    path.replace(aside)
+    print(f"seex: warning: replay episode {path} is unreadable ({type(error).__name__}); set "
+          f"aside as {aside.name}, continuing without it", file=sys.stderr)
 
 
 def _gather(array: np.ndarray, index: np.ndarray, pin: bool) -> torch.Tensor:

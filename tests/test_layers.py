@@ -26,7 +26,7 @@ IMPORT_STRING = re.compile(r"^(seex(?:\.\w+)*):\w+$")
 
 #: Layer of each part, lowest first; a module may import its own layer and the ones below.
 LAYERS = [
-    ("seex", "seex.errors", "seex.options", "seex.jsonio", "seex.lazy"),
+    ("seex", "seex.errors", "seex.options", "seex.files", "seex.jsonio", "seex.lazy"),
     ("seex.envs", "seex.types", "seex.nets", "seex.memory", "seex.augment", "seex.replay"),
     ("seex.rssm",),
     ("seex.world_model", "seex.behavior", "seex.intrinsic"),

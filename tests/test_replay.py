@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 import torch
 
-from seex.errors import SeexError
 from seex.replay import Replay, pins, to_device
 
 
@@ -61,12 +60,24 @@ def test_episodes_survive_reopening_and_truncate(tmp_path):
     assert Replay(tmp_path, length=3).episodes == 2
 
 
-def test_unreadable_episode_is_a_clear_error(tmp_path):
+def test_a_truncated_episode_is_set_aside_and_its_index_never_reused(tmp_path, capsys):
     replay = Replay(tmp_path, length=3)
-    _fill(replay, _episode(10, 1))
-    next(tmp_path.glob("*.npz")).write_bytes(b"garbage")
-    with pytest.raises(SeexError, match="unreadable"):
-        Replay(tmp_path, length=3)
+    for marker in range(3):
+        _fill(replay, _episode(10, marker))
+    damaged = sorted(tmp_path.glob("*.npz"))[1]
+    damaged.write_bytes(damaged.read_bytes()[:len(damaged.read_bytes()) // 2])  # cut mid-write
+    again = Replay(tmp_path, length=3)
+    warning = capsys.readouterr().err.strip()
+    assert len(warning.splitlines()) == 1 and damaged.name in warning and "set aside" in warning
+    assert damaged.with_name(damaged.name + ".damaged").is_file() and not damaged.exists()
+    assert again.episodes == 2 and again.next_index == 3
+    assert (again.episode(1)["image"][:, 1, 1, 0] == 2).all()  # the third, after the gap
+    _fill(again, _episode(10, 7))
+    assert (tmp_path / "000003-10.npz").is_file()
+    again.truncate(3)  # resuming from a checkpoint taken after the third episode
+    assert again.episodes == 2 and again.next_index == 3 and not (tmp_path / "000003-10.npz"
+                                                                   ).exists()
+    assert Replay(tmp_path, length=3).episodes == 2 and not capsys.readouterr().err
 
 
 def test_sampling_before_data_raises():

@@ -28,6 +28,7 @@ paths, sizes and modification times, so a changed folder is re-read.
 
 import hashlib
 import importlib.util
+import io
 import json
 import os
 from dataclasses import dataclass
@@ -37,6 +38,7 @@ import numpy as np
 
 from seex.envs import procedural
 from seex.envs.errors import UnknownDistractorsError, VideoSourceError
+from seex.files import write_atomic
 
 SIZE = 64
 BUILTIN = ("driving", "random")
@@ -154,11 +156,9 @@ def _cached(key: str, build) -> np.ndarray:
         except (OSError, ValueError):
             pass  # a corrupt cache file is rebuilt below
     frames = build()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    temporary = path.with_suffix(f".{os.getpid()}.tmp")
-    with open(temporary, "wb") as handle:
-        np.save(handle, frames)
-    os.replace(temporary, path)
+    buffer = io.BytesIO()
+    np.save(buffer, frames)
+    write_atomic(path, buffer.getbuffer())
     return frames
 
 

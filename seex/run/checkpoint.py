@@ -5,11 +5,14 @@ run: agent and optimiser states, counters, RNG states, the logger position, the 
 episodes it covers, and the resolved config. The last two are kept. A *snapshot*
 (``run_dir/snapshots/snapshot_<frame>.pt``) holds the agent and the config, to be fine-tuned or
 evaluated. Nothing is pickled: only tensors, numbers, strings, lists and dicts.
+
+Both are written whole or not at all (:func:`seex.files.write_atomic`), and only when every
+floating-point tensor in them is finite: a run whose weights went NaN keeps its last good files.
 """
 
 from __future__ import annotations
 
-import os
+import io
 import re
 import sys
 from pathlib import Path
@@ -18,22 +21,42 @@ from typing import Any
 import torch
 
 from seex.errors import SeexError
+from seex.files import write_atomic
 
 _CKPT = re.compile(r"^ckpt_(\d+)\.pt$")
 FORMAT = 1  # bump when the layout of the saved dicts changes
 
 
 def save(data: dict[str, Any], path: str | Path) -> Path:
-    """Write ``data`` to ``path`` atomically (temporary file in the same folder + rename)."""
+    """Write ``data`` to ``path`` atomically, after checking that its tensors are finite.
+
+    Raises:
+        SeexError: a floating-point tensor holds NaN or infinity (nothing is written).
+        DiskFullError: the device is full (the previous file at ``path`` is kept).
+    """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as handle:
-        torch.save({"format": FORMAT, **data}, handle)
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.replace(tmp, path)
-    return path
+    bad = nonfinite(data)
+    if bad:
+        raise SeexError(f"not writing {path}: {', '.join(bad[:3])} hold non-finite values; the "
+                        "previous checkpoints and snapshots are kept (lower the learning rates "
+                        "or check the inputs, then start a new run_dir)")
+    buffer = io.BytesIO()
+    torch.save({"format": FORMAT, **data}, buffer)
+    return write_atomic(path, buffer.getbuffer())
+
+
+def nonfinite(data: Any, prefix: str = "") -> list[str]:
+    """Dotted keys of the floating-point tensors in nested dicts / lists that are not finite."""
+    if isinstance(data, torch.Tensor):
+        finite = not data.is_floating_point() or bool(torch.isfinite(data).all())
+        return [] if finite else [prefix.rstrip(".") or "the tensor"]
+    if isinstance(data, dict):
+        items = data.items()
+    elif isinstance(data, list | tuple):
+        items = enumerate(data)
+    else:
+        return []
+    return [key for name, value in items for key in nonfinite(value, f"{prefix}{name}.")]
 
 
 def load(path: str | Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:

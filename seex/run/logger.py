@@ -16,6 +16,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from seex.files import space_checked
 from seex.jsonio import read_jsonl
 
 
@@ -56,8 +57,10 @@ class Logger:
     def write(self, frame: int, metrics: dict[str, Any]) -> None:
         """Log ``metrics`` (numbers) at ``frame``; non-finite values become ``null`` in JSON."""
         clean = {key: _number(value) for key, value in metrics.items()}
-        self._file.write(json.dumps({"frame": int(frame), **clean}) + "\n")
-        self._file.flush()
+        line = json.dumps({"frame": int(frame), **clean}) + "\n"
+        with space_checked(self.path, len(line)):
+            self._file.write(line)
+            self._file.flush()
         if self._tb is not None:
             for key, value in clean.items():
                 if value is not None:
@@ -67,7 +70,8 @@ class Logger:
 
     def close(self) -> None:
         """Flush and close every output."""
-        self._file.close()
+        with space_checked(self.path, 0):
+            self._file.close()
         if self._tb is not None:
             self._tb.close()
         if self._wandb is not None:

@@ -27,6 +27,7 @@ from __future__ import annotations
 import json
 import os
 import socket
+import tempfile
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -34,6 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from seex.errors import SeexError
+from seex.files import DiskFullError, write_atomic
 from seex.jsonio import read_jsonl, write_json
 
 #: Keys that may differ when a run directory is re-used (they do not change the run).
@@ -48,7 +50,8 @@ def final_file(run_dir: Path, kind: str) -> Path:
 
 
 def prepare(run_dir: Path, resolved: dict, kind: str) -> str:
-    """``new``, ``resume`` or ``done``; refuses a file or a run dir of another config."""
+    """``new``, ``resume`` or ``done``; refuses a file, a folder that cannot be written or a
+    run dir of another config."""
     if run_dir.exists() and not run_dir.is_dir():
         raise SeexError(f"run_dir={run_dir} is a file; give a folder path")
     saved = run_dir / "config.yaml"
@@ -56,6 +59,7 @@ def prepare(run_dir: Path, resolved: dict, kind: str) -> str:
         if run_dir.is_dir() and any(run_dir.iterdir()):
             raise SeexError(f"run_dir={run_dir} exists and is not a seex run (no config.yaml); "
                             "give an empty or new folder")
+        check_writable(run_dir)
         return "new"
     from omegaconf import OmegaConf
 
@@ -68,7 +72,27 @@ def prepare(run_dir: Path, resolved: dict, kind: str) -> str:
         shown = ", ".join(changed[:6]) + (" ..." if len(changed) > 6 else "")
         raise SeexError(f"run_dir={run_dir} holds a run with another config (differs in: {shown});"
                         " use a new run_dir, or the same options to resume it")
-    return "done" if final_file(run_dir, kind).exists() else "resume"
+    if final_file(run_dir, kind).exists():
+        return "done"
+    check_writable(run_dir)
+    return "resume"
+
+
+def check_writable(run_dir: Path) -> None:
+    """Refuse a ``run_dir`` that cannot be written, by creating (and removing) a file in it or
+    in the nearest folder above it that exists: asking ``os.access`` is not enough, it says yes
+    to root on a read-only file system."""
+    existing = next(p for p in (run_dir, *run_dir.parents) if p.exists())
+    if not existing.is_dir():
+        raise SeexError(f"run_dir={run_dir} lies inside {existing}, which is a file; give a "
+                        "folder path")
+    try:
+        handle, name = tempfile.mkstemp(prefix=".seex-write-test-", dir=existing)
+    except OSError as error:
+        raise SeexError(f"run_dir={run_dir} cannot be written ({error.strerror}: {existing}); "
+                        "give a folder you can write to") from None
+    os.close(handle)
+    os.unlink(name)
 
 
 def differences(a: Any, b: Any, prefix: str = "", defaults: Any = None) -> list[str]:
@@ -92,15 +116,14 @@ def write_config(run_dir: Path, resolved: dict) -> None:
     """Save the resolved config as ``config.yaml`` (the directory is created)."""
     from omegaconf import OmegaConf
 
-    run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(resolved))
+    write_atomic(run_dir / "config.yaml", OmegaConf.to_yaml(resolved).encode())
 
 
 def truncate_jsonl(path: Path, frame: int) -> None:
     """Drop the lines of a JSON-lines file written after ``frame`` (a resumed run)."""
     if path.exists():
         kept = [json.dumps(line) for line in read_jsonl(path) if line["frame"] <= frame]
-        path.write_text("".join(line + "\n" for line in kept))
+        write_atomic(path, "".join(line + "\n" for line in kept).encode())
 
 
 # ------------------------------------------------------------------------------ state
@@ -134,7 +157,10 @@ def mark_finished(run_dir: Path, error: BaseException | None = None) -> None:
     (run_dir / "running.json").unlink(missing_ok=True)
     if error is not None:
         text = " ".join(str(error).split()) or type(error).__name__
-        (run_dir / "error.txt").write_text(f"{type(error).__name__}: {text}\n")
+        try:
+            write_atomic(run_dir / "error.txt", f"{type(error).__name__}: {text}\n".encode())
+        except DiskFullError:
+            pass  # a full disk: the error itself is reported, the mark is what cannot be
 
 
 def run_state(run_dir: Path) -> tuple[str, str]:

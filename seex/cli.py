@@ -4,7 +4,8 @@ This module only dispatches. Each command lives with the code it drives; heavy m
 imported inside the command so that ``seex tasks`` or ``seex --help`` start instantly.
 
 Bad input never produces a traceback (unless ``debug=true`` is among the arguments): it prints
-one line ``seex <command>: error: <problem and fix>`` and exits with status 2.
+one line ``seex <command>: error: <problem and fix>`` and exits with status 2. A run stopped by
+a signal prints one line and exits with 128 + the signal's number (143 for SIGTERM).
 """
 
 from __future__ import annotations
@@ -12,7 +13,8 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable
 
-from seex.errors import SeexError
+from seex.errors import SeexError, Stopped
+from seex.options import check_once
 
 USAGE = """usage: seex <command> [key=value ...]
 
@@ -117,12 +119,16 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     debug = any(a.lower() in ("debug=true", "debug=1") for a in rest)
     try:
+        check_once(rest)
         COMMANDS[command](rest)
     except SeexError as error:
         if debug:
             raise
         print(f"seex {command}: error: {error}", file=sys.stderr)
         return 2
+    except Stopped as stop:
+        print(f"seex {command}: {stop}", file=sys.stderr)
+        return stop.status
     except KeyboardInterrupt:
         print(f"seex {command}: interrupted", file=sys.stderr)
         return 130

@@ -76,6 +76,20 @@ def check_key(command: str, item: str, keys: list[str]) -> str:
     return key
 
 
+def check_once(argv: list[str]) -> None:
+    """Refuse an option given twice among ``key=value`` arguments (``+key`` / ``~key`` count as
+    ``key``): which one would win is nothing the user should have to know."""
+    seen: dict[str, str] = {}
+    for item in argv:
+        if "=" not in item:
+            continue
+        key = item.split("=", 1)[0].lstrip("+~")
+        if key in seen:
+            raise SeexError(f"option '{key}' is given twice ({seen[key]} and {item}); give it "
+                            "once (a sweep over values is one option: key=a,b with -m)")
+        seen[key] = item
+
+
 def unknown_key(command: str, key: str, keys: list[str]) -> str:
     """The error for an unknown option: close matches and the valid keys at its level."""
     close = difflib.get_close_matches(key, keys, n=3, cutoff=0.6)

@@ -244,6 +244,29 @@ def test_optimizer_state_from_the_per_tensor_loop_loads_and_keeps_the_fused_kern
     assert all(state["step"] == 2 for state in optimizer.adam.state.values())
 
 
+def test_a_step_with_a_nonfinite_loss_or_gradient_is_not_applied():
+    from seex.nets.optim import Optimizer
+
+    net = MLP(4, 3, 2, 8)
+    optimizer = Optimizer("a", net.parameters(), lr=1e-2, eps=1e-5, clip=1.0, weight_decay=0,
+                          nan_from=2)  # the test hook: a NaN loss from the second step on
+    x = torch.randn(5, 4)
+    assert optimizer.step(net(x).square().mean())["a/nonfinite"] == 0
+    weights = [p.detach().clone() for p in net.parameters()]
+    moments = [state["exp_avg"].clone() for state in optimizer.adam.state.values()]
+    skipped = optimizer.step(net(x).square().mean())
+    assert skipped["a/nonfinite"] == 1 and skipped["a/loss"].isnan()
+    assert all(torch.equal(a, b) for a, b in zip(net.parameters(), weights, strict=True))
+    assert all(torch.equal(state["exp_avg"], m) and state["step"] == 1
+               for state, m in zip(optimizer.adam.state.values(), moments, strict=True))
+    optimizer.nan_from = 0
+    infinite = net(x).sum() * torch.tensor(float("inf"))  # an infinite gradient
+    assert optimizer.step(infinite)["a/nonfinite"] == 1
+    assert all(torch.equal(a, b) for a, b in zip(net.parameters(), weights, strict=True))
+    assert optimizer.step(net(x).square().mean())["a/nonfinite"] == 0
+    assert all(state["step"] == 2 for state in optimizer.adam.state.values())
+
+
 def test_trunc_normal_clips_with_a_straight_through_gradient_and_the_normal_s_entropy():
     torch.manual_seed(0)
     mean = torch.tensor([[0.99, -0.5], [0.0, -0.99]], requires_grad=True)

@@ -18,3 +18,7 @@ class OptimConfig:
     eps: float = opt(1e-5, "Adam epsilon")
     clip: float = opt(100.0, "gradient-norm clip")
     weight_decay: float = opt(1e-6, "Adam (L2) weight decay")
+    nan_loss: list[str] = opt([], "test hook: optimisers (wm, intrinsic, actor, critic) whose "
+                                  "loss is made NaN from their step nan_loss_from on")
+    nan_loss_from: int = opt(1, "test hook: the first step of nan_loss (1-based, counted in "
+                                "the running process)")

@@ -1,4 +1,10 @@
-"""Optimiser wrapper (Adam + gradient clipping + optional fp16 scaler) and parameter freezing."""
+"""Optimiser wrapper (Adam + gradient clipping + optional fp16 scaler) and parameter freezing.
+
+A step whose loss or gradient norm is not finite is not applied: Adam's moments and the
+weights stay as they were, and the step reports ``<name>/nonfinite`` = 1 (0 otherwise); the
+training loop counts them and stops a run that keeps producing them. Checking costs one
+device synchronisation per step.
+"""
 
 from __future__ import annotations
 
@@ -25,37 +31,51 @@ class Optimizer:
         clip: maximum global gradient norm.
         weight_decay: Adam's (L2) weight decay, as in the PyTorch URLB-pixels reference.
         scaler: a ``torch.amp.GradScaler`` for fp16 training, else ``None``.
+        nan_from: a test hook: from its ``nan_from``-th step in this process on (1 = the
+            first), the loss is multiplied by NaN before the backward pass; 0 = never.
     """
 
     def __init__(self, name: str, parameters: Iterable[nn.Parameter], lr: float, eps: float,
-                 clip: float, weight_decay: float, scaler: Any = None):
+                 clip: float, weight_decay: float, scaler: Any = None, nan_from: int = 0):
         self.name = name
         self.parameters = [p for p in parameters if p.requires_grad]
         self.adam = torch.optim.Adam(self.parameters, lr=lr, eps=eps, weight_decay=weight_decay,
                                      fused=fused_adam(self.parameters))
         self.clip, self.scaler = clip, scaler
+        self.steps, self.nan_from = 0, int(nan_from)
 
     @classmethod
     def from_config(cls, name: str, parameters: Iterable[nn.Parameter], config: OptimConfig,
                     lr: float, scaler: Any = None) -> Optimizer:
         """An optimiser with the Adam settings of ``config`` (``eps``, ``clip``,
-        ``weight_decay``) at learning rate ``lr`` (one of ``config``'s ``*_lr``)."""
-        return cls(name, parameters, lr, config.eps, config.clip, config.weight_decay, scaler)
+        ``weight_decay``, the ``nan_loss`` test hook) at learning rate ``lr`` (one of
+        ``config``'s ``*_lr``)."""
+        nan_from = config.nan_loss_from if name in config.nan_loss else 0
+        return cls(name, parameters, lr, config.eps, config.clip, config.weight_decay, scaler,
+                   nan_from)
 
     def step(self, loss: Tensor) -> dict[str, Tensor]:
-        """Backpropagate ``loss``, clip, step; returns detached ``loss`` and ``grad_norm``."""
+        """Backpropagate ``loss``, clip and step, unless the loss or the gradient norm is not
+        finite; returns detached ``loss``, ``grad_norm`` and ``nonfinite`` (1: skipped)."""
+        self.steps += 1
+        if self.nan_from and self.steps >= self.nan_from:
+            loss = loss * float("nan")
         self.adam.zero_grad(set_to_none=True)
-        if self.scaler is None:
-            loss.backward()
-            norm = nn.utils.clip_grad_norm_(self.parameters, self.clip, foreach=True)
-            self.adam.step()
-        else:
-            self.scaler.scale(loss).backward()
+        scaled = loss if self.scaler is None else self.scaler.scale(loss)
+        scaled.backward()
+        if self.scaler is not None:
             self.scaler.unscale_(self.adam)
-            norm = nn.utils.clip_grad_norm_(self.parameters, self.clip, foreach=True)
+        norm = nn.utils.clip_grad_norm_(self.parameters, self.clip, foreach=True)
+        if self.scaler is None:
+            finite = torch.isfinite(loss.detach()) & torch.isfinite(norm)
+            if bool(finite):
+                self.adam.step()
+        else:  # the scaler skips a step whose gradient overflowed, and lowers its scale
+            finite = torch.isfinite(loss.detach())
             self.scaler.step(self.adam)
             self.scaler.update()
-        return {f"{self.name}/loss": loss.detach(), f"{self.name}/grad_norm": norm.detach()}
+        return {f"{self.name}/loss": loss.detach(), f"{self.name}/grad_norm": norm.detach(),
+                f"{self.name}/nonfinite": (~finite).float()}
 
     def state_dict(self) -> dict[str, Any]:
         """Adam's state (and the scaler's, if any)."""

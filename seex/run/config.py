@@ -29,6 +29,8 @@ class TrainConfig:
                              "(the paper's appendix statistic); never the default score")
     media_every: int = opt(50000, "frames between two reconstruction strips in media/")
     max_episode_frames: int = opt(0, "if > 0, cut episodes to this many frames (debug runs)")
+    max_nonfinite: int = opt(10, "updates in a row whose loss or gradient is not finite (each "
+                                 "skipped) that stop the run; 0 = never stop")
 
 
 @dataclass

@@ -9,6 +9,11 @@ frames, whether snapshots or evaluations are due); :func:`train` reads like the 
         every `log_every` frames: a metrics line; at snapshot frames: a snapshot
         every `eval_every` frames (fine-tuning): evaluate; every `media_every`: a strip PNG
         at an episode end after `checkpoint_every` frames: a resumable checkpoint
+        on SIGTERM / SIGINT: a checkpoint at once, then stop (:mod:`seex.run.stop`)
+
+An update whose loss or gradient is not finite is not applied (each optimiser checks its own);
+the loop counts them (``*/nonfinite``: updates skipped since the previous metrics line) and stops
+the run after ``train.max_nonfinite`` in a row, before anything else is written.
 
 Frames are environment frames (agent steps × action repeat), as in URLB.
 """
@@ -27,10 +32,12 @@ import torch
 
 from seex.augment import augment_batch
 from seex.envs import EXPERT_SCORES
+from seex.errors import SeexError
 from seex.jsonio import append_jsonl
 from seex.replay import pins, to_device
 from seex.run import checkpoint
 from seex.run.media import write_strip
+from seex.run.stop import StopSignals, stop_signals
 
 #: Episode seeds are ``run seed × SEED_STRIDE + SEED_OFFSETS[use] + index``: training episodes
 #: of pre-training and of fine-tuning, the evaluation episodes (``index`` = the frame) and the
@@ -142,7 +149,20 @@ def train(run: Run, phase: Phase) -> None:
 
     With several environment workers, the actions go out, the due updates run while the
     workers step, and then the results come back (collection overlaps training).
+
+    Raises:
+        Stopped: a stop signal came (a checkpoint of the frame it came at is written first).
+        SeexError: ``train.max_nonfinite`` updates in a row were not finite.
     """
+    with stop_signals() as signals:
+        _loop(run, phase, signals)
+    save_snapshot(run, run.counters.frame)
+    if phase.evaluate and (not run.cfg.train.eval_every or
+                           run.counters.frame % run.cfg.train.eval_every):
+        evaluation(run, phase)  # the final score is always measured at the last frame
+
+
+def _loop(run: Run, phase: Phase, signals: StopSignals) -> None:
     cfg, c = run.cfg.train, run.counters
     start = c.frame
     update, log, media = Every(cfg.train_every, start), Every(cfg.log_every, start), Every(
@@ -151,6 +171,7 @@ def train(run: Run, phase: Phase) -> None:
     checkpoint_due = Every(cfg.checkpoint_every, start)
     pending_checkpoint, until = False, Until(phase.frames)
     metrics: dict[str, float] = {}
+    nonfinite = NonFinite(cfg.get("max_nonfinite", 10))
     episodes = [_Episode(run, worker, phase.name) for worker in range(run.env.size)]
     state, clock, step = None, _Clock(c.frame, c.updates), run.env.size * run.action_repeat
     while until(c.frame):
@@ -163,13 +184,15 @@ def train(run: Run, phase: Phase) -> None:
             if not seeding and run.replay.can_sample():
                 with clock.timing("update"):
                     metrics = _update(run, phase)
+                nonfinite.check(metrics, c.frame)
         with clock.timing("env"):
             results = run.env.step_wait()
         ended = [e for i, (e, result) in enumerate(zip(episodes, results, strict=True))
                  if e.record(actions[i], result, cfg.max_episode_frames,
                              {key: value[i] for key, value in extras.items()})]
         if log(c.frame):
-            run.logger.write(c.frame, {**metrics, **clock.perf(c.frame, c.updates)})
+            run.logger.write(c.frame, {**metrics, **nonfinite.take(),
+                                       **clock.perf(c.frame, c.updates)})
         if phase.evaluate and evaluate(c.frame):
             evaluation(run, phase)
         if media(c.frame) and run.replay.can_sample():
@@ -181,17 +204,56 @@ def train(run: Run, phase: Phase) -> None:
             run.logger.write(c.frame, {"episode/return": episode.ret,
                                        "episode/length": episode.length})
             run.progress(c, {"return": episode.ret})
-        if ended and pending_checkpoint and until(c.frame):
+        stopping = signals.received and until(c.frame)
+        if until(c.frame) and (stopping or (ended and pending_checkpoint)):
             save_checkpoint(run)  # episodes still in flight are collected again on resume
             pending_checkpoint = False
+        if stopping:
+            signals.stop(c.frame)  # raises Stopped, or hands the signal on (submitit)
         for episode in ended:
             if until(c.frame):
                 episode.start()
         if not ended:
             run.progress(c, {})
-    save_snapshot(run, c.frame)
-    if phase.evaluate and (not cfg.eval_every or c.frame % cfg.eval_every):
-        evaluation(run, phase)  # the final score is always measured at the last frame
+
+
+class NonFinite:
+    """Updates whose loss or gradient was not finite, from the ``*/nonfinite`` metrics (1 when
+    an optimiser skipped its step): counted since the last metrics line and in a row.
+
+    Args:
+        limit: how many in a row stop the run (0: never).
+    """
+
+    def __init__(self, limit: int):
+        self.limit = int(limit)
+        self.since_log: dict[str, float] = {}
+        self.in_a_row: dict[str, int] = {}
+
+    def check(self, metrics: dict[str, float], frame: int) -> None:
+        """Count one update's metrics.
+
+        Raises:
+            SeexError: an optimiser skipped ``limit`` steps in a row.
+        """
+        for key, skipped in metrics.items():
+            if not key.endswith("/nonfinite"):
+                continue
+            self.since_log[key] = self.since_log.get(key, 0.0) + skipped
+            self.in_a_row[key] = self.in_a_row.get(key, 0) + 1 if skipped else 0
+            if self.limit and self.in_a_row[key] >= self.limit:
+                loss = key.removesuffix("/nonfinite") + "/loss"
+                raise SeexError(
+                    f"{loss} or its gradient was not finite in {self.limit} updates in a row, "
+                    f"the last at frame {frame}: the run stopped with its last checkpoint and "
+                    "snapshots as they were; lower the learning rate (agent.optim.*_lr) or look "
+                    "for corrupted inputs, and start a new run_dir (train.max_nonfinite sets "
+                    "the limit)")
+
+    def take(self) -> dict[str, float]:
+        """The counts since the last call (for a metrics line), then zero."""
+        counts, self.since_log = self.since_log, dict.fromkeys(self.since_log, 0.0)
+        return counts
 
 
 class _Episode:
@@ -368,7 +430,7 @@ def save_checkpoint(run: Run) -> Path:
                 "replay": run.replay.rng.bit_generator.state,
                 "shift": run.shift_generator.get_state()},
         "logger": {"position": run.logger.position},
-        "replay": {"episodes": run.replay.episodes},
+        "replay": {"episodes": run.replay.next_index},  # episodes written (files 0..n-1)
         **run.snapshot_data(),
     }
     return checkpoint.save_checkpoint(data, run.run_dir / "checkpoints", run.counters.frame)

@@ -5,11 +5,18 @@ With ``envs=1`` the environment lives in the training process and steps synchron
 context or torch thread pool is inherited); :meth:`EnvPool.step_async` sends the actions and
 returns at once, the training loop runs its update, and :meth:`EnvPool.step_wait` collects the
 results — collection and training overlap.
+
+Workers ignore SIGINT and SIGTERM: a Ctrl-C or a scheduler's SIGTERM reaches every process of
+the job, and the training process, which stops the run cleanly on them (:mod:`seex.run.stop`),
+still needs its environments until it has written its checkpoint; it then closes the pool
+(also at exit, should anything leave a pool open).
 """
 
 from __future__ import annotations
 
+import atexit
 import multiprocessing as mp
+import signal
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -36,6 +43,8 @@ class EnvSpec:
 
 def _worker(spec: EnvSpec, pipe) -> None:
     """Worker loop: build the env, then answer ``("reset", seed)`` / ``("step", action)``."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     try:
         env = spec.build()
         pipe.send(("ready", (env.action_space, int(getattr(env.unwrapped, "action_repeat", 1)))))
@@ -82,7 +91,13 @@ class EnvPool:
             child.close()
             self._pipes.append(parent)
             self._processes.append(process)
-        self.action_space, self.action_repeat = self._receive_all()[0]
+        atexit.register(self.close)  # runs before multiprocessing's own exit handler, which
+        # would wait for workers that ignore its SIGTERM
+        try:
+            self.action_space, self.action_repeat = self._receive_all()[0]
+        except BaseException:
+            self.close()
+            raise
         self._pending: np.ndarray | None = None
 
     def reset(self, index: int, seed: int) -> dict[str, np.ndarray]:
@@ -129,3 +144,7 @@ class EnvPool:
             process.join(timeout=5)
             if process.is_alive():
                 process.kill()
+        for pipe in self._pipes:
+            pipe.close()
+        self._pipes, self._processes = [], []
+        atexit.unregister(self.close)

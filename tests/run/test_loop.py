@@ -1,6 +1,8 @@
 """The one training loop, driven with a fake agent on toy_reach (fast, no torch model)."""
 
 import json
+import os
+import signal
 
 import numpy as np
 import pytest
@@ -8,6 +10,7 @@ import torch
 from omegaconf import OmegaConf
 
 from seex.envs import make_env
+from seex.errors import Stopped
 from seex.replay import Replay
 from seex.run import checkpoint, loop
 from seex.run.logger import Logger, read_metrics
@@ -43,7 +46,7 @@ class FakeAgent:
         self.trained = state["optim.actor"]["step"]
 
 
-def _run(tmp_path, **train):
+def _run(tmp_path, position=None, **train):
     cfg = OmegaConf.create({
         "seed": 0, "task": "toy_reach", "agent": {"batch_size": 4, "batch_length": 8},
         "train": {"seed_frames": 60, "train_every": 5, "log_every": 50, "checkpoint_every": 100,
@@ -56,7 +59,8 @@ def _run(tmp_path, **train):
     eval_env = build(EnvSpec("toy_reach", "none", 1, "fast"))
     return loop.Run(cfg=cfg, run_dir=tmp_path, agent=FakeAgent(), env=env, eval_env=eval_env,
                     replay=Replay(tmp_path / "replay", length=8, seed=0),
-                    logger=Logger(tmp_path, tensorboard=False), action_repeat=1,
+                    logger=Logger(tmp_path, tensorboard=False, position=position),
+                    action_repeat=1,
                     rng=np.random.default_rng(0),
                     snapshot_data=lambda: {"config": "{}", "kind": "pretrain"})
 
@@ -151,3 +155,63 @@ def test_agent_extras_are_stored_with_each_step(tmp_path):
     first, second = run.replay.episode(0)["skill"], run.replay.episode(1)["skill"]
     assert first.shape == (41, 2) and (first[0] == 0).all()  # nothing chose o_0's action
     assert (first[1:] == [1.0, 0.0]).all() and (second[1:] == [0.0, 1.0]).all()
+
+
+def _signal_during_update(run, number: int, frame: int) -> None:
+    """Send ``number`` to this process while the agent updates at ``frame``."""
+    update = run.agent.update
+
+    def signalled(batch, reward, world_model_only=False):
+        if run.counters.frame == frame:
+            os.kill(os.getpid(), number)
+        return update(batch, reward, world_model_only)
+
+    run.agent.update = signalled
+
+
+def test_sigterm_checkpoints_at_once_and_the_resumed_run_misses_no_frame(tmp_path, capsys):
+    phase = loop.Phase("pretrain", frames=300, reward="intrinsic", seed_policy="random")
+    run = _run(tmp_path)
+    _signal_during_update(run, signal.SIGTERM, frame=130)  # mid-episode (episodes: 40 frames)
+    with pytest.raises(Stopped, match=r"^stopped by SIGTERM at frame 130; rerun the same "
+                                      r"command to resume$") as stopped:
+        loop.train(run, phase)
+    assert stopped.value.status == 128 + signal.SIGTERM
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # restored
+    run.logger.close()
+    data = checkpoint.latest_checkpoint(tmp_path / "checkpoints")
+    assert data["counters"]["frame"] == 130 and data["counters"]["updates"] == 14  # 65..130
+    assert data["replay"]["episodes"] == 3  # the episode in flight is collected again
+    # a damaged episode file is set aside on resume, and the run goes on without it
+    third = tmp_path / "replay" / "000002-41.npz"
+    third.write_bytes(third.read_bytes()[:1000])
+    again = _run(tmp_path, position=data["logger"]["position"])
+    loop.restore(again, data)
+    assert "set aside as 000002-41.npz.damaged" in capsys.readouterr().err
+    assert again.replay.episodes == 2 and again.replay.next_index == 3
+    loop.train(again, phase)
+    again.logger.close()
+    assert again.counters.frame == 300 and (tmp_path / "replay" / "000003-41.npz").is_file()
+    frames = [line["frame"] for line in read_metrics(tmp_path) if "perf/fps" in line]
+    assert frames == list(range(50, 301, 50))  # no frame twice, none missing
+
+
+def test_a_signal_someone_else_handles_is_handed_on_after_the_checkpoint(tmp_path):
+    """As submitit's preemption signal: seex checkpoints first, then calls submitit's handler
+    (which requeues the job and exits; this one lets the run go on)."""
+    seen = []
+
+    def requeue(number, frame):
+        seen.append((number, [p.name for p in checkpoint.checkpoints(tmp_path / "checkpoints")]))
+
+    previous = signal.signal(signal.SIGUSR2, requeue)
+    try:
+        run = _run(tmp_path)
+        _signal_during_update(run, signal.SIGUSR2, frame=130)
+        loop.train(run, loop.Phase("pretrain", frames=200, reward="intrinsic",
+                                   seed_policy="random"))
+        assert signal.getsignal(signal.SIGUSR2) is requeue
+    finally:
+        signal.signal(signal.SIGUSR2, previous)
+    assert seen == [(signal.SIGUSR2, ["ckpt_130.pt", "ckpt_120.pt"])]
+    assert run.counters.frame == 200

@@ -151,15 +151,17 @@ def train(run: Run, phase: Phase) -> None:
     workers step, and then the results come back (collection overlaps training).
 
     Raises:
-        Stopped: a stop signal came (a checkpoint of the frame it came at is written first).
+        Stopped: a stop signal came (a checkpoint of the frame it came at is written first;
+            one that comes during the last frame, the final snapshot or evaluation lets the
+            run finish instead).
         SeexError: ``train.max_nonfinite`` updates in a row were not finite.
     """
     with stop_signals() as signals:
         _loop(run, phase, signals)
-    save_snapshot(run, run.counters.frame)
-    if phase.evaluate and (not run.cfg.train.eval_every or
-                           run.counters.frame % run.cfg.train.eval_every):
-        evaluation(run, phase)  # the final score is always measured at the last frame
+        save_snapshot(run, run.counters.frame)
+        if phase.evaluate and (not run.cfg.train.eval_every or
+                               run.counters.frame % run.cfg.train.eval_every):
+            evaluation(run, phase)  # the final score is always measured at the last frame
 
 
 def _loop(run: Run, phase: Phase, signals: StopSignals) -> None:

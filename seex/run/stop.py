@@ -11,8 +11,10 @@ environment step in progress, writes a checkpoint and then:
 - otherwise raises :class:`~seex.errors.Stopped`, which ``seex`` turns into the line "stopped by
   SIGTERM at frame N; rerun the same command to resume" and the exit status 128 + the signal.
 
-A second signal while the first is being handled stops at once (``KeyboardInterrupt``), as a
-second Ctrl-C does elsewhere; the last checkpoint is then the resume point.
+A signal that comes during the last frame, the final snapshot or the final evaluation lets the
+run finish (it would have nothing left to resume). A second signal while the first is being
+handled stops at once (``KeyboardInterrupt``), as a second Ctrl-C does elsewhere; the last
+checkpoint is then the resume point.
 """
 
 from __future__ import annotations

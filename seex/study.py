@@ -146,12 +146,15 @@ def part_grid(part: PartSpec, overrides: list[str]):
     """The part's grid with the study's and the command line's overrides."""
     from seex.run.grid import load_grid
 
-    return load_grid(part.grid, _own(part) + overrides)
+    return load_grid(part.grid, _own(part, overrides) + overrides)
 
 
-def _own(part: PartSpec) -> list[str]:
-    """The grid overrides a part makes itself."""
-    return [f"distractors={part.distractors}"] if part.distractors else []
+def _own(part: PartSpec, overrides: list[str]) -> list[str]:
+    """The grid overrides a part makes itself, unless the command line's ``overrides`` set
+    the same key (they win; an option given twice is an error of ``seex``)."""
+    given = {item.split("=", 1)[0] for item in overrides}
+    return [f"distractors={part.distractors}"] if part.distractors and \
+        "distractors" not in given else []
 
 
 def run_part(part: PartSpec, spec: StudySpec, cfg: StudyConfig, root: Path,
@@ -162,7 +165,7 @@ def run_part(part: PartSpec, spec: StudySpec, cfg: StudyConfig, root: Path,
     grid = part_grid(part, overrides)
     folder = root / part.name
     _seex(["sweep", "run", f"grid={part.grid}", f"root={folder}", "launcher=joblib",
-           f"jobs={cfg.jobs}", *_own(part), *overrides], cfg)
+           f"jobs={cfg.jobs}", *_own(part, overrides), *overrides], cfg)
     for command in analysis_commands(part, spec, grid, folder, expected_snapshots(grid, folder)):
         out = Path(command[-1].split("=", 1)[1])
         if not out.is_file():

@@ -1,13 +1,15 @@
 """The command line, end to end through the real ``seex`` entry point (debug preset).
 
-Pre-train → snapshot → fine-tune → eval on toy_reach and on a DMC task, a SIGKILL-and-resume
-run, corrupted checkpoints, and every bad input: one line, exit 2, nothing created.
+Pre-train → snapshot → fine-tune → eval on toy_reach and on a DMC task, a run stopped by
+SIGTERM, then SIGKILL, then resumed, corrupted checkpoints, and every bad input: one line,
+exit 2, nothing created.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -18,6 +20,7 @@ import pytest
 
 from seex.cli import main
 from seex.envs import EXPERT_SCORES
+from seex.run import checkpoint
 from seex.run.logger import read_metrics
 
 TOY = ["task=toy_reach", "distractors=driving", "preset=debug", "logger.progress=false"]
@@ -117,29 +120,53 @@ def test_parallel_environment_workers(tmp_path):
     assert len(list((run_dir / "replay").glob("*.npz"))) == 4
 
 
-def test_sigkill_then_resume(tmp_path):
+def _wait_until(ready, what: str, timeout: float = 300) -> None:
+    deadline = time.time() + timeout
+    while not ready():
+        assert time.time() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.05)
+
+
+def _last_frame(run_dir: Path) -> int:
+    lines = [json.loads(x) for x in (run_dir / "metrics.jsonl").read_text().splitlines()
+             if x.strip()] if (run_dir / "metrics.jsonl").exists() else []
+    return max((line["frame"] for line in lines), default=0)
+
+
+def test_sigterm_then_sigkill_then_resume(tmp_path):
+    """A real SIGTERM to a real ``seex pretrain`` while it updates: a checkpoint at once, one
+    line, exit 143. The rerun is killed (SIGKILL) after its next checkpoint, and the third run
+    finishes with every metrics frame once."""
     run_dir = tmp_path / "killed"
-    args = [sys.executable, "-m", "seex.cli", "pretrain", "agent=seex", *TOY, "frames=2400",
+    args = [sys.executable, "-m", "seex.cli", "pretrain", "agent=seex", *TOY, "frames=1600",
             "snapshots=[400]", "train.checkpoint_every=400", f"run_dir={run_dir}"]
+    process = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    _wait_until(lambda: _last_frame(run_dir) >= 300, "updates")  # they start at frame 200
+    observed = _last_frame(run_dir)
+    process.send_signal(signal.SIGTERM)
+    err = process.communicate(timeout=120)[1]
+    assert process.returncode == 128 + signal.SIGTERM, err
+    stopped = re.fullmatch(r"seex pretrain: stopped by SIGTERM at frame (\d+); rerun the same "
+                           r"command to resume", err.strip().splitlines()[-1])
+    frame = int(stopped.group(1))
+    assert observed <= frame < observed + 100  # at once: before the next metrics line
+    assert checkpoint.load(run_dir / "checkpoints" / f"ckpt_{frame}.pt")["counters"]["frame"] \
+        == frame
     process = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.time() + 300
-    while time.time() < deadline and not list((run_dir / "checkpoints").glob("ckpt_*.pt")):
-        time.sleep(0.2)
+    _wait_until(lambda: checkpoint.checkpoints(run_dir / "checkpoints")[0].name !=
+                f"ckpt_{frame}.pt", "the resumed run's checkpoint")
     time.sleep(1.0)
     os.kill(process.pid, signal.SIGKILL)
     process.wait()
-    assert list((run_dir / "checkpoints").glob("ckpt_*.pt")), "no checkpoint before the kill"
     assert not (run_dir / "done.json").exists()
     snapshot = run_dir / "snapshots" / "snapshot_400.pt"
     stamp = snapshot.stat().st_mtime_ns
     assert subprocess.run(args, capture_output=True).returncode == 0
     assert snapshot.stat().st_mtime_ns == stamp  # not rewritten
     done = json.loads((run_dir / "done.json").read_text())
-    assert done["frames"] == 2400
+    assert done["frames"] == 1600
     frames = [m["frame"] for m in read_metrics(run_dir) if "perf/fps" in m]
-    assert frames == sorted(set(frames)) and frames[-1] == 2400  # no duplicates, none missing
-    period = frames[1] - frames[0]
-    assert all(b - a == period for a, b in zip(frames, frames[1:], strict=False))
+    assert frames == list(range(100, 1601, 100))  # no duplicates, none missing
 
 
 def test_corrupted_checkpoint_falls_back_then_fails_clearly(toy_pretrain, tmp_path, capsys):
@@ -158,6 +185,10 @@ BAD_INPUTS = [
     (["pretrain", "agent.world_model.detr=3"], "deter"),
     (["pretrain", "frames=0"], "frames"),
     (["pretrain", "frames=abc"], "frames"),
+    (["pretrain", "task=toy_reach", "preset=debug", "frames=100"], "train.seed_frames=200"),
+    (["pretrain", "task=toy_reach", "preset=debug", "frames=400", "snapshots=[200,800]"],
+     "snapshots=[200, 800] asks for frames beyond frames=400"),
+    (["pretrain", "frames=400", "seed=1", "frames=800"], "'frames' is given twice"),
     (["pretrain", "task=toy_reach", "distractors=/no/such/folder"], "/no/such/folder"),
     (["finetune", "snapshot=/no/such.pt", "task=walker_walk"], "/no/such.pt"),
     (["eval", "snapshot=/no/such.pt"], "/no/such.pt"),
@@ -180,7 +211,7 @@ def test_bad_input_is_one_line_and_creates_nothing(argv, named, tmp_path, capsys
 def test_run_dir_that_is_a_file(tmp_path, capsys):
     target = tmp_path / "file"
     target.write_text("keep me")
-    assert seex("pretrain", *TOY, "frames=100", f"run_dir={target}") == 2
+    assert seex("pretrain", *TOY, "frames=400", f"run_dir={target}") == 2
     assert "is a file" in capsys.readouterr().err and target.read_text() == "keep me"
 
 

@@ -9,6 +9,7 @@ directory (:mod:`seex.run.rundir`), the agent, replay, environments and logger b
 from __future__ import annotations
 
 import json
+import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,8 +23,14 @@ from seex.run.snapshot import Snapshot, build_agent, open_snapshot, transfer
 
 
 # ------------------------------------------------------------------------------ commands
-def pretrain(cfg) -> dict[str, Any]:
-    """``seex pretrain``: reward-free pre-training (REFERENCE.md §1)."""
+def pretrain(cfg, given: list[str] = ()) -> dict[str, Any]:
+    """``seex pretrain``: reward-free pre-training (REFERENCE.md §1).
+
+    Args:
+        cfg: the composed pre-training config.
+        given: the command line's own overrides: snapshot frames given there must lie within
+            ``frames`` (the default ones beyond it are left out).
+    """
     from seex.envs import domain_of
     from seex.run.loop import Phase
 
@@ -31,6 +38,11 @@ def pretrain(cfg) -> dict[str, Any]:
     cfg.agent.domain = domain_of(cfg.task)  # picks the domain's Exo-Rec α (REFERENCE.md §4)
     if cfg.reward not in ("intrinsic", "extrinsic", "none"):
         raise SeexError(f"reward={cfg.reward!r} is not one of intrinsic, extrinsic, none")
+    beyond = [int(s) for s in cfg.snapshots if int(s) > int(cfg.frames)]
+    if beyond and "snapshots" in _keys(given):
+        raise SeexError(f"snapshots={list(cfg.snapshots)} asks for frames beyond "
+                        f"frames={cfg.frames} ({', '.join(map(str, beyond))}); give snapshot "
+                        "frames up to frames (the end always gets one)")
     phase = Phase("pretrain", int(cfg.frames), reward=cfg.reward, seed_policy="random",
                   snapshots=[int(s) for s in cfg.snapshots if 0 < int(s) <= int(cfg.frames)])
     return execute(cfg, phase, kind="pretrain")
@@ -69,10 +81,7 @@ def evaluate(cfg) -> dict[str, Any]:
         raise SeexError(f"episodes={cfg.episodes} must be > 0")
     task, distractors = cfg.task or source.task, cfg.distractors or source.distractors
     render = cfg.render or source.render
-    from seex.envs import check_task, make_env
-
-    check_task(task)
-    env = make_env(task, distractors=distractors, seed=int(cfg.seed), render=render)
+    env = snapshot.env(task, distractors, seed=int(cfg.seed), render=render)
     agent = snapshot.agent(env, cfg.device)
     returns = run_episodes(agent, env, int(cfg.episodes), seed=int(cfg.seed))
     result = {"snapshot": str(cfg.snapshot), "agent": source.agent.name, "task": task,
@@ -110,8 +119,7 @@ def make_run(cfg, run_dir: Path, resolved: dict, kind: str, source: Snapshot | N
 
     from seex.envs import make_env
     from seex.replay import Replay
-    from seex.run import checkpoint
-    from seex.run.loop import Run, restore
+    from seex.run.loop import Run
     from seex.run.workers import EnvPool, EnvSpec
 
     if int(cfg.envs) < 1:
@@ -127,12 +135,28 @@ def make_run(cfg, run_dir: Path, resolved: dict, kind: str, source: Snapshot | N
     specs = [EnvSpec(cfg.task, cfg.distractors, int(cfg.seed) + i, cfg.render)
              for i in range(int(cfg.envs))]
     env = EnvPool(specs)
-    run = Run(cfg=cfg, run_dir=run_dir, agent=agent, env=env, eval_env=eval_env,
-              replay=Replay(run_dir / "replay", length=cfg.agent.batch_length, seed=cfg.seed),
-              logger=None, action_repeat=env.action_repeat,
-              rng=np.random.default_rng(int(cfg.seed)),
-              shift_generator=torch.Generator().manual_seed(int(cfg.seed)),
-              snapshot_data=lambda: {"config": OmegaConf.to_yaml(resolved), "kind": kind})
+    try:
+        run = Run(cfg=cfg, run_dir=run_dir, agent=agent, env=env, eval_env=eval_env,
+                  replay=Replay(run_dir / "replay", length=cfg.agent.batch_length,
+                                seed=cfg.seed),
+                  logger=None, action_repeat=env.action_repeat,
+                  rng=np.random.default_rng(int(cfg.seed)),
+                  shift_generator=torch.Generator().manual_seed(int(cfg.seed)),
+                  snapshot_data=lambda: {"config": OmegaConf.to_yaml(resolved), "kind": kind})
+        _restore_or_start(run, kind, resolved)
+    except BaseException:
+        env.close()
+        raise
+    return run
+
+
+def _restore_or_start(run, kind: str, resolved: dict) -> None:
+    """Restore ``run`` from its newest checkpoint, or clear what an unfinished first attempt
+    left (replay episodes, evaluations); then open its logger at the restored position."""
+    from seex.run import checkpoint
+    from seex.run.loop import restore
+
+    run_dir = run.run_dir
     data = checkpoint.latest_checkpoint(run_dir / "checkpoints")
     if data is not None:
         restore(run, data)
@@ -141,8 +165,7 @@ def make_run(cfg, run_dir: Path, resolved: dict, kind: str, source: Snapshot | N
     else:
         run.replay.truncate(0)
         (run_dir / "eval.jsonl").unlink(missing_ok=True)
-    run.logger = _logger(cfg, run_dir, data, resolved)
-    return run
+    run.logger = _logger(run.cfg, run_dir, data, resolved)
 
 
 def _train(cfg, run, phase, kind: str) -> dict[str, Any]:
@@ -158,8 +181,10 @@ def _train(cfg, run, phase, kind: str) -> dict[str, Any]:
         write_json(rundir.final_file(run.run_dir, kind), result)
         return result
     finally:
-        run.logger.close()
-        run.env.close()
+        try:
+            run.logger.close()
+        finally:
+            run.env.close()
 
 
 def _result(cfg, run, kind: str) -> dict[str, Any]:
@@ -195,8 +220,7 @@ def finetune_config(cfg, source, given: list[str] = ()):
 
     from seex.agent import AgentConfig
 
-    keys = [key for key in (o.split("=", 1)[0].lstrip("+") for o in given if "=" in o)
-            if key.startswith("agent.")]
+    keys = [key for key in _keys(given) if key.startswith("agent.")]
     options = OmegaConf.from_dotlist([])
     for key in keys:
         OmegaConf.update(options, key[len("agent."):], OmegaConf.select(cfg, key), merge=False)
@@ -212,15 +236,24 @@ def finetune_config(cfg, source, given: list[str] = ()):
     if cfg.seed < 0:
         cfg.seed = int(source.seed)
     cfg.pretrain_task = source.task
-    if not cfg.run_dir:
-        cfg.run_dir = str(Path(cfg.snapshot).resolve().parent.parent / "finetune" /
-                          f"{cfg.task}-f{source.frame}-s{cfg.seed}")
+    if not cfg.run_dir:  # below the pre-training run; relative if the snapshot's path is
+        source_run = os.path.normpath(os.path.join(cfg.snapshot, "..", ".."))
+        cfg.run_dir = str(Path(source_run) / "finetune" / f"{cfg.task}-f{source.frame}-s{cfg.seed}")
     return cfg
+
+
+def _keys(given: list[str]) -> list[str]:
+    """The keys of ``key=value`` overrides (``+key=value`` included)."""
+    return [o.split("=", 1)[0].lstrip("+") for o in given if "=" in o]
 
 
 def _check_common(cfg) -> None:
     if int(cfg.frames) <= 0:
         raise SeexError(f"frames={cfg.frames} must be a positive number of frames")
+    if int(cfg.frames) < int(cfg.train.seed_frames):
+        raise SeexError(f"frames={cfg.frames} is smaller than train.seed_frames="
+                        f"{cfg.train.seed_frames}: the run would end before its first update; "
+                        "give more frames or fewer train.seed_frames")
     from seex.envs import check_task
 
     check_task(cfg.task)

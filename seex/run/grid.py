@@ -44,6 +44,14 @@ def load_grid(name: str, overrides: list[str]) -> GridConfig:
         choices = ", ".join(sorted(p.stem for p in GRID_DIR.glob("*.yaml")))
         raise SeexError(f"unknown grid {name!r}; valid grids: {choices} (or a .yaml file)")
     values = OmegaConf.to_container(OmegaConf.load(path))
+    fields = sorted(GridConfig.__dataclass_fields__)
+    if not isinstance(values, dict):
+        raise SeexError(f"grid file {path} holds no key: value lines; valid keys: "
+                        f"{', '.join(fields)}")
+    unknown = sorted(set(values) - set(fields))
+    if unknown:
+        raise SeexError(f"grid file {path} has unknown keys ({', '.join(map(str, unknown))}); "
+                        f"valid keys: {', '.join(fields)}")
     base = [f"{k}={_format(v)}" for k, v in values.items()]
     return parse(GridConfig, base + overrides, "sweep run")
 

@@ -6,11 +6,14 @@ joblib, submitit) run the sweep. Either way the task function is the same.
 
 Composition order: the typed schema (:mod:`seex.run.config`) ← ``agent=<name>``
 (``seex/configs/agent/``) ← ``preset=<name>`` (``seex/configs/preset/``) ← overrides.
-Hydra never changes the working directory and writes no files of its own.
+Hydra never changes the working directory and writes one file of its own, a multirun's
+``multirun.yaml``: into the folder the sweep's run directories share (:func:`sweep_dir`), or
+``hydra.sweep.dir`` if given.
 """
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -111,13 +114,12 @@ def _finetune_defaults(overrides: list[str]) -> list[str]:
 
 def _task(command: str):
     """``task(cfg, overrides)`` of a command (fine-tuning applies the agent.* overrides on top
-    of the snapshot's agent)."""
+    of the snapshot's agent; pre-training checks the snapshot frames given)."""
     from seex.run import commands
 
-    if command == "finetune":
-        return commands.finetune
-    run = {"pretrain": commands.pretrain, "eval": commands.evaluate}[command]
-    return lambda cfg, overrides: run(cfg)
+    if command == "eval":
+        return lambda cfg, overrides: commands.evaluate(cfg)
+    return {"pretrain": commands.pretrain, "finetune": commands.finetune}[command]
 
 
 def _multirun(command: str, overrides: list[str]) -> None:
@@ -135,5 +137,35 @@ def _multirun(command: str, overrides: list[str]) -> None:
             print(f"seex {command}: error: {error}", file=sys.stderr)
             raise
 
+    if not any(o.startswith("hydra.sweep.dir=") for o in overrides):
+        overrides = [*overrides, f"hydra.sweep.dir={sweep_dir(command, overrides)}"]
     sys.argv = [f"seex {command}", "--multirun", *overrides]
     hydra.main(config_path=str(CONFIG_DIR), config_name=command, version_base="1.3")(job)()
+
+
+def sweep_dir(command: str, overrides: list[str]) -> str:
+    """The folder a sweep's run directories share: the fixed leading folders of ``run_dir``
+    (``out`` for ``eval``) over its swept values; for fine-tuning into the default run_dir,
+    the ``finetune`` folders of the snapshots' pre-training runs (or the folder those share).
+    ``.`` when they share none."""
+    from seex.run.config import SCHEMAS
+
+    values = dict(o.split("=", 1) for o in overrides if "=" in o)
+    key = "out" if command == "eval" else "run_dir"
+    if command == "finetune" and not values.get(key):
+        paths = [os.path.normpath(os.path.join(s, "..", "..", "finetune"))
+                 for s in values.get("snapshot", "").split(",") if s]
+    else:
+        template = values.get(key, getattr(SCHEMAS[command](), key))
+        paths = [_fixed_folders(t) for t in template.split(",")]
+    try:
+        return os.path.commonpath(paths) or "." if paths else "."
+    except ValueError:  # absolute and relative paths mixed
+        return "."
+
+
+def _fixed_folders(template: str) -> str:
+    """The folders of a path template before its first ``${...}`` (a path without one: its
+    parent folder, since the path itself is a run's)."""
+    head = template.split("${", 1)[0]
+    return (head.rpartition("/")[0] if "${" in template else os.path.dirname(template)) or "."

@@ -89,7 +89,7 @@ def test_transfer_copies_the_counter_that_drives_the_schedules(tmp_path):
 
 def test_each_job_of_a_finetune_sweep_gets_its_own_options(runs, tmp_path):
     snapshot = runs[0] / "snapshots" / "snapshot_400.pt"
-    assert main(["finetune", "-m", f"snapshot={snapshot}", "task=toy_reach", "frames=100",
+    assert main(["finetune", "-m", f"snapshot={snapshot}", "task=toy_reach", "frames=200",
                  "train.eval_episodes=1", "agent.optim.actor_lr=8e-05,0.002",
                  f"run_dir={tmp_path}/lr" + "${agent.optim.actor_lr}",
                  f"hydra.sweep.dir={tmp_path}/sweep", *QUIET]) == 0  # its multirun.yaml

@@ -1,0 +1,200 @@
+"""Faults a long run meets, through the real ``seex`` entry point (debug preset, toy_reach):
+non-finite losses, a full disk (a real one where a small tmpfs can be mounted), a folder that
+cannot be written, and hostile inputs — each one line, a non-zero exit, nothing created.
+
+(A stop signal and a damaged replay episode: ``test_loop.py``; a real SIGTERM to a real
+``seex pretrain``: ``test_cli.py``.)
+"""
+
+from __future__ import annotations
+
+import errno
+import json
+import os
+import subprocess
+from contextlib import ExitStack, contextmanager
+from pathlib import Path
+
+import pytest
+import torch
+from omegaconf import OmegaConf
+
+from seex.cli import main
+from seex.errors import SeexError
+from seex.files import DiskFullError
+from seex.run import checkpoint
+from seex.run.logger import read_metrics
+
+TOY = ["task=toy_reach", "distractors=driving", "preset=debug", "logger.progress=false",
+       "logger.tensorboard=false"]
+
+
+def _error(capsys) -> str:
+    """The one line a failed command printed on stderr (warnings aside)."""
+    lines = [x for x in capsys.readouterr().err.splitlines() if "warning" not in x]
+    assert len(lines) == 1, lines
+    return lines[0]
+
+
+def _listing(folder: Path) -> dict[str, int]:
+    """Every path below ``folder`` with its modification time."""
+    return {str(p): p.stat().st_mtime_ns for p in sorted(folder.rglob("*"))}
+
+
+@contextmanager
+def _tmpfs(folder: Path, options: str):
+    """A tmpfs mounted at ``folder`` (skips the test where mounting is not allowed)."""
+    folder.mkdir()
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(folder)],
+                             capture_output=True, text=True)
+    if mounted.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here ({mounted.stderr.strip() or 'not root'})")
+    try:
+        yield folder
+    finally:
+        subprocess.run(["umount", "-l", str(folder)], check=False)
+
+
+def _finite(state: dict) -> bool:
+    return not checkpoint.nonfinite(state)
+
+
+# ------------------------------------------------------------------ non-finite losses
+def test_nan_losses_are_skipped_counted_then_stop_the_run(tmp_path, capsys):
+    run_dir = tmp_path / "nan"
+    # updates from frame 210, one per 10 frames; ckpt_300 at the episode end of frame 300;
+    # the world model's loss is NaN from its 15th step (frame 350) on: ten in a row by 440
+    assert main(["pretrain", "agent=seex", *TOY, "frames=800", "snapshots=[200]",
+                 "train.checkpoint_every=300", "agent.optim.nan_loss=[wm]",
+                 "agent.optim.nan_loss_from=15", f"run_dir={run_dir}"]) == 2
+    error = _error(capsys)
+    assert ("pretrain/wm/loss or its gradient was not finite in 10 updates in a row, the last "
+            "at frame 440") in error
+    assert [p.name for p in checkpoint.checkpoints(run_dir / "checkpoints")] == ["ckpt_300.pt"]
+    assert sorted(p.name for p in (run_dir / "snapshots").iterdir()) == ["snapshot_200.pt"]
+    assert not (run_dir / "done.json").exists() and "not finite" in (
+        run_dir / "error.txt").read_text()
+    counts = {line["frame"]: line["pretrain/wm/nonfinite"] for line in read_metrics(run_dir)
+              if "pretrain/wm/nonfinite" in line}
+    assert counts == {300: 0.0, 400: 6.0}  # updates 15-20 skipped by frame 400
+    last = checkpoint.load(run_dir / "checkpoints" / "ckpt_300.pt")
+    assert last["counters"]["frame"] == 300 and _finite(last["agent"])
+    assert _finite(checkpoint.load(run_dir / "snapshots" / "snapshot_200.pt")["agent"])
+
+
+def test_nothing_nonfinite_is_written(tmp_path):
+    path = checkpoint.save({"agent": {"w": torch.ones(2)}}, tmp_path / "ckpt_100.pt")
+    with pytest.raises(SeexError, match=r"agent\.w hold non-finite values"):
+        checkpoint.save({"agent": {"w": torch.tensor([1.0, float("nan")])}}, path)
+    assert torch.equal(checkpoint.load(path)["agent"]["w"], torch.ones(2))
+
+
+# -------------------------------------------------------------------------- full disk
+def test_a_full_disk_inside_a_checkpoint_write_keeps_the_previous_one(tmp_path, monkeypatch):
+    checkpoint.save_checkpoint({"counters": {"frame": 100}}, tmp_path, 100)
+
+    def full(descriptor):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(os, "fsync", full)  # the data is written, the device says it is full
+    message = rf"no space left on the device of {tmp_path}: writing ckpt_200\.pt needs \S+ k?B"
+    with pytest.raises(DiskFullError, match=message + r", \S+ \w?B are free"):
+        checkpoint.save_checkpoint({"counters": {"frame": 200}, "x": torch.zeros(100)},
+                                   tmp_path, 200)
+    monkeypatch.undo()
+    assert [p.name for p in tmp_path.iterdir()] == ["ckpt_100.pt"]  # no temporary file left
+    assert checkpoint.load(tmp_path / "ckpt_100.pt")["counters"]["frame"] == 100
+
+
+def test_a_real_full_disk_stops_the_run_and_the_rerun_resumes(tmp_path, capsys):
+    """4 MiB hold episode 0 (1.2 MB), ckpt_100 (0.7 MB, no optimiser state yet) and episode 1,
+    not ckpt_200 (2.1 MB, with Adam's moments); 32 MiB then hold the whole run."""
+    with _tmpfs(tmp_path / "disk", "size=4m") as disk:
+        args = ["pretrain", "agent=seex", *TOY, "frames=300", "train.seed_frames=100",
+                "train.checkpoint_every=100", f"run_dir={disk / 'run'}"]
+        assert main(args) == 2
+        error = _error(capsys)
+        assert f"no space left on the device of {disk / 'run'}/" in error and "needs" in error
+        kept = checkpoint.checkpoints(disk / "run" / "checkpoints")
+        assert [p.name for p in kept] == ["ckpt_100.pt"] and checkpoint.load(kept[0])
+        assert not list(disk.rglob("*.tmp"))
+        subprocess.run(["mount", "-o", "remount,size=32m", str(disk)], check=True)
+        assert main(args) == 0
+        assert "resuming" in capsys.readouterr().err
+        done = json.loads((disk / "run" / "done.json").read_text())
+        assert done["frames"] == 300 and done["episodes"] == 3
+
+
+# ------------------------------------------------------------------------ bad inputs
+def test_a_run_dir_that_cannot_be_written(tmp_path, capsys):
+    with ExitStack() as stack:
+        if os.geteuid() != 0:
+            folder = tmp_path / "locked"
+            folder.mkdir(mode=0o500)
+        else:  # root writes through any permission bits: a read-only file system stops it
+            folder = stack.enter_context(_tmpfs(tmp_path / "readonly", "ro,size=1m"))
+        before = _listing(tmp_path)
+        assert main(["pretrain", *TOY, "frames=400", f"run_dir={folder / 'run'}"]) == 2
+        error = _error(capsys)
+        assert f"run_dir={folder / 'run'} cannot be written" in error
+        assert _listing(tmp_path) == before
+
+
+def _foreign_snapshot(path: Path) -> Path:
+    """A toy_reach pre-training snapshot (weights are not needed to be refused)."""
+    config = {"task": "toy_reach", "distractors": "driving", "render": "paper",
+              "agent": {"name": "seex"}, "seed": 0}
+    return checkpoint.save({"agent": {}, "config": OmegaConf.to_yaml(config),
+                            "kind": "pretrain", "frame": 400}, path)
+
+
+def _grid_with_an_unknown_key(path: Path) -> Path:
+    path.write_text("domain: toy\nagents: [seex]\nsnapshot: [400]\n")
+    return path
+
+
+BAD_FILES = [
+    ("eval of another domain", lambda d: ["eval", f"snapshot={_foreign_snapshot(d / 's.pt')}",
+                                          "task=walker_walk", f"out={d / 'e.json'}"],
+     "give a task of the toy domain"),
+    ("grid file with an unknown key",
+     lambda d: ["sweep", "run", f"grid={_grid_with_an_unknown_key(d / 'g.yaml')}",
+                f"root={d / 'sweep'}"], "unknown keys (snapshot)"),
+    ("empty videos folder", lambda d: ["pretrain", TOY[0], *TOY[2:], "frames=400",
+                                       f"distractors={d / 'videos'}", f"run_dir={d / 'run'}"],
+     "is empty"),
+]
+
+
+@pytest.mark.parametrize(("argv", "named"), [case[1:] for case in BAD_FILES],
+                         ids=[case[0] for case in BAD_FILES])
+def test_bad_files_are_one_line_and_change_nothing(argv, named, tmp_path, capsys):
+    (tmp_path / "videos").mkdir()
+    args = argv(tmp_path)
+    before = _listing(tmp_path)
+    assert main(args) == 2
+    assert named in _error(capsys)
+    assert _listing(tmp_path) == before
+
+
+# ------------------------------------------------------------------------ loose ends
+def test_a_multirun_writes_multirun_yaml_where_its_runs_are(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["pretrain", "-m", *TOY, "frames=200", "seed=0",  # collection only
+                 "run_dir=runs/toy/s${seed}"]) == 0
+    assert (tmp_path / "runs" / "toy" / "s0" / "done.json").is_file()
+    assert sorted(p.name for p in tmp_path.rglob("multirun.yaml")) == ["multirun.yaml"]
+    assert (tmp_path / "runs" / "toy" / "multirun.yaml").is_file()
+
+
+def test_finetuning_records_a_run_dir_as_relative_as_its_snapshot():
+    from seex.run.commands import finetune_config
+    from seex.run.hydra_app import compose
+
+    cfg = compose("finetune", ["snapshot=sweep/pretrain/seex/none/s0/snapshots/snapshot_400.pt",
+                               "task=toy_reach"])
+    source = OmegaConf.create({"agent": {"name": "seex"}, "distractors": "none", "frame": 400,
+                               "augment": {"finetune": False}, "ablation_name": "none",
+                               "seed": 0, "task": "toy_reach"})
+    assert finetune_config(cfg, source).run_dir == \
+        "sweep/pretrain/seex/none/s0/finetune/toy_reach-f400-s0"

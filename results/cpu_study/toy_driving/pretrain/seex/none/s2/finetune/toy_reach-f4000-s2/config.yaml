@@ -29,7 +29,7 @@ task: toy_reach
 distractors: driving
 frames: 2500
 transfer_critic: false
-run_dir: /work/wt-study/results/cpu_study/toy_driving/pretrain/seex/none/s2/finetune/toy_reach-f4000-s2
+run_dir: results/cpu_study/toy_driving/pretrain/seex/none/s2/finetune/toy_reach-f4000-s2
 agent:
   name: seex
   domain: toy

@@ -29,7 +29,7 @@ task: toy_reach
 distractors: none
 frames: 2500
 transfer_critic: false
-run_dir: /work/wt-study/results/cpu_study/toy_none/pretrain/plan2explore/none/s0/finetune/toy_reach-f4000-s0
+run_dir: results/cpu_study/toy_none/pretrain/plan2explore/none/s0/finetune/toy_reach-f4000-s0
 agent:
   name: plan2explore
   domain: toy

@@ -29,7 +29,7 @@ task: walker_walk
 distractors: driving
 frames: 3000
 transfer_critic: false
-run_dir: /work/wt-study/results/cpu_study/walker/pretrain/seex/none/s0/finetune/walker_walk-f6000-s0
+run_dir: results/cpu_study/walker/pretrain/seex/none/s0/finetune/walker_walk-f6000-s0
 agent:
   name: seex
   domain: walker

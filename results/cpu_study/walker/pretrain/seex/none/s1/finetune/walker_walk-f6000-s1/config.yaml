@@ -29,7 +29,7 @@ task: walker_walk
 distractors: driving
 frames: 3000
 transfer_critic: false
-run_dir: /work/wt-study/results/cpu_study/walker/pretrain/seex/none/s1/finetune/walker_walk-f6000-s1
+run_dir: results/cpu_study/walker/pretrain/seex/none/s1/finetune/walker_walk-f6000-s1
 agent:
   name: seex
   domain: walker

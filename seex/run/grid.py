@@ -53,7 +53,14 @@ def load_grid(name: str, overrides: list[str]) -> GridConfig:
         raise SeexError(f"grid file {path} has unknown keys ({', '.join(map(str, unknown))}); "
                         f"valid keys: {', '.join(fields)}")
     base = [f"{k}={_format(v)}" for k, v in values.items()]
-    return parse(GridConfig, base + overrides, "sweep run")
+    grid = parse(GridConfig, base + overrides, "sweep run")
+    beyond = [frames for frames in grid.snapshots if frames > grid.pretrain_frames]
+    if beyond:
+        end = grid.pretrain_frames
+        raise SeexError(f"grid {name}: snapshots {beyond} lie beyond pretrain_frames={end}; "
+                        f"give snapshots up to pretrain_frames (e.g. snapshots=[{end}] "
+                        f"finetune_from=[{end}])")
+    return grid
 
 
 def _format(value) -> str:

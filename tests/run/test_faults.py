@@ -153,6 +153,13 @@ def _grid_with_an_unknown_key(path: Path) -> Path:
     return path
 
 
+def test_a_grid_with_snapshots_beyond_its_frames(tmp_path, capsys):
+    assert main(["sweep", "run", "grid=debug_toy", "pretrain_frames=300",
+                 f"root={tmp_path / 'sweep'}"]) == 2
+    assert "snapshots [600] lie beyond pretrain_frames=300" in _error(capsys)
+    assert not list(tmp_path.iterdir())
+
+
 BAD_FILES = [
     ("eval of another domain", lambda d: ["eval", f"snapshot={_foreign_snapshot(d / 's.pt')}",
                                           "task=walker_walk", f"out={d / 'e.json'}"],

@@ -11,6 +11,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import re
 import subprocess
 from contextlib import ExitStack, contextmanager
 from pathlib import Path
@@ -30,8 +31,10 @@ TOY = ["task=toy_reach", "distractors=driving", "preset=debug", "logger.progress
 
 
 def _error(capsys) -> str:
-    """The one line a failed command printed on stderr (warnings aside)."""
-    lines = [x for x in capsys.readouterr().err.splitlines() if "warning" not in x]
+    """The one line a failed command printed on stderr (warnings and the run's first line, its
+    precision, aside)."""
+    lines = [x for x in capsys.readouterr().err.splitlines()
+             if "warning" not in x and not re.match(r"seex \w+: precision ", x)]
     assert len(lines) == 1, lines
     return lines[0]
 

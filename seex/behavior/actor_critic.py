@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import torch
@@ -76,6 +77,25 @@ class Actor(nn.Module):
         return TanhNormal(mean, std)
 
 
+@dataclass
+class Rollout:
+    """Imagined trajectories with what the actor and critic losses read.
+
+    Attributes:
+        imagined: the trajectories, states ``[N, H + 1]``.
+        feat: what the actor and critic read ``[N, H + 1, F]`` (with the skill, if any).
+        reward: reward of each transition ``[N, H]``, as the reward function gave it.
+        entropy: the actor's entropy bonus in each state ``h`` it acted in ``[N, H]``.
+        returns: λ-returns ``[N, H]`` (see :func:`~seex.behavior.returns.lambda_returns`).
+    """
+
+    imagined: Imagined
+    feat: Tensor
+    reward: Tensor
+    entropy: Tensor
+    returns: Tensor
+
+
 class ActorCritic(nn.Module):
     """Actor, critic and slow target critic, with their optimisers.
 
@@ -128,24 +148,38 @@ class ActorCritic(nn.Module):
             self.critic_target.load_state_dict(self.critic.state_dict())
         self.updates += 1
         with frozen(world_model, *frozen_modules):
-            imagined, log_prob = self._imagine(world_model, start, skill)
-            feat = with_skill(imagined.policy_feat(), skill)
-            rewards = reward(imagined).float()
-            value = self.critic_target(feat).squeeze(-1).float()
-            returns = lambda_returns(rewards, value, self.config.discount,
-                                     self.config.return_lambda)
-        weight = discount_weights(self.config.horizon, self.config.discount, feat.device)
-        entropy = -log_prob
-        actor_loss = -(weight * (returns + self.config.actor_entropy * entropy)).mean()
-        metrics = self.actor_optimizer.step(actor_loss)
-        predicted = self.critic(feat[:, :-1].detach()).squeeze(-1).float()
-        critic_loss = (weight * 0.5 * (predicted - returns.detach()).square()).mean()
+            rollout = self.rollout(world_model, start, reward, skill)
+        metrics = self.actor_optimizer.step(self.actor_loss(rollout))
+        critic_loss, predicted = self.critic_loss(rollout)
         metrics |= self.critic_optimizer.step(critic_loss)
-        metrics |= {"behavior/reward": rewards.mean().detach(),
-                    "behavior/return": returns.mean().detach(),
-                    "behavior/entropy": entropy.mean().detach(),
+        metrics |= {"behavior/reward": rollout.reward.mean().detach(),
+                    "behavior/return": rollout.returns.mean().detach(),
+                    "behavior/entropy": rollout.entropy.mean().detach(),
                     "behavior/value": predicted.mean().detach()}
         return metrics
+
+    def rollout(self, world_model: WorldModel, start: dict[str, State],
+                reward: Callable[[Imagined], Tensor], skill: Tensor | None = None) -> Rollout:
+        """Imagine ``H`` steps from ``start`` with the actor, label them and compute the
+        λ-returns bootstrapped by the target critic (call inside :func:`frozen`)."""
+        imagined, log_prob = self._imagine(world_model, start, skill)
+        feat = with_skill(imagined.policy_feat(), skill)
+        rewards = reward(imagined).float()
+        value = self.critic_target(feat).squeeze(-1).float()
+        returns = lambda_returns(rewards, value, self.config.discount, self.config.return_lambda)
+        return Rollout(imagined, feat, rewards, -log_prob, returns)
+
+    def actor_loss(self, rollout: Rollout) -> Tensor:
+        """``-mean_h γ^h [R_h + η H(π(·|s_h))]``, differentiable through the dynamics."""
+        weight = discount_weights(self.config.horizon, self.config.discount, rollout.feat.device)
+        objective = rollout.returns + self.config.actor_entropy * rollout.entropy
+        return -(weight * objective).mean()
+
+    def critic_loss(self, rollout: Rollout) -> tuple[Tensor, Tensor]:
+        """``mean_h γ^h ½ (v(sg(s_h)) - sg(R_h))²`` and the predicted values ``[N, H]``."""
+        weight = discount_weights(self.config.horizon, self.config.discount, rollout.feat.device)
+        predicted = self.critic(rollout.feat[:, :-1].detach()).squeeze(-1).float()
+        return (weight * 0.5 * (predicted - rollout.returns.detach()).square()).mean(), predicted
 
     def _imagine(self, world_model: WorldModel,
                  start: dict[str, State], skill: Tensor | None) -> tuple[Imagined, Tensor]:

@@ -6,7 +6,8 @@ import pytest
 import torch
 
 from seex.agent import load_agent_config, make_agent
-from seex.behavior import StreamNorm, discount_weights, lambda_returns
+from seex.behavior import StreamNorm, discount_weights, lambda_returns, state_rewards
+from seex.nets.optim import frozen as model_frozen
 from seex.world_model import prepare_batch
 from tests.test_world_model import ACTIONS, fake_batch
 
@@ -114,18 +115,56 @@ def test_actor_gradient_flows_through_the_dynamics():
     assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in actor.parameters())
 
 
-def test_critic_target_is_copied_every_target_every_updates():
+def test_critic_target_is_copied_after_every_target_every_th_update():
     model = agent("seex", "behavior.target_every=2")
     behavior = model.behavior
     batch = fake_batch()
     copies = []
     for _ in range(4):
         _, output = starts(model, batch)
-        critic = [p.clone() for p in behavior.critic.parameters()]
         model.train_behavior(output, "intrinsic")
         copies.append(all(torch.equal(t, c) for t, c in zip(
-            behavior.critic_target.parameters(), critic, strict=True)))
+            behavior.critic_target.parameters(), behavior.critic.parameters(), strict=True)))
     assert copies == [True, False, True, False]
+
+
+def test_state_rewards_start_with_the_start_reward_and_leave_out_the_last_transition():
+    reward = torch.tensor([[1.0, 2.0, 3.0]])
+    torch.testing.assert_close(state_rewards(reward, torch.tensor([7.0])),
+                               torch.tensor([[7.0, 1.0, 2.0]]))
+
+
+def test_each_action_is_scored_by_the_return_of_the_state_it_leads_to():
+    from seex.behavior.actor_critic import Rollout
+
+    model = agent("seex", "behavior.horizon=3", "behavior.actor_entropy=0.5",
+                  "behavior.discount=0.5")
+    feat = torch.zeros(1, 4, model.world_model.endo.feat_size)
+    returns, entropy = torch.tensor([[10.0, 20.0, 40.0]]), torch.tensor([[1.0, 2.0, 3.0]])
+    rollout = Rollout(None, feat, torch.zeros(1, 3), torch.zeros(1), entropy, returns)
+    # states 0 and 1: (R_1 + ½ H_0) and ½ (R_2 + ½ H_1); state 2's action leads to s_H only
+    expected = -((20.0 + 0.5) + 0.5 * (40.0 + 1.0)) / 2
+    torch.testing.assert_close(model.behavior.actor_loss(rollout), torch.tensor(expected))
+
+
+def test_extrinsic_returns_count_the_start_state_s_reward_intrinsic_ones_zero():
+    model = agent()
+    start, _ = starts(model, fake_batch())
+    for reward, first in (("extrinsic", model.world_model.start_reward), ("intrinsic", None)):
+        label, frozen, start_reward = model.behavior_reward(reward)
+        assert start_reward == first
+        with model_frozen(model.world_model, *frozen):
+            torch.manual_seed(3)
+            rollout = model.behavior.rollout(model.world_model, start, label,
+                                             start_reward=start_reward)
+        value = model.behavior.critic_target(rollout.feat).squeeze(-1)
+        expected = rollout.start_reward + 0.99 * (0.05 * value[:, 1] + 0.95 * rollout.returns[:, 1])
+        torch.testing.assert_close(rollout.returns[:, 0], expected)
+        if first is None:
+            assert (rollout.start_reward == 0).all()
+        else:
+            torch.testing.assert_close(rollout.start_reward,
+                                       first(rollout.imagined).detach(), rtol=1e-5, atol=1e-6)
 
 
 def test_extrinsic_behaviour_reads_the_reward_head_and_intrinsic_the_ensemble():

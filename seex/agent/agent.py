@@ -182,14 +182,23 @@ class Agent(nn.Module):
         if self.skills is not None:
             shape = output.observed["endo"].post.batch_shape
             starts = self.skills.starts(skill, shape, self.device)
-        if reward == "intrinsic":
-            label, frozen = self.intrinsic.reward, (self.intrinsic,)
-            if starts is not None:
-                label = functools.partial(self.intrinsic.reward, skill=starts)
-        else:
-            label, frozen = self.world_model.imagined_reward, ()
+        label, frozen, first = self.behavior_reward(reward, starts)
         with self.autocast():
-            return self.behavior.update(self.world_model, start, label, frozen, skill=starts)
+            return self.behavior.update(self.world_model, start, label, frozen, skill=starts,
+                                        start_reward=first)
+
+    def behavior_reward(self, reward: str, skill: Tensor | None = None) -> tuple:
+        """What behaviour learning labels imagined trajectories with: ``(transition reward
+        [N, H], modules to freeze, start-state reward [N] or None)`` as functions of the
+        :class:`~seex.types.Imagined`. ``"intrinsic"``: the plug-in's reward and 0 for the
+        start states (URLB-pixels' Plan2Explore); ``"extrinsic"``: the reward head's, the
+        start states' included (URLB-pixels' Dreamer)."""
+        if reward == "intrinsic":
+            label = self.intrinsic.reward
+            if skill is not None:
+                label = functools.partial(self.intrinsic.reward, skill=skill)
+            return label, (self.intrinsic,), None
+        return self.world_model.imagined_reward, (), self.world_model.start_reward
 
     # ------------------------------------------------------------------------ acting
     @torch.no_grad()

@@ -2,12 +2,21 @@
 
 From every posterior state of the batch (gradient-stopped), imagine ``H`` steps with the actor
 in the endogenous latent space; label transitions with a reward (intrinsic or the reward head);
-compute λ-returns bootstrapped by a slow target critic; then
+compute λ-returns bootstrapped by a slow target critic; then, as URLB-pixels' ``ActorCritic``
+(``agent/dreamer.py``: its ``target``, ``actor_loss`` and ``critic_loss``), with ``ρ_h`` the
+reward of state ``h`` (:func:`~seex.behavior.returns.state_rewards`) and ``R_h`` the λ-return
+of state ``h`` (``h = 0 … H-1``):
 
-* actor:  ``L = -mean_h γ^h [ R_h + η H(π(·|s_h)) ]``: the returns are differentiated through
-  the imagined dynamics into the actions (world-model parameters frozen);
-* critic: ``L = mean_h γ^h ½ (v(sg(s_h)) - sg(R_h))²``; its target copy is refreshed every
-  ``target_every`` updates.
+* actor:  ``L = -mean_{h<H-1} γ^h [ R_{h+1} + η H(π(·|s_h)) ]``: the action taken in ``s_h``
+  is scored by the return of the state it leads to, differentiated through the imagined
+  dynamics into the actions (world-model parameters frozen); the last state's action leads
+  only to the bootstrap state and is not trained;
+* critic: ``L = mean_h γ^h ½ (v(sg(s_h)) - sg(R_h))²``; its target copy is refreshed after
+  every ``target_every``-th update (after updates 0, 100, 200, …, as the reference).
+
+One difference from the reference remains: the reference's slow critic is initialised on its
+own and copied from the critic after the first update, so its first update bootstraps from
+an independent random critic; here the target starts as a copy of the critic.
 
 The actor and critic read ``s⁺`` only; ``policy_input="both"`` feeds ``[s⁺, s⁻]`` with ``s⁻``
 imagined by the exogenous branch's own action-free prior (the paper's both-branch ablation).
@@ -23,7 +32,7 @@ from typing import TYPE_CHECKING
 import torch
 from torch import Tensor, nn
 
-from seex.behavior.returns import discount_weights, lambda_returns
+from seex.behavior.returns import discount_weights, lambda_returns, state_rewards
 from seex.errors import SeexError
 from seex.nets import MLP
 from seex.nets.distributions import TanhNormal, TruncNormal
@@ -85,13 +94,16 @@ class Rollout:
         imagined: the trajectories, states ``[N, H + 1]``.
         feat: what the actor and critic read ``[N, H + 1, F]`` (with the skill, if any).
         reward: reward of each transition ``[N, H]``, as the reward function gave it.
+        start_reward: reward of each start state ``[N]`` (``ρ_0``).
         entropy: the actor's entropy bonus in each state ``h`` it acted in ``[N, H]``.
-        returns: λ-returns ``[N, H]`` (see :func:`~seex.behavior.returns.lambda_returns`).
+        returns: λ-returns of the states ``0 … H-1`` ``[N, H]`` (see
+            :func:`~seex.behavior.returns.lambda_returns`).
     """
 
     imagined: Imagined
     feat: Tensor
     reward: Tensor
+    start_reward: Tensor
     entropy: Tensor
     returns: Tensor
 
@@ -129,7 +141,8 @@ class ActorCritic(nn.Module):
     def update(self, world_model: WorldModel, start: dict[str, State],
                reward: Callable[[Imagined], Tensor],
                frozen_modules: tuple[nn.Module, ...] = (),
-               skill: Tensor | None = None) -> dict[str, Tensor]:
+               skill: Tensor | None = None,
+               start_reward: Callable[[Imagined], Tensor] | None = None) -> dict[str, Tensor]:
         """One actor and one critic step on trajectories imagined from ``start``.
 
         Args:
@@ -140,39 +153,48 @@ class ActorCritic(nn.Module):
             frozen_modules: further modules whose parameters must not get gradients.
             skill: ``[N, Z]`` skill of each trajectory (DIAYN, APS): actor and critic read
                 ``feat ⊕ skill``; ``None`` for the other methods.
+            start_reward: the reward ``[N]`` of the start states (``ρ_0``; the reward head's
+                for the extrinsic reward); ``None``: 0, as URLB-pixels' Plan2Explore gives
+                them.
 
         Returns:
             detached scalar metrics under ``behavior/``, ``actor/``, ``critic/``.
         """
-        if int(self.updates) % self.config.target_every == 0:
-            self.critic_target.load_state_dict(self.critic.state_dict())
-        self.updates += 1
         with frozen(world_model, *frozen_modules):
-            rollout = self.rollout(world_model, start, reward, skill)
+            rollout = self.rollout(world_model, start, reward, skill, start_reward)
         metrics = self.actor_optimizer.step(self.actor_loss(rollout))
         critic_loss, predicted = self.critic_loss(rollout)
         metrics |= self.critic_optimizer.step(critic_loss)
+        if int(self.updates) % self.config.target_every == 0:
+            self.critic_target.load_state_dict(self.critic.state_dict())
+        self.updates += 1
         metrics |= {"behavior/reward": rollout.reward.mean().detach(),
                     "behavior/return": rollout.returns.mean().detach(),
-                    "behavior/entropy": rollout.entropy.mean().detach(),
+                    "behavior/entropy": rollout.entropy[:, :-1].mean().detach(),
                     "behavior/value": predicted.mean().detach()}
         return metrics
 
     def rollout(self, world_model: WorldModel, start: dict[str, State],
-                reward: Callable[[Imagined], Tensor], skill: Tensor | None = None) -> Rollout:
+                reward: Callable[[Imagined], Tensor], skill: Tensor | None = None,
+                start_reward: Callable[[Imagined], Tensor] | None = None) -> Rollout:
         """Imagine ``H`` steps from ``start`` with the actor, label them and compute the
         λ-returns bootstrapped by the target critic (call inside :func:`frozen`)."""
         imagined, log_prob = self._imagine(world_model, start, skill)
         feat = with_skill(imagined.policy_feat(), skill)
         rewards = reward(imagined).float()
+        first = (start_reward(imagined).float() if start_reward is not None
+                 else rewards.new_zeros(rewards.shape[0]))
         value = self.critic_target(feat).squeeze(-1).float()
-        returns = lambda_returns(rewards, value, self.config.discount, self.config.return_lambda)
-        return Rollout(imagined, feat, rewards, -log_prob, returns)
+        returns = lambda_returns(state_rewards(rewards, first), value, self.config.discount,
+                                 self.config.return_lambda)
+        return Rollout(imagined, feat, rewards, first, -log_prob, returns)
 
     def actor_loss(self, rollout: Rollout) -> Tensor:
-        """``-mean_h γ^h [R_h + η H(π(·|s_h))]``, differentiable through the dynamics."""
-        weight = discount_weights(self.config.horizon, self.config.discount, rollout.feat.device)
-        objective = rollout.returns + self.config.actor_entropy * rollout.entropy
+        """``-mean_{h<H-1} γ^h [R_{h+1} + η H(π(·|s_h))]``, differentiable through the
+        dynamics."""
+        horizon = self.config.horizon - 1
+        weight = discount_weights(horizon, self.config.discount, rollout.feat.device)
+        objective = rollout.returns[:, 1:] + self.config.actor_entropy * rollout.entropy[:, :-1]
         return -(weight * objective).mean()
 
     def critic_loss(self, rollout: Rollout) -> tuple[Tensor, Tensor]:

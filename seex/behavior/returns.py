@@ -1,10 +1,13 @@
 """Returns and normalisers as small, testable functions.
 
-λ-return (DreamerV2, with a constant discount since DMC episodes do not terminate)::
+λ-return (DreamerV2 and URLB-pixels, with a constant discount since DMC episodes do not
+terminate)::
 
-    R_H = v(s_H),   R_h = r_h + γ [ (1 - λ) v(s_{h+1}) + λ R_{h+1} ]   for h = H-1 … 0
+    R_H = v(s_H),   R_h = ρ_h + γ [ (1 - λ) v(s_{h+1}) + λ R_{h+1} ]   for h = H-1 … 0
 
-where ``r_h`` is the reward of the transition ``s_h → s_{h+1}``.
+where ``ρ_h`` is the reward of state ``h``, received on arriving in it: the reward of the
+transition ``s_{h-1} → s_h`` (:func:`state_rewards`). So ``R_{h+1}`` scores the action taken in
+``s_h``, and ``v(s)`` estimates the reward of arriving in ``s`` plus the discounted rest.
 """
 
 from __future__ import annotations
@@ -35,6 +38,25 @@ def lambda_returns(reward: Tensor, value: Tensor, discount: float, lam: float) -
         last = reward[:, h] + discount * ((1.0 - lam) * value[:, h + 1] + lam * last)
         returns.append(last)
     return torch.stack(returns[::-1], 1)
+
+
+def state_rewards(reward: Tensor, start: Tensor) -> Tensor:
+    """Rewards of the states ``0 … H-1`` from rewards of the transitions ``h → h + 1``.
+
+    ``ρ_0 = start`` (the start state's own reward), ``ρ_h = reward[:, h - 1]``. The last
+    transition's reward leads into the bootstrap state ``s_H`` and is left out: ``v(s_H)``
+    stands for it (URLB-pixels: ``lambda_return(reward[:-1], value[:-1], ...)`` with the
+    rewards of the ``H + 1`` imagined states).
+
+    Args:
+        reward: ``[N, H]`` reward of each transition.
+        start: ``[N]`` reward of each start state.
+
+    Returns:
+        ``[N, H]`` reward of each state ``0 … H-1``.
+    """
+    check_shape("start reward", start, (reward.shape[0],))
+    return torch.cat([start[:, None].to(reward.dtype), reward[:, :-1]], 1)
 
 
 def discount_weights(horizon: int, discount: float, device: torch.device | str) -> Tensor:

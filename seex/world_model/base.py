@@ -159,6 +159,11 @@ class WorldModel(nn.Module, abc.ABC):
         check_shape("imagined reward", reward, tuple(imagined.action.shape[:2]))
         return reward
 
+    def start_reward(self, imagined: Imagined) -> Tensor:
+        """Extrinsic reward of each imagined start state, ``r̂(s⁺_0)``: ``[N]`` (its λ-return
+        counts it, as URLB-pixels' does)."""
+        return self.reward(imagined.endo.feat()[:, 0]).squeeze(-1).float()
+
     def policy_feat_size(self, both: bool) -> int:
         """Size of the features the actor and critic read."""
         size = self.endo.feat_size

@@ -218,8 +218,7 @@ def test_optimizer_uses_fused_adam_with_the_numbers_of_the_per_tensor_loop():
     fused = Optimizer("a", nets[0].parameters(), lr=1e-2, eps=1e-5, clip=0.5, weight_decay=1e-3)
     assert fused.adam.defaults["fused"]
     loop = Optimizer("b", nets[1].parameters(), lr=1e-2, eps=1e-5, clip=0.5, weight_decay=1e-3)
-    loop.adam = torch.optim.Adam(loop.parameters, lr=1e-2, eps=1e-5, weight_decay=1e-3,
-                                 foreach=False)
+    loop.adam = torch.optim.Adam(loop.parameters, lr=1e-2, eps=1e-5, foreach=False)
     start = [p.detach().clone() for p in nets[0].parameters()]
     x = torch.randn(16, 4)
     for _ in range(5):
@@ -228,6 +227,30 @@ def test_optimizer_uses_fused_adam_with_the_numbers_of_the_per_tensor_loop():
     for a, b in zip(nets[0].parameters(), nets[1].parameters(), strict=True):
         torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
     assert all((a != b).all() for a, b in zip(nets[0].parameters(), start, strict=True))
+
+
+def test_weight_decay_shrinks_every_parameter_before_adam_steps_even_without_a_gradient():
+    from seex.nets.optim import Optimizer
+
+    torch.manual_seed(0)
+    used, unused = MLP(4, 3, 1, 8), MLP(4, 3, 1, 8)
+    params = [*used.parameters(), *unused.parameters()]
+    before = [p.detach().clone() for p in params]
+    optimizer = Optimizer("a", params, lr=1e-2, eps=1e-5, clip=100.0, weight_decay=0.1)
+    plain = torch.optim.Adam([p.detach().clone().requires_grad_() for p in used.parameters()],
+                             lr=1e-2, eps=1e-5)
+    x = torch.randn(16, 4)
+    optimizer.step(used(x).square().mean())
+    for p, g in zip(plain.param_groups[0]["params"], used.parameters(), strict=True):
+        p.grad = g.grad.clone()
+    with torch.no_grad():
+        for p in plain.param_groups[0]["params"]:
+            p.mul_(0.9)
+    plain.step()
+    for a, b in zip(used.parameters(), plain.param_groups[0]["params"], strict=True):
+        torch.testing.assert_close(a, b)
+    for a, b in zip(unused.parameters(), before[len(list(used.parameters())):], strict=True):
+        torch.testing.assert_close(a, 0.9 * b)  # no gradient: only the decay
 
 
 def test_optimizer_state_from_the_per_tensor_loop_loads_and_keeps_the_fused_kernel():

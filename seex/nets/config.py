@@ -17,4 +17,5 @@ class OptimConfig:
     intrinsic_lr: float = opt(3e-4, "learning rate of the intrinsic-reward heads")
     eps: float = opt(1e-5, "Adam epsilon")
     clip: float = opt(100.0, "gradient-norm clip")
-    weight_decay: float = opt(1e-6, "Adam (L2) weight decay")
+    weight_decay: float = opt(1e-6, "weight decay: every parameter shrinks by this fraction "
+                                     "at each step, before Adam's (URLB-pixels')")

@@ -17,13 +17,20 @@ if TYPE_CHECKING:
 class Optimizer:
     """Adam with weight decay and global-norm clipping for one group of parameters.
 
+    The weight decay is URLB-pixels' (``agent/dreamer_utils.py``, ``Optimizer``): after the
+    gradients are clipped, every parameter is multiplied by ``1 - weight_decay`` and then Adam
+    steps, decoupled from the gradient and not scaled by the learning rate. (Adam's own
+    ``weight_decay`` adds ``weight_decay · w`` to the gradient instead, which Adam normalises: a
+    parameter without a gradient, such as the prior head while the KL is below its free nats,
+    would move by the whole learning rate towards zero at every step.)
+
     Args:
         name: metric namespace (e.g. ``"wm"``, ``"actor"``).
         parameters: what it optimises.
         lr: learning rate.
         eps: Adam epsilon.
         clip: maximum global gradient norm.
-        weight_decay: Adam's (L2) weight decay, as in the PyTorch URLB-pixels reference.
+        weight_decay: the fraction every parameter shrinks by at each step (see above).
         scaler: a ``torch.amp.GradScaler`` for fp16 training, else ``None``.
     """
 
@@ -31,9 +38,9 @@ class Optimizer:
                  clip: float, weight_decay: float, scaler: Any = None):
         self.name = name
         self.parameters = [p for p in parameters if p.requires_grad]
-        self.adam = torch.optim.Adam(self.parameters, lr=lr, eps=eps, weight_decay=weight_decay,
+        self.adam = torch.optim.Adam(self.parameters, lr=lr, eps=eps,
                                      fused=fused_adam(self.parameters))
-        self.clip, self.scaler = clip, scaler
+        self.clip, self.scaler, self.weight_decay = clip, scaler, weight_decay
 
     @classmethod
     def from_config(cls, name: str, parameters: Iterable[nn.Parameter], config: OptimConfig,
@@ -48,14 +55,21 @@ class Optimizer:
         if self.scaler is None:
             loss.backward()
             norm = nn.utils.clip_grad_norm_(self.parameters, self.clip, foreach=True)
+            self._decay()
             self.adam.step()
         else:
             self.scaler.scale(loss).backward()
             self.scaler.unscale_(self.adam)
             norm = nn.utils.clip_grad_norm_(self.parameters, self.clip, foreach=True)
+            self._decay()
             self.scaler.step(self.adam)
             self.scaler.update()
         return {f"{self.name}/loss": loss.detach(), f"{self.name}/grad_norm": norm.detach()}
+
+    @torch.no_grad()
+    def _decay(self) -> None:
+        if self.weight_decay:
+            torch._foreach_mul_(self.parameters, 1.0 - self.weight_decay)
 
     def state_dict(self) -> dict[str, Any]:
         """Adam's state (and the scaler's, if any)."""

@@ -25,6 +25,10 @@ from seex.types import State, check_shape
 class LayerNormGRU(nn.Module):
     """GRU cell with LayerNorm on the gates and an update bias of -1 (DreamerV2).
 
+    The gates' linear layer has a bias before the LayerNorm, as in DreamerV2 and URLB-pixels
+    (``GRUCell``: ``bias=norm is not None``): a LayerNorm removes the mean of a bias over the
+    gates, not the bias.
+
     Args:
         inputs: input size.
         size: state size ``D``.
@@ -32,7 +36,7 @@ class LayerNormGRU(nn.Module):
 
     def __init__(self, inputs: int, size: int):
         super().__init__()
-        self.linear = nn.Linear(inputs + size, 3 * size, bias=False)
+        self.linear = nn.Linear(inputs + size, 3 * size)
         self.norm = nn.LayerNorm(3 * size)
         self.size = size
 

@@ -19,13 +19,15 @@ def agent(name="seex", *overrides):
 
 def test_disagreement_golden():
     predictions = torch.tensor([[[0.0, 2.0]], [[2.0, 2.0]]])  # K = 2 heads, N = 1, E = 2
-    # dim 0: values 0 and 2 → population variance 1; dim 1: no spread → mean 0.5
-    torch.testing.assert_close(disagreement(predictions), torch.tensor([0.5]))
+    # dim 0: values 0 and 2 → sample variance 2; dim 1: no spread → mean 1
+    torch.testing.assert_close(disagreement(predictions), torch.tensor([1.0]))
 
 
 def test_disagreement_of_five_heads_golden():
     predictions = torch.arange(5.0).reshape(5, 1, 1, 1).expand(5, 1, 1, 3)
-    torch.testing.assert_close(disagreement(predictions), torch.tensor([[2.0]]))  # var(0..4)
+    torch.testing.assert_close(disagreement(predictions), torch.tensor([[2.5]]))  # var(0..4)
+    with pytest.raises(ValueError, match="at least 2 heads"):
+        disagreement(predictions[:1])
 
 
 @pytest.mark.parametrize("block", [BLOCK_ELEMENTS, 5 * 7 * 5, 1])  # one, 5+5+2, 12 blocks
@@ -40,7 +42,7 @@ def test_disagreement_value_and_gradient_equal_torch_var(dtype, block):
     assert reward.dtype == torch.float32 and reward.shape == (4, 3)
     (reward * weights).sum().backward()
     fused_grad, predictions.grad = predictions.grad, None
-    reference = predictions.float().var(0, unbiased=False).mean(-1)
+    reference = predictions.float().var(0).mean(-1)  # unbiased, as URLB-pixels
     (reference * weights).sum().backward()
     torch.testing.assert_close(reward, reference)
     assert fused_grad.dtype == dtype
@@ -81,7 +83,7 @@ def test_reward_on_fixed_inputs_golden_through_the_module():
     endo = model.world_model.endo.rssm.initial(n, "cpu").map(
         lambda x: x[:, None].expand(n, horizon + 1, *x.shape[1:]))
     reward = module.reward(Imagined(endo=endo, action=torch.zeros(n, horizon, ACTIONS)))
-    expected = 2.0 / module.embed_size  # var(0..4) = 2 in one of E dims
+    expected = 2.5 / module.embed_size  # var(0..4) = 2.5 in one of E dims
     torch.testing.assert_close(reward, torch.full((n, horizon), expected))
 
 
@@ -117,13 +119,16 @@ def test_heads_learn_pairs_s_t_and_the_action_taken_at_t_to_predict_h_t_plus_1()
     torch.testing.assert_close(seen["feat"], endo.post.feat()[:, :-1])
     torch.testing.assert_close(seen["action"], data.action[:, 1:])  # action[t+1] = a_t
     assert not seen["feat"].requires_grad
-    # the reported loss ignores the pair that crosses the episode start (t = 2 → 3 in row 0)
+    # the reported loss ignores the pair that crosses the episode start (t = 2 → 3 in row 0):
+    # the mean over heads and pairs of the error's L2 norm (URLB-pixels)
     predictions = original(seen["feat"], seen["action"]).float()
-    error = (predictions - endo.embed[:, 1:].detach()).square().mean(-1)
-    valid = torch.ones(2, 4)
-    valid[0, 2] = 0
-    expected = ((error * valid).sum((1, 2)) / valid.sum()).sum()
-    torch.testing.assert_close(loss, expected)
+    difference = predictions - endo.embed[:, 1:].detach()
+    valid = torch.ones(2, 4, dtype=torch.bool)
+    valid[0, 2] = False
+    torch.testing.assert_close(loss, difference.norm(dim=-1)[:, valid].mean())
+    model.intrinsic.head_loss = "mse"  # the Gaussian likelihood: heads' MSEs summed
+    expected = difference.square().mean(-1)[:, valid].mean(-1).sum()
+    torch.testing.assert_close(model.intrinsic.loss(data, output), expected)
 
 
 def test_intrinsic_training_puts_no_gradient_into_the_world_model():
@@ -146,7 +151,8 @@ def test_intrinsic_loss_decreases_on_a_fixed_batch():
     with torch.no_grad():
         output = model.world_model.loss(data, use_reward=False)
     losses = [model.train_intrinsic(data, output)["intrinsic/loss"].item() for _ in range(30)]
-    assert losses[-1] < 0.8 * losses[0]
+    # the loss is the error's norm: a squared error down to 0.8 is a norm down to √0.8
+    assert losses[-1] < 0.8**0.5 * losses[0]
 
 
 def test_predict_checks_shapes():
@@ -186,9 +192,8 @@ def test_endo_stoch_target_predicts_the_next_posterior_sample():
     predictions = model.intrinsic.predict(endo.post.feat()[:, :-1].detach(),
                                           data.action[:, 1:]).float()
     target = endo.post.stoch.flatten(-2)[:, 1:].detach()
-    valid = (~data.is_first[:, 1:]).float()
-    error = (predictions - target).square().mean(-1)
-    expected = ((error * valid).sum((1, 2)) / valid.sum()).sum()
+    valid = ~data.is_first[:, 1:]
+    expected = (predictions - target).norm(dim=-1)[:, valid].mean()
     torch.testing.assert_close(model.intrinsic.loss(data, output), expected)
 
 

@@ -17,6 +17,7 @@ if TYPE_CHECKING:
     from seex.world_model.config import WorldModelConfig
 
 INTRINSIC_TARGETS = ("embedding", "endo_stoch")
+HEAD_LOSSES = ("norm", "mse")
 
 
 @dataclass
@@ -29,6 +30,10 @@ class IntrinsicConfig:
         "embedding", "what the disagreement heads predict at t+1: 'embedding' (the encoder "
         "output h+_{t+1}, SeeX §4.2 and URLB-pixels) or 'endo_stoch' (the posterior's "
         "stochastic state, as DreamerV2's Plan2Explore offers)")
+    head_loss: str = opt(
+        "norm", "what the disagreement heads minimise: 'norm', the L2 norm of each head's error "
+        "averaged over heads and pairs (URLB-pixels' Plan2Explore), or 'mse', each head's mean "
+        "squared error summed over heads (the fixed-variance Gaussian likelihood of SeeX §4.2)")
     layers: int = opt(1, "hidden layers per head")
     units: int = opt(1536, "hidden width of each head")
     scale: float = opt(1.0, "multiplier of the intrinsic reward")
@@ -44,6 +49,7 @@ class IntrinsicConfig:
 
     def __post_init__(self) -> None:
         check_choice("intrinsic.target", self.target, INTRINSIC_TARGETS)
+        check_choice("intrinsic.head_loss", self.head_loss, HEAD_LOSSES)
 
 
 class PluginConfig(Protocol):

@@ -1,12 +1,17 @@
 """Ensemble disagreement on the next embedding: SeeX (§4.2) and Plan2Explore.
 
-``K`` heads ``q_k(ĥ_{t+1} | s_t, a_t) = N(μ_k(s_t, a_t), 1)`` are trained on replay to predict
+``K`` heads ``q_k(ĥ_{t+1} | s_t, a_t) = N(μ_k(s_t, a_t), σ²)`` are trained on replay to predict
 the next encoder embedding ``h_{t+1} = E(o_{t+1})`` from the current latent feature and the
 action taken in it, with gradients stopped on both inputs and targets (the world model is not
-changed by this training). The intrinsic reward of an imagined transition is the variance of
-the ``K`` predicted means, averaged over the embedding dims::
+changed by this training). Each head is one hidden layer with ReLU, and the heads minimise the
+L2 norm of their error ``‖h_{t+1} - μ_k‖₂`` averaged over heads and pairs, as URLB-pixels'
+Plan2Explore (``agent/plan2explore.py``, ``Disagreement``); ``intrinsic.head_loss=mse`` sums
+each head's mean squared error instead, the fixed-variance Gaussian likelihood that SeeX §4.2
+names (the paper says neither which loss nor which activation). The intrinsic reward of an
+imagined transition is the variance of the ``K`` predicted means, averaged over the embedding
+dims::
 
-    r_t = mean_e Var_k( μ_k(s_t, a_t)[e] )          (population variance, 1/K)
+    r_t = mean_e Var_k( μ_k(s_t, a_t)[e] )          (sample variance, 1/(K - 1))
 
 optionally divided by a running mean of its magnitude (momentum 0.95, as in the reference).
 
@@ -25,7 +30,12 @@ action input.
 
 Action convention of replay batches: ``action[:, t]`` is ``a_{t-1}``, so the action taken in
 state ``t`` is ``action[:, t + 1]``; pairs that cross an episode start (``is_first[:, t+1]``)
-are left out.
+are left out (the reference trains on them too: the next embedding is then a new episode's).
+
+The reward normaliser averages the magnitude of the ``H`` imagined transitions' rewards; the
+reference's also averages the start state's reward of 0 (its rewards are the ``H + 1``
+imagined states'), so once warmed up its normalised rewards are ``(H + 1) / H`` times seex's:
+a constant factor, kept deliberately (``docs/parity.md``).
 """
 
 from __future__ import annotations
@@ -54,7 +64,8 @@ it stays in a core's cache through the pass's five steps."""
 def disagreement(predictions: Tensor, block: int = BLOCK_ELEMENTS) -> Tensor:
     """Variance across heads averaged over dims: ``[K, ..., E]`` → ``[...]`` (fp32).
 
-    ``mean_e mean_k (μ_k - μ̄)²`` with a hand-written gradient, ``2 (μ_k - μ̄) / (K E)`` times the
+    ``mean_e Σ_k (μ_k - μ̄)² / (K - 1)``, the sample variance as URLB-pixels' ``torch.var``
+    (``K ≥ 2``), with a hand-written gradient, ``2 (μ_k - μ̄) / ((K - 1) E)`` times the
     incoming one (the ``μ̄`` term of the chain rule sums to zero over ``k``). The forward pass
     goes through blocks of about ``block`` elements (all heads, some rows, all dims): each is
     widened to fp32, centred, reduced and written back centred in the predictions' own (often
@@ -64,6 +75,8 @@ def disagreement(predictions: Tensor, block: int = BLOCK_ELEMENTS) -> Tensor:
     launches per block would cost more). ``torch.var`` gives the same numbers
     (``tests/test_intrinsic.py``).
     """
+    if predictions.shape[0] < 2:
+        raise ValueError(f"disagreement needs at least 2 heads, got {predictions.shape[0]}")
     return _Disagreement.apply(predictions, block)
 
 
@@ -96,7 +109,7 @@ class _Disagreement(torch.autograd.Function):
             # per head and row over the contiguous dims (a norm over (heads, dims) is slower)
             torch.linalg.vector_norm(x, 2, dim=-1, out=norms[:, part])
             centred[:, part] = x
-        reward = norms.square_().sum(0).div_(heads * dims)
+        reward = norms.square_().sum(0).div_((heads - 1) * dims)
         ctx.save_for_backward(centred)
         ctx.shape = predictions.shape
         return reward.view(predictions.shape[1:-1])
@@ -105,7 +118,7 @@ class _Disagreement(torch.autograd.Function):
     def backward(ctx, grad: Tensor) -> tuple[Tensor, None]:
         (centred,) = ctx.saved_tensors
         heads, dims = centred.shape[0], centred.shape[-1]
-        scale = grad.float().mul(2.0 / (heads * dims)).reshape(1, -1, 1).to(centred.dtype)
+        scale = grad.float().mul(2.0 / ((heads - 1) * dims)).reshape(1, -1, 1).to(centred.dtype)
         return (centred * scale).view(ctx.shape), None
 
 
@@ -130,7 +143,8 @@ class Disagreement(nn.Module):
         self.embed_size = (world_model.endo.encoder.outputs if self.target == "embedding"
                            else rssm.stoch * rssm.classes)
         self.heads = EnsembleMLP(settings.heads, self.feat_size + action_size, self.embed_size,
-                                 settings.layers, settings.units)
+                                 settings.layers, settings.units, nn.functional.relu)
+        self.head_loss = settings.head_loss
         self.norm = StreamNorm(settings.momentum) if settings.normalize else None
         self.scale = settings.scale
         optim = config.optim
@@ -148,13 +162,18 @@ class Disagreement(nn.Module):
         return self.heads(torch.cat([feat, action.to(feat.dtype)], -1))
 
     def loss(self, data: Batch, output: WorldModelOutput) -> Tensor:
-        """Sum over heads of each head's mean squared error on the valid pairs of the batch."""
+        """The heads' loss on the valid pairs of the batch: the mean over heads and pairs of
+        the error's L2 norm (``head_loss="norm"``), or the sum over heads of each head's mean
+        squared error (``"mse"``)."""
         endo = output.observed["endo"]
         feat = endo.post.feat()[:, :-1].detach()
         target = (endo.embed if self.target == "embedding" else endo.post.stoch.flatten(-2))
         target = target[:, 1:].detach().float()
         predictions = self.predict(feat, data.action[:, 1:])
         valid = (~data.is_first[:, 1:]).float()
+        if self.head_loss == "norm":
+            error = torch.linalg.vector_norm(predictions.float() - target, dim=-1)
+            return (error * valid).sum() / (valid.sum().clamp(min=1.0) * error.shape[0])
         error = (predictions.float() - target).square().mean(-1)
         return ((error * valid).sum((1, 2)) / valid.sum().clamp(min=1.0)).sum()
 

@@ -8,6 +8,7 @@ Python loop over heads.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import torch
 from torch import Tensor, nn
@@ -40,7 +41,8 @@ class EnsembleLinear(nn.Module):
 
 
 class EnsembleMLP(nn.Module):
-    """``K`` MLPs (hidden layers with ELU) evaluated together on the same input.
+    """``K`` MLPs (hidden layers with ``activation``, ELU by default) evaluated together on the
+    same input.
 
     Args:
         heads: ensemble size ``K``.
@@ -48,10 +50,13 @@ class EnsembleMLP(nn.Module):
         outputs: output size.
         layers: hidden layers per head.
         units: hidden width.
+        activation: of the hidden layers, e.g. ``torch.nn.functional.relu``.
     """
 
-    def __init__(self, heads: int, inputs: int, outputs: int, layers: int, units: int):
+    def __init__(self, heads: int, inputs: int, outputs: int, layers: int, units: int,
+                 activation: Callable[[Tensor], Tensor] = nn.functional.elu):
         super().__init__()
+        self.activation = activation
         widths = [inputs] + [units] * layers + [outputs]
         self.layers = nn.ModuleList(
             EnsembleLinear(heads, a, b) for a, b in zip(widths[:-1], widths[1:], strict=True))
@@ -70,5 +75,5 @@ class EnsembleMLP(nn.Module):
         h = torch.addmm(first.bias.reshape(-1), x.reshape(-1, self.inputs), weight)
         h = h.view(-1, self.heads, first.outputs).transpose(0, 1)  # [K, M, out]
         for layer in self.layers[1:]:
-            h = layer(nn.functional.elu(h))
+            h = layer(self.activation(h))
         return h.reshape(self.heads, *lead, self.outputs)

@@ -204,7 +204,17 @@ def test_trunc_normal_actor_keeps_its_mean_in_the_box_and_its_std_above_the_floo
 
 
 def test_agent_config_selects_the_actor_distribution():
-    config = load_agent_config("debug", "seex", "walker", ["behavior.actor_dist=trunc_normal"])
+    config = load_agent_config("debug", "seex", "walker", ["behavior.actor_dist=tanh_normal"])
     agent = make_agent(config, ACTIONS, "cpu")
-    assert agent.behavior.actor.dist == "trunc_normal"
-    assert load_agent_config("debug", "seex", "walker").behavior.actor_dist == "tanh_normal"
+    assert agent.behavior.actor.dist == "tanh_normal"
+    assert load_agent_config("debug", "seex", "walker").behavior.actor_dist == "trunc_normal"
+
+
+@pytest.mark.parametrize(("method", "entropy"), [
+    ("dreamer", 1e-4), ("plan2explore", 0.0), ("seex", 0.0), ("icm", 0.0), ("rnd", 0.0),
+    ("lbs", 0.0), ("apt", 0.0), ("diayn", 0.1), ("aps", 0.0)])
+def test_every_method_s_actor_is_urlb_pixels_with_its_entropy_weight(method, entropy):
+    # configs/dreamer.yaml (actor: trunc_normal, min_std 0.1) and each agent's actor_ent
+    behavior = load_agent_config("paper", method, "walker").behavior
+    assert (behavior.actor_dist, behavior.actor_min_std) == ("trunc_normal", 0.1)
+    assert behavior.actor_entropy == entropy

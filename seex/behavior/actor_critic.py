@@ -50,11 +50,14 @@ _STD_OFFSET = 0.5413  # softplus⁻¹(1): the actor's std starts near 1 + min_st
 class Actor(nn.Module):
     """``π(a | feat)``: an MLP giving the mean and std of the actor's distribution.
 
-    ``tanh_normal``: a Normal over pre-squash actions with mean ``5 tanh(x / 5)`` and std
-    ``softplus(y + 0.54) + min_std``, squashed by ``tanh`` (URLB-pixels' ``tanh_normal``
-    layer). ``trunc_normal``: mean ``tanh(x)``, std ``2 sigmoid(y / 2) + min_std``, samples
-    clipped to [-1, 1] (URLB-pixels' actor, ``configs/dreamer.yaml``: ``dist: trunc_normal``).
-    Both start with a std near 1.1.
+    ``trunc_normal`` (the default, URLB-pixels' actor, ``configs/dreamer.yaml``: ``dist:
+    trunc_normal, min_std: 0.1``): mean ``tanh(x)``, std ``2 sigmoid(y / 2) + min_std``,
+    samples clipped to [-1, 1] with a straight-through gradient; its entropy is the Normal's,
+    so its noise never vanishes. ``tanh_normal``: a Normal over pre-squash actions with mean
+    ``5 tanh(x / 5)`` and std ``softplus(y + 0.54) + min_std``, squashed by ``tanh``
+    (URLB-pixels' ``tanh_normal`` layer; its noise in action space shrinks as ``1 - a²`` once
+    the actions saturate, and its entropy bonus is a one-sample estimate here, where the
+    reference averages 100 samples). Both start with a std near 1.1.
 
     Args:
         inputs: feature size.
@@ -68,7 +71,7 @@ class Actor(nn.Module):
     DISTS = ("tanh_normal", "trunc_normal")
 
     def __init__(self, inputs: int, action_size: int, layers: int, units: int, min_std: float,
-                 dist: str = "tanh_normal"):
+                 dist: str = "trunc_normal"):
         super().__init__()
         if dist not in self.DISTS:
             raise SeexError(f"agent.behavior.actor_dist={dist!r} is not one of "

@@ -18,9 +18,11 @@ class BehaviorConfig:
     actor_units: int = opt(400, "hidden width of the actor")
     critic_layers: int = opt(4, "hidden layers of the critic")
     critic_units: int = opt(400, "hidden width of the critic")
-    actor_entropy: float = opt(1e-4, "weight of the actor's entropy bonus")
-    actor_dist: str = opt("tanh_normal", "the actor's distribution: tanh_normal (a tanh-squashed "
-                                         "Normal) | trunc_normal (URLB-pixels': a Normal around "
-                                         "tanh(x), clipped to [-1, 1])")
+    actor_entropy: float = opt(1e-4, "weight η of the actor's entropy bonus (URLB-pixels' "
+                                     "actor_ent: 1e-4 for Dreamer, each method's preset sets "
+                                     "its own)")
+    actor_dist: str = opt("trunc_normal", "the actor's distribution: trunc_normal (URLB-pixels': "
+                                          "a Normal around tanh(x), clipped to [-1, 1]) | "
+                                          "tanh_normal (a tanh-squashed Normal)")
     actor_min_std: float = opt(0.1, "minimum std of the actor's Normal")
     target_every: int = opt(100, "updates between copies of the critic into its target")

@@ -38,6 +38,9 @@ from seex.jsonio import read_jsonl, write_json
 
 #: Keys that may differ when a run directory is re-used (they do not change the run).
 VOLATILE = ("debug", "device", "logger.progress")
+#: Options added with a default other than the behaviour seex had before them: a saved config
+#: without the key ran with the value given here.
+FORMER_DEFAULTS = {"agent.behavior.actor_dist": "tanh_normal", "agent.intrinsic.head_loss": "mse"}
 #: A run whose metrics changed this recently (seconds) on another host counts as running.
 HEARTBEAT = 600
 
@@ -75,13 +78,15 @@ def differences(a: Any, b: Any, prefix: str = "", defaults: Any = None) -> list[
     """Dotted keys whose values differ between a saved config ``a`` and a new one ``b``
     (:data:`VOLATILE` aside). A key the saved config lacks is an option added to seex after the
     run was made; at its default in ``defaults`` (the command's schema) it keeps the behaviour
-    the run had, so it is no difference."""
+    the run had, so it is no difference (at :data:`FORMER_DEFAULTS`' value for an option that
+    changed the behaviour when it came)."""
     if isinstance(a, dict) and isinstance(b, dict):
         known = defaults if isinstance(defaults, dict) else {}
         out = []
         for key in set(a) | set(b):
             path = f"{prefix}{key}"
-            if path in VOLATILE or (key not in a and key in known and b[key] == known[key]):
+            former = FORMER_DEFAULTS.get(path, known.get(key))
+            if path in VOLATILE or (key not in a and key in known and b[key] == former):
                 continue
             out += differences(a.get(key), b.get(key), path + ".", known.get(key))
         return out

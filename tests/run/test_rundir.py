@@ -16,12 +16,24 @@ def _schema(kind="pretrain"):
 def test_an_option_added_since_the_run_is_no_difference_at_its_default(tmp_path):
     resolved, saved = _schema(), _schema()
     resolved["run_dir"] = saved["run_dir"] = str(tmp_path)
-    del saved["agent"]["behavior"]["actor_dist"]  # a run made before the option existed
+    del saved["agent"]["intrinsic"]["knn_memory_mb"]  # a run made before the option existed
     OmegaConf.save(OmegaConf.create(saved), tmp_path / "config.yaml")
     assert prepare(tmp_path, resolved, "pretrain") == "resume"
-    resolved["agent"]["behavior"]["actor_dist"] = "trunc_normal"  # not the run's behaviour
+    resolved["agent"]["intrinsic"]["knn_memory_mb"] = 64  # not the run's behaviour
+    with pytest.raises(SeexError, match=r"differs in: agent\.intrinsic\.knn_memory_mb"):
+        prepare(tmp_path, resolved, "pretrain")
+
+
+def test_an_option_that_came_with_a_new_behaviour_is_its_former_default_in_older_runs(tmp_path):
+    resolved, saved = _schema(), _schema()
+    resolved["run_dir"] = saved["run_dir"] = str(tmp_path)
+    del saved["agent"]["behavior"]["actor_dist"]  # ran with the tanh-squashed actor
+    OmegaConf.save(OmegaConf.create(saved), tmp_path / "config.yaml")
+    assert resolved["agent"]["behavior"]["actor_dist"] == "trunc_normal"  # today's default
     with pytest.raises(SeexError, match=r"differs in: agent\.behavior\.actor_dist"):
         prepare(tmp_path, resolved, "pretrain")
+    resolved["agent"]["behavior"]["actor_dist"] = "tanh_normal"
+    assert prepare(tmp_path, resolved, "pretrain") == "resume"
 
 
 def test_differences_without_defaults_and_volatile_keys():

@@ -10,4 +10,4 @@ agent:
     skills: 50
     skill_every: 50
   behavior:
-    actor_entropy: 0.1
+    actor_entropy: 0.1   # URLB-pixels' actor_ent (agent/diayn_dreamer.yaml)

@@ -4,3 +4,4 @@
 agent:
   name: dreamer
 reward: none
+# The actor's entropy weight is the default 1e-4, URLB-pixels' actor_ent (agent/dreamer.yaml).

@@ -8,3 +8,5 @@ agent:
     units: 400
     normalize: true
     momentum: 0.95
+  behavior:
+    actor_entropy: 0.0   # URLB-pixels' actor_ent (agent/lbs_dreamer.yaml)

@@ -18,9 +18,10 @@ class BehaviorConfig:
     actor_units: int = opt(400, "hidden width of the actor")
     critic_layers: int = opt(4, "hidden layers of the critic")
     critic_units: int = opt(400, "hidden width of the critic")
-    actor_entropy: float = opt(1e-4, "weight η of the actor's entropy bonus (URLB-pixels' "
-                                     "actor_ent: 1e-4 for Dreamer, each method's preset sets "
-                                     "its own)")
+    actor_entropy: float = opt(0.0, "weight η of the actor's entropy bonus: each method's "
+                                    "URLB-pixels actor_ent (0 for Plan2Explore, and so SeeX, "
+                                    "ICM, RND, LBS, APT and APS; the dreamer and diayn presets "
+                                    "set 1e-4 and 0.1)")
     actor_dist: str = opt("trunc_normal", "the actor's distribution: trunc_normal (URLB-pixels': "
                                           "a Normal around tanh(x), clipped to [-1, 1]) | "
                                           "tanh_normal (a tanh-squashed Normal)")

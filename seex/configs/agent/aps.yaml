@@ -13,5 +13,3 @@ agent:
     knn_rms: true
     knn_clip: 0.0001
     knn_memory_mb: 256
-  behavior:
-    actor_entropy: 0.0   # URLB-pixels' actor_ent (agent/aps_dreamer.yaml)

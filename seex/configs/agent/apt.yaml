@@ -8,5 +8,3 @@ agent:
     knn_rms: true
     knn_clip: 0.0
     knn_memory_mb: 256
-  behavior:
-    actor_entropy: 0.0   # URLB-pixels' actor_ent (agent/apt_dreamer.yaml)

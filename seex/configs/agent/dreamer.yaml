@@ -3,5 +3,6 @@
 # (reward=none) unless reward=extrinsic is given (a supervised Dreamer on the pre-training task).
 agent:
   name: dreamer
+  behavior:
+    actor_entropy: 1.0e-4   # URLB-pixels' actor_ent (agent/dreamer.yaml)
 reward: none
-# The actor's entropy weight is the default 1e-4, URLB-pixels' actor_ent (agent/dreamer.yaml).

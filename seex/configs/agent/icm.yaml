@@ -8,5 +8,3 @@ agent:
     units: 1536
     normalize: true
     momentum: 0.95
-  behavior:
-    actor_entropy: 0.0   # URLB-pixels' actor_ent (agent/icm_dreamer.yaml)

@@ -8,5 +8,3 @@ agent:
     units: 400
     normalize: true
     momentum: 0.95
-  behavior:
-    actor_entropy: 0.0   # URLB-pixels' actor_ent (agent/lbs_dreamer.yaml)

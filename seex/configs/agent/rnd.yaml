@@ -8,5 +8,3 @@ agent:
     units: 1024
     outputs: 512
     normalize: false
-  behavior:
-    actor_entropy: 0.0   # URLB-pixels' actor_ent (agent/rnd_dreamer.yaml)

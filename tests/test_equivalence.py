@@ -73,32 +73,34 @@ def test_channels_last_updates_give_the_same_losses_and_weights(name, reward):
             torch.testing.assert_close(value, weights[key], rtol=1e-4, atol=1e-6)
 
 
-# Recorded with `three_updates(debug_agent(name), reward)` at the commit that added this file.
+# Recorded with `three_updates(debug_agent(name), reward)`; re-recorded when the behaviour learning,
+# the optimiser, the GRU, the disagreement heads and the default actor became URLB-pixels'
+# (docs/parity.md).
 GOLDEN: dict[str, list[dict[str, float]]] = {
     "seex": [
-        {"wm/loss": 2111.904, "wm/recon": 524.0974, "wm/exo_rec": 528.6021,
-         "wm/endo/kl_value": 0.09030108, "wm/exo/kl_value": 0.08479884,
-         "wm/mask_mean": 0.5054918, "intrinsic/loss": 0.2098867, "actor/loss": -0.1157492,
-         "critic/loss": 0.008230194, "behavior/return": 0.1167414},
-        {"wm/loss": 2110.368, "wm/recon": 523.7944, "wm/exo_rec": 528.1913,
-         "wm/endo/kl_value": 0.1038827, "wm/exo/kl_value": 0.09538389, "wm/mask_mean": 0.5058715,
-         "intrinsic/loss": 0.2037579, "actor/loss": -0.173214, "critic/loss": 0.01417882,
-         "behavior/return": 0.1750881},
-        {"wm/loss": 2108.894, "wm/recon": 523.4935, "wm/exo_rec": 527.8002,
-         "wm/endo/kl_value": 0.08886421, "wm/exo/kl_value": 0.09002679,
-         "wm/mask_mean": 0.5062449, "intrinsic/loss": 0.2095161, "actor/loss": -0.1891265,
-         "critic/loss": 0.01081166, "behavior/return": 0.1912264},
+        {"wm/loss": 2121.02, "wm/recon": 523.6924, "wm/exo_rec": 531.7758,
+         "wm/endo/kl_value": 0.06204963, "wm/exo/kl_value": 0.102677, "wm/mask_mean": 0.5081367,
+         "intrinsic/loss": 2.071864, "actor/loss": -0.122988, "critic/loss": 0.01098919,
+         "behavior/return": 0.1300839},
+        {"wm/loss": 2119.18, "wm/recon": 523.3452, "wm/exo_rec": 531.2784,
+         "wm/endo/kl_value": 0.05691241, "wm/exo/kl_value": 0.1001317, "wm/mask_mean": 0.508581,
+         "intrinsic/loss": 2.03511, "actor/loss": -0.106352, "critic/loss": 0.01213184,
+         "behavior/return": 0.1131239},
+        {"wm/loss": 2117.434, "wm/recon": 523.015, "wm/exo_rec": 530.8063,
+         "wm/endo/kl_value": 0.05920691, "wm/exo/kl_value": 0.104933, "wm/mask_mean": 0.5090292,
+         "intrinsic/loss": 2.052052, "actor/loss": -0.115171, "critic/loss": 0.009503032,
+         "behavior/return": 0.1230795},
     ],
     "dreamer": [
-        {"wm/loss": 551.8803, "wm/recon": 550.7119, "wm/reward": 0.1684195,
-         "wm/endo/kl_value": 0.09030108, "actor/loss": 0.1011802, "critic/loss": 0.01594361,
-         "behavior/return": -0.1028997},
-        {"wm/loss": 551.1459, "wm/recon": 549.9641, "wm/reward": 0.1819044,
-         "wm/endo/kl_value": 0.0911719, "actor/loss": -0.01362638, "critic/loss": 0.01713336,
-         "behavior/return": 0.01330367},
-        {"wm/loss": 550.4606, "wm/recon": 549.2784, "wm/reward": 0.1821282,
-         "wm/endo/kl_value": 0.08840004, "actor/loss": -0.04327545, "critic/loss": 0.01261992,
-         "behavior/return": 0.04323524},
+        {"wm/loss": 526.3419, "wm/recon": 525.197, "wm/reward": 0.1449501,
+         "wm/endo/kl_value": 0.06204963, "actor/loss": 0.04088409, "critic/loss": 0.01887568,
+         "behavior/return": -0.0264948},
+        {"wm/loss": 525.9291, "wm/recon": 524.7947, "wm/reward": 0.134434,
+         "wm/endo/kl_value": 0.06234502, "actor/loss": 0.04063412, "critic/loss": 0.02314019,
+         "behavior/return": -0.02846792},
+        {"wm/loss": 525.5729, "wm/recon": 524.4222, "wm/reward": 0.1506963,
+         "wm/endo/kl_value": 0.0655662, "actor/loss": -0.03466121, "critic/loss": 0.03186764,
+         "behavior/return": 0.06121729},
     ],
 }
 

@@ -25,3 +25,25 @@ def interleaved_ms(functions: dict[str, Callable[[], Any]], repeats: int) -> dic
         for name, timer in timers.items():
             times[name].append(timer.timeit(1).median * 1e3)
     return {name: statistics.median(values) for name, values in times.items()}
+
+
+def machine_info() -> dict[str, Any]:
+    """Where a benchmark ran, for its JSON: the CPU (``lscpu``'s "Model name"), its cores,
+    whether oneDNN has native bf16 kernels for it, torch's threads and version (and the GPU, if
+    one is visible)."""
+    import os
+    import subprocess
+
+    cpu = "unknown"
+    try:
+        listing = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
+        cpu = next(line.split(":", 1)[1].strip() for line in listing.splitlines()
+                   if line.startswith("Model name"))
+    except (OSError, subprocess.CalledProcessError, StopIteration):
+        pass
+    info = {"cpu": cpu, "cores": os.cpu_count(),
+            "mkldnn_bf16": bool(torch.ops.mkldnn._is_mkldnn_bf16_supported()),
+            "torch_threads": torch.get_num_threads(), "torch": torch.__version__}
+    if torch.cuda.is_available():
+        info["gpu"] = torch.cuda.get_device_name()
+    return info

@@ -14,9 +14,19 @@ of state ``h`` (``h = 0 … H-1``):
 * critic: ``L = mean_h γ^h ½ (v(sg(s_h)) - sg(R_h))²``; its target copy is refreshed after
   every ``target_every``-th update (after updates 0, 100, 200, …, as the reference).
 
-One difference from the reference remains: the reference's slow critic is initialised on its
-own and copied from the critic after the first update, so its first update bootstraps from
-an independent random critic; here the target starts as a copy of the critic.
+Deliberate differences from the reference (``docs/parity.md``):
+
+* the reference's ``actor_loss`` adds the entropy bonus to its λ-returns in place
+  (``objective = target[1:]; objective += ent_scale * ent``), so its critic learns
+  ``R_h + η H(π(s_{h-1}))`` for ``h ≥ 1``; here the critic learns the λ-returns (the same at
+  ``η = 0``, every explorer's weight but DIAYN's);
+* the reference's slow critic is initialised on its own and copied from the critic after the
+  first update, so its first update bootstraps from an independent random critic; here the
+  target starts as a copy of the critic;
+* the start state's reward ``ρ_0`` is the reward head's for the extrinsic reward and 0 for
+  every intrinsic one (as the reference's Plan2Explore); the reference's LBS, APT, DIAYN and
+  APS label the start state with their state reward too (it enters only the critic's target
+  at the start states).
 
 The actor and critic read ``s⁺`` only; ``policy_input="both"`` feeds ``[s⁺, s⁻]`` with ``s⁻``
 imagined by the exogenous branch's own action-free prior (the paper's both-branch ablation).

@@ -2,12 +2,31 @@
 
 From every posterior state of the batch (gradient-stopped), imagine ``H`` steps with the actor
 in the endogenous latent space; label transitions with a reward (intrinsic or the reward head);
-compute λ-returns bootstrapped by a slow target critic; then
+compute λ-returns bootstrapped by a slow target critic; then, as URLB-pixels' ``ActorCritic``
+(``agent/dreamer.py``: its ``target``, ``actor_loss`` and ``critic_loss``), with ``ρ_h`` the
+reward of state ``h`` (:func:`~seex.behavior.returns.state_rewards`) and ``R_h`` the λ-return
+of state ``h`` (``h = 0 … H-1``):
 
-* actor:  ``L = -mean_h γ^h [ R_h + η H(π(·|s_h)) ]``: the returns are differentiated through
-  the imagined dynamics into the actions (world-model parameters frozen);
-* critic: ``L = mean_h γ^h ½ (v(sg(s_h)) - sg(R_h))²``; its target copy is refreshed every
-  ``target_every`` updates.
+* actor:  ``L = -mean_{h<H-1} γ^h [ R_{h+1} + η H(π(·|s_h)) ]``: the action taken in ``s_h``
+  is scored by the return of the state it leads to, differentiated through the imagined
+  dynamics into the actions (world-model parameters frozen); the last state's action leads
+  only to the bootstrap state and is not trained;
+* critic: ``L = mean_h γ^h ½ (v(sg(s_h)) - sg(R_h))²``; its target copy is refreshed after
+  every ``target_every``-th update (after updates 0, 100, 200, …, as the reference).
+
+Deliberate differences from the reference (``docs/parity.md``):
+
+* the reference's ``actor_loss`` adds the entropy bonus to its λ-returns in place
+  (``objective = target[1:]; objective += ent_scale * ent``), so its critic learns
+  ``R_h + η H(π(s_{h-1}))`` for ``h ≥ 1``; here the critic learns the λ-returns (the same at
+  ``η = 0``, every explorer's weight but DIAYN's);
+* the reference's slow critic is initialised on its own and copied from the critic after the
+  first update, so its first update bootstraps from an independent random critic; here the
+  target starts as a copy of the critic;
+* the start state's reward ``ρ_0`` is the reward head's for the extrinsic reward and 0 for
+  every intrinsic one (as the reference's Plan2Explore); the reference's LBS, APT, DIAYN and
+  APS label the start state with their state reward too (it enters only the critic's target
+  at the start states).
 
 The actor and critic read ``s⁺`` only; ``policy_input="both"`` feeds ``[s⁺, s⁻]`` with ``s⁻``
 imagined by the exogenous branch's own action-free prior (the paper's both-branch ablation).
@@ -17,12 +36,13 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import torch
 from torch import Tensor, nn
 
-from seex.behavior.returns import discount_weights, lambda_returns
+from seex.behavior.returns import discount_weights, lambda_returns, state_rewards
 from seex.errors import SeexError
 from seex.nets import MLP
 from seex.nets.distributions import TanhNormal, TruncNormal, action_entropy, saturated_share
@@ -42,11 +62,14 @@ SATURATED = 0.99
 class Actor(nn.Module):
     """``π(a | feat)``: an MLP giving the mean and std of the actor's distribution.
 
-    ``tanh_normal``: a Normal over pre-squash actions with mean ``5 tanh(x / 5)`` and std
-    ``softplus(y + 0.54) + min_std``, squashed by ``tanh`` (URLB-pixels' ``tanh_normal``
-    layer). ``trunc_normal``: mean ``tanh(x)``, std ``2 sigmoid(y / 2) + min_std``, samples
-    clipped to [-1, 1] (URLB-pixels' actor, ``configs/dreamer.yaml``: ``dist: trunc_normal``).
-    Both start with a std near 1.1.
+    ``trunc_normal`` (the default, URLB-pixels' actor, ``configs/dreamer.yaml``: ``dist:
+    trunc_normal, min_std: 0.1``): mean ``tanh(x)``, std ``2 sigmoid(y / 2) + min_std``,
+    samples clipped to [-1, 1] with a straight-through gradient; its entropy is the Normal's,
+    so its noise never vanishes. ``tanh_normal``: a Normal over pre-squash actions with mean
+    ``5 tanh(x / 5)`` and std ``softplus(y + 0.54) + min_std``, squashed by ``tanh``
+    (URLB-pixels' ``tanh_normal`` layer; its noise in action space shrinks as ``1 - a²`` once
+    the actions saturate, and its entropy bonus is a one-sample estimate here, where the
+    reference averages 100 samples). Both start with a std near 1.1.
 
     Args:
         inputs: feature size.
@@ -60,7 +83,7 @@ class Actor(nn.Module):
     DISTS = ("tanh_normal", "trunc_normal")
 
     def __init__(self, inputs: int, action_size: int, layers: int, units: int, min_std: float,
-                 dist: str = "tanh_normal"):
+                 dist: str = "trunc_normal"):
         super().__init__()
         if dist not in self.DISTS:
             raise SeexError(f"agent.behavior.actor_dist={dist!r} is not one of "
@@ -76,6 +99,31 @@ class Actor(nn.Module):
         mean = 5.0 * torch.tanh(mean / 5.0)
         std = nn.functional.softplus(std + _STD_OFFSET) + self.min_std
         return TanhNormal(mean, std)
+
+
+@dataclass
+class Rollout:
+    """Imagined trajectories with what the actor and critic losses read.
+
+    Attributes:
+        imagined: the trajectories, states ``[N, H + 1]``.
+        feat: what the actor and critic read ``[N, H + 1, F]`` (with the skill, if any).
+        reward: reward of each transition ``[N, H]``, as the reward function gave it.
+        start_reward: reward of each start state ``[N]`` (``ρ_0``).
+        entropy: the actor's entropy bonus in each state ``h`` it acted in ``[N, H]``.
+        returns: λ-returns of the states ``0 … H-1`` ``[N, H]`` (see
+            :func:`~seex.behavior.returns.lambda_returns`).
+        policies: the actor's distribution in each state it acted in (``H`` of ``[N, A]``),
+            for :func:`policy_metrics`.
+    """
+
+    imagined: Imagined
+    feat: Tensor
+    reward: Tensor
+    start_reward: Tensor
+    entropy: Tensor
+    returns: Tensor
+    policies: list[TanhNormal | TruncNormal]
 
 
 class ActorCritic(nn.Module):
@@ -111,7 +159,8 @@ class ActorCritic(nn.Module):
     def update(self, world_model: WorldModel, start: dict[str, State],
                reward: Callable[[Imagined], Tensor],
                frozen_modules: tuple[nn.Module, ...] = (),
-               skill: Tensor | None = None) -> dict[str, Tensor]:
+               skill: Tensor | None = None,
+               start_reward: Callable[[Imagined], Tensor] | None = None) -> dict[str, Tensor]:
         """One actor and one critic step on trajectories imagined from ``start``.
 
         Args:
@@ -122,33 +171,56 @@ class ActorCritic(nn.Module):
             frozen_modules: further modules whose parameters must not get gradients.
             skill: ``[N, Z]`` skill of each trajectory (DIAYN, APS): actor and critic read
                 ``feat ⊕ skill``; ``None`` for the other methods.
+            start_reward: the reward ``[N]`` of the start states (``ρ_0``; the reward head's
+                for the extrinsic reward); ``None``: 0, as URLB-pixels' Plan2Explore gives
+                them.
 
         Returns:
             detached scalar metrics under ``behavior/``, ``actor/`` (with the policy's
             :func:`policy_metrics`), ``critic/``.
         """
+        with frozen(world_model, *frozen_modules):
+            rollout = self.rollout(world_model, start, reward, skill, start_reward)
+        metrics = self.actor_optimizer.step(self.actor_loss(rollout))
+        critic_loss, predicted = self.critic_loss(rollout)
+        metrics |= self.critic_optimizer.step(critic_loss)
         if int(self.updates) % self.config.target_every == 0:
             self.critic_target.load_state_dict(self.critic.state_dict())
         self.updates += 1
-        with frozen(world_model, *frozen_modules):
-            imagined, log_prob, policies = self._imagine(world_model, start, skill)
-            feat = with_skill(imagined.policy_feat(), skill)
-            rewards = reward(imagined).float()
-            value = self.critic_target(feat).squeeze(-1).float()
-            returns = lambda_returns(rewards, value, self.config.discount,
-                                     self.config.return_lambda)
-        weight = discount_weights(self.config.horizon, self.config.discount, feat.device)
-        entropy = -log_prob
-        actor_loss = -(weight * (returns + self.config.actor_entropy * entropy)).mean()
-        metrics = self.actor_optimizer.step(actor_loss)
-        predicted = self.critic(feat[:, :-1].detach()).squeeze(-1).float()
-        critic_loss = (weight * 0.5 * (predicted - returns.detach()).square()).mean()
-        metrics |= self.critic_optimizer.step(critic_loss)
-        metrics |= {"behavior/reward": rewards.mean().detach(),
-                    "behavior/return": returns.mean().detach(),
-                    "behavior/entropy": entropy.mean().detach(),
+        metrics |= {"behavior/reward": rollout.reward.mean().detach(),
+                    "behavior/return": rollout.returns.mean().detach(),
+                    "behavior/entropy": rollout.entropy[:, :-1].mean().detach(),
                     "behavior/value": predicted.mean().detach()}
-        return metrics | policy_metrics(policies)
+        return metrics | policy_metrics(rollout.policies)
+
+    def rollout(self, world_model: WorldModel, start: dict[str, State],
+                reward: Callable[[Imagined], Tensor], skill: Tensor | None = None,
+                start_reward: Callable[[Imagined], Tensor] | None = None) -> Rollout:
+        """Imagine ``H`` steps from ``start`` with the actor, label them and compute the
+        λ-returns bootstrapped by the target critic (call inside :func:`frozen`)."""
+        imagined, log_prob, policies = self._imagine(world_model, start, skill)
+        feat = with_skill(imagined.policy_feat(), skill)
+        rewards = reward(imagined).float()
+        first = (start_reward(imagined).float() if start_reward is not None
+                 else rewards.new_zeros(rewards.shape[0]))
+        value = self.critic_target(feat).squeeze(-1).float()
+        returns = lambda_returns(state_rewards(rewards, first), value, self.config.discount,
+                                 self.config.return_lambda)
+        return Rollout(imagined, feat, rewards, first, -log_prob, returns, policies)
+
+    def actor_loss(self, rollout: Rollout) -> Tensor:
+        """``-mean_{h<H-1} γ^h [R_{h+1} + η H(π(·|s_h))]``, differentiable through the
+        dynamics."""
+        horizon = self.config.horizon - 1
+        weight = discount_weights(horizon, self.config.discount, rollout.feat.device)
+        objective = rollout.returns[:, 1:] + self.config.actor_entropy * rollout.entropy[:, :-1]
+        return -(weight * objective).mean()
+
+    def critic_loss(self, rollout: Rollout) -> tuple[Tensor, Tensor]:
+        """``mean_h γ^h ½ (v(sg(s_h)) - sg(R_h))²`` and the predicted values ``[N, H]``."""
+        weight = discount_weights(self.config.horizon, self.config.discount, rollout.feat.device)
+        predicted = self.critic(rollout.feat[:, :-1].detach()).squeeze(-1).float()
+        return (weight * 0.5 * (predicted - rollout.returns.detach()).square()).mean(), predicted
 
     def _imagine(self, world_model: WorldModel,
                  start: dict[str, State], skill: Tensor | None

@@ -17,7 +17,8 @@ class OptimConfig:
     intrinsic_lr: float = opt(3e-4, "learning rate of the intrinsic-reward heads")
     eps: float = opt(1e-5, "Adam epsilon")
     clip: float = opt(100.0, "gradient-norm clip")
-    weight_decay: float = opt(1e-6, "Adam (L2) weight decay")
+    weight_decay: float = opt(1e-6, "weight decay: every parameter shrinks by this fraction "
+                                     "at each step, before Adam's (URLB-pixels')")
     nan_loss: list[str] = opt([], "test hook: optimisers (wm, intrinsic, actor, critic) whose "
                                   "loss is made NaN from their step nan_loss_from on")
     nan_loss_from: int = opt(1, "test hook: the first step of nan_loss (1-based, counted in "

@@ -23,13 +23,20 @@ if TYPE_CHECKING:
 class Optimizer:
     """Adam with weight decay and global-norm clipping for one group of parameters.
 
+    The weight decay is URLB-pixels' (``agent/dreamer_utils.py``, ``Optimizer``): after the
+    gradients are clipped, every parameter is multiplied by ``1 - weight_decay`` and then Adam
+    steps, decoupled from the gradient and not scaled by the learning rate. (Adam's own
+    ``weight_decay`` adds ``weight_decay · w`` to the gradient instead, which Adam normalises: a
+    parameter without a gradient, such as the prior head while the KL is below its free nats,
+    would move by the whole learning rate towards zero at every step.)
+
     Args:
         name: metric namespace (e.g. ``"wm"``, ``"actor"``).
         parameters: what it optimises.
         lr: learning rate.
         eps: Adam epsilon.
         clip: maximum global gradient norm.
-        weight_decay: Adam's (L2) weight decay, as in the PyTorch URLB-pixels reference.
+        weight_decay: the fraction every parameter shrinks by at each step (see above).
         scaler: a ``torch.amp.GradScaler`` for fp16 training, else ``None``.
         nan_from: a test hook: from its ``nan_from``-th step in this process on (1 = the
             first), the loss is multiplied by NaN before the backward pass; 0 = never.
@@ -39,9 +46,9 @@ class Optimizer:
                  clip: float, weight_decay: float, scaler: Any = None, nan_from: int = 0):
         self.name = name
         self.parameters = [p for p in parameters if p.requires_grad]
-        self.adam = torch.optim.Adam(self.parameters, lr=lr, eps=eps, weight_decay=weight_decay,
+        self.adam = torch.optim.Adam(self.parameters, lr=lr, eps=eps,
                                      fused=fused_adam(self.parameters))
-        self.clip, self.scaler = clip, scaler
+        self.clip, self.scaler, self.weight_decay = clip, scaler, weight_decay
         self.steps, self.nan_from = 0, int(nan_from)
 
     @classmethod
@@ -69,13 +76,21 @@ class Optimizer:
         if self.scaler is None:
             finite = torch.isfinite(loss.detach()) & torch.isfinite(norm)
             if bool(finite):
+                self._decay()
                 self.adam.step()
         else:  # the scaler skips a step whose gradient overflowed, and lowers its scale
             finite = torch.isfinite(loss.detach())
+            if bool(finite & torch.isfinite(norm)):
+                self._decay()
             self.scaler.step(self.adam)
             self.scaler.update()
         return {f"{self.name}/loss": loss.detach(), f"{self.name}/grad_norm": norm.detach(),
                 f"{self.name}/nonfinite": (~finite).float()}
+
+    @torch.no_grad()
+    def _decay(self) -> None:
+        if self.weight_decay:
+            torch._foreach_mul_(self.parameters, 1.0 - self.weight_decay)
 
     def state_dict(self) -> dict[str, Any]:
         """Adam's state (and the scaler's, if any)."""

@@ -41,14 +41,15 @@ class _Whole(_Disagreement):
         centred = predictions.to(torch.float32, copy=True, memory_format=torch.contiguous_format)
         centred.sub_(centred.mean(0))
         heads, dims = centred.shape[0], centred.shape[-1]
-        reward = torch.linalg.vector_norm(centred, 2, dim=(0, -1)).square_().div_(heads * dims)
+        reward = torch.linalg.vector_norm(centred, 2, dim=(0, -1)).square_().div_(
+            (heads - 1) * dims)  # the sample variance, as seex's
         ctx.save_for_backward(centred.to(predictions.dtype).reshape(heads, -1, dims))
         ctx.shape = predictions.shape
         return reward
 
 
 VARIANTS = {"blocked": disagreement, "whole": lambda p: _Whole.apply(p, 0),
-            "var": lambda p: p.float().var(0, unbiased=False).mean(-1)}
+            "var": lambda p: p.float().var(0).mean(-1)}
 
 
 def sizes(preset: str, heads: int | None) -> tuple[int, int, int]:

@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import torch
@@ -123,7 +123,7 @@ class Rollout:
     start_reward: Tensor
     entropy: Tensor
     returns: Tensor
-    policies: list[TanhNormal | TruncNormal]
+    policies: list[TanhNormal | TruncNormal] = field(default_factory=list)
 
 
 class ActorCritic(nn.Module):

@@ -13,7 +13,7 @@ over those states, per snapshot:
   Other agents (Dreamer, the baselines) have no such ensemble: they get the refit and KL rows.
 * ``U(s-)`` (SeeX): the same ensemble-variance measure on the exogenous branch. SeeX trains no
   ensemble on ``s⁻``, so one is fitted here: ``K`` heads of the snapshot's intrinsic
-  architecture (layers, units, learning rate) predicting ``h⁻_{t+1} = E⁻(o_{t+1})`` from
+  architecture (layers, units, ReLU, loss, learning rate) predicting ``h⁻_{t+1} = E⁻(o_{t+1})`` from
   ``s⁻_t`` alone (the exogenous transition takes no action, Def. 2.1), trained for
   ``fit_updates`` Adam steps on a *separate* set of ``fit_states`` transitions collected with
   the same policy (other episode seeds), then evaluated on the collected states.
@@ -40,10 +40,10 @@ from typing import Any
 
 import numpy as np
 import torch
-from torch import Tensor
+from torch import Tensor, nn
 
 from seex.analysis.separation import collect_episodes, episode_batch
-from seex.intrinsic.disagreement import Disagreement, disagreement
+from seex.intrinsic.disagreement import Disagreement, disagreement, heads_loss
 from seex.nets import EnsembleMLP
 from seex.nets.distributions import categorical_kl
 
@@ -134,25 +134,28 @@ def collect_transitions(agent: Any, env: Any, states: int, seed: int,
 
 
 def fit_heads(inputs: Tensor, targets: Tensor, heads: int, layers: int, units: int,
-              lr: float, updates: int, batch: int = 256, seed: int = 0) -> EnsembleMLP:
-    """Fit ``heads`` MLPs to predict ``targets [N, E]`` from ``inputs [N, I]`` (MSE, Adam).
+              lr: float, updates: int, batch: int = 256, seed: int = 0,
+              loss: str = "norm") -> EnsembleMLP:
+    """Fit ``heads`` MLPs to predict ``targets [N, E]`` from ``inputs [N, I]`` (Adam).
 
-    Every head sees the same mini-batches (as in the intrinsic module); they differ by their
-    independent initialisation. The loss is the sum over heads of each head's mean squared
-    error. The global torch RNG is left as it was.
+    Every head sees the same mini-batches and the heads are the intrinsic module's (ReLU, its
+    loss :func:`~seex.intrinsic.disagreement.heads_loss`: ``"norm"`` or ``"mse"``); they differ
+    by their independent initialisation. The global torch RNG is left as it was.
     """
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
-        model = EnsembleMLP(heads, inputs.shape[-1], targets.shape[-1], layers, units)
+        model = EnsembleMLP(heads, inputs.shape[-1], targets.shape[-1], layers, units,
+                            nn.functional.relu)
     model = model.to(inputs.device)
     optimizer = torch.optim.Adam(model.parameters(), lr=lr)
     generator = torch.Generator().manual_seed(seed)
     size = min(batch, len(inputs))
     for _ in range(updates):
         index = torch.randint(0, len(inputs), (size,), generator=generator).to(inputs.device)
-        loss = (model(inputs[index]) - targets[index]).square().mean((1, 2)).sum()
+        every = torch.ones(size, dtype=torch.bool, device=inputs.device)
+        value = heads_loss(model(inputs[index]), targets[index], every, loss)
         optimizer.zero_grad(set_to_none=True)
-        loss.backward()
+        value.backward()
         optimizer.step()
     return model
 
@@ -191,7 +194,8 @@ def refit_uncertainty(agent: Any, fit: Transitions, data: Transitions, branch: s
 
     model = fit_heads(inputs(fit), fit.next_embed[branch].to(agent.device),
                       config.intrinsic.heads, config.intrinsic.layers, config.intrinsic.units,
-                      config.optim.intrinsic_lr, updates, seed=seed)
+                      config.optim.intrinsic_lr, updates, seed=seed,
+                      loss=config.intrinsic.head_loss)
     with torch.no_grad():
         return disagreement(model(inputs(data))).float().cpu()
 

@@ -80,6 +80,19 @@ def disagreement(predictions: Tensor, block: int = BLOCK_ELEMENTS) -> Tensor:
     return _Disagreement.apply(predictions, block)
 
 
+def heads_loss(predictions: Tensor, target: Tensor, valid: Tensor, kind: str = "norm") -> Tensor:
+    """The heads' loss on the ``valid [...]`` pairs: predictions ``[K, ..., E]`` of ``target
+    [..., E]``. ``"norm"``: the mean over heads and pairs of the error's L2 norm (URLB-pixels);
+    ``"mse"``: the sum over heads of each head's mean squared error."""
+    valid = valid.float()
+    count = valid.sum().clamp(min=1.0)
+    if kind == "norm":
+        error = torch.linalg.vector_norm(predictions.float() - target, dim=-1)
+        return (error * valid).sum() / (count * error.shape[0])
+    error = (predictions.float() - target).square().mean(-1)
+    return ((error * valid).flatten(1).sum(1) / count).sum()
+
+
 def block_rows(device: torch.device, heads: int, dims: int, rows: int, block: int) -> int:
     """Rows per block of :func:`disagreement`: about ``block`` elements of ``heads × dims`` per
     row on a CPU (at least one row); on a GPU all rows (one block: a kernel launch per step of
@@ -170,12 +183,7 @@ class Disagreement(nn.Module):
         target = (endo.embed if self.target == "embedding" else endo.post.stoch.flatten(-2))
         target = target[:, 1:].detach().float()
         predictions = self.predict(feat, data.action[:, 1:])
-        valid = (~data.is_first[:, 1:]).float()
-        if self.head_loss == "norm":
-            error = torch.linalg.vector_norm(predictions.float() - target, dim=-1)
-            return (error * valid).sum() / (valid.sum().clamp(min=1.0) * error.shape[0])
-        error = (predictions.float() - target).square().mean(-1)
-        return ((error * valid).sum((1, 2)) / valid.sum().clamp(min=1.0)).sum()
+        return heads_loss(predictions, target, ~data.is_first[:, 1:], self.head_loss)
 
     def update(self, data: Batch, output: WorldModelOutput) -> dict[str, Tensor]:
         """One optimiser step of the heads on replay (no gradient reaches the world model)."""

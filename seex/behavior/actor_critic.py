@@ -145,6 +145,12 @@ class ActorCritic(nn.Module):
         self.actor = Actor(feat_size, action_size, config.actor_layers, config.actor_units,
                            config.actor_min_std, config.actor_dist)
         self.critic = MLP(feat_size, 1, config.critic_layers, config.critic_units)
+        if config.critic_init == "zero":
+            nn.init.zeros_(self.critic.net[-1].weight)
+            nn.init.zeros_(self.critic.net[-1].bias)
+        elif config.critic_init != "random":
+            raise SeexError(f"agent.behavior.critic_init={config.critic_init!r}: give random or "
+                            "zero")
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.register_buffer("updates", torch.zeros((), dtype=torch.long))
         self.actor_optimizer = Optimizer.from_config("actor", self.actor.parameters(), optim,

@@ -26,4 +26,7 @@ class BehaviorConfig:
                                           "a Normal around tanh(x), clipped to [-1, 1]) | "
                                           "tanh_normal (a tanh-squashed Normal)")
     actor_min_std: float = opt(0.1, "minimum std of the actor's Normal")
+    critic_init: str = opt("random", "the critic's output layer at the start: random "
+                                     "(PyTorch's default, as URLB-pixels) | zero (DreamerV3: "
+                                     "v ≡ 0, so no actor climbs a random critic)")
     target_every: int = opt(100, "updates between copies of the critic into its target")

@@ -1,0 +1,295 @@
+"""How the exploring actors behave at the CPU study's ``toy_reach`` sizes (a benchmark, not a test).
+
+Each job is one real ``seex pretrain`` (4000 frames: 1000 random seed frames, then one update
+every 10 frames, 300 updates; ``small`` preset; video distractors; one torch thread), run in its
+own process, ``--workers`` at a time (2 on a 2-core machine). For every run it reports, over the
+actions collected after the seed frames, the share of action components with ``|a| > 0.99``
+and the mean ``|a|`` (the training loop's ``pretrain/action/*`` windows), the actor's σ and
+``|μ|`` in imagination at the end (``pretrain/actor/*``), and the coverage of the visited
+positions against as many episodes of uniform random actions (``seex analyze coverage``: the
+20 × 20 grid's visited share and the kNN entropy). ``--check`` exits 1 unless every run meets the
+exploration criteria: at most 25 % of the actions saturated and a grid coverage at least the
+random actions'.
+
+``--variant NAME:OVERRIDE,OVERRIDE`` adds a variant of every agent (any ``seex pretrain``
+override); the defaults are variant ``default``. ``--reference DIR`` adds URLB-pixels'
+Plan2Explore (a checkout of mazpie/mastering-urlb; ``bench/parity.py`` prepares a scratch copy
+of it) in the *same* loop: the run is ``seex pretrain agent=plan2explore`` with the agent
+replaced, in that process, by :class:`ReferenceAgent` (the reference's ``Plan2Explore`` at the
+seex config's sizes and hyper-parameters, acting with its own encoder, RSSM and actor and
+updating with its own ``update``), so that both implementations see the same environments,
+replay, batches, schedule and analysis. The reference's heads are rebuilt at seex's width
+(``intrinsic.units``; the reference sizes them to the embedding) and learn at seex's
+``intrinsic_lr``.
+
+    python bench/explore.py --agents seex plan2explore --seeds 0 1 2 --check
+    python bench/explore.py --agents plan2explore --seeds 0 1 2 --reference ../mastering-urlb
+    python bench/explore.py --agents seex --seeds 0 --variant v3:agent.behavior.critic_init=zero
+
+Writes ``--out`` (default ``bench/results/explore.json``) with the machine, every run's numbers
+and its curves; the runs stay in ``--root``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any
+
+HERE = Path(__file__).resolve().parent
+#: The study's toy_reach pre-training (seex/configs/grid/cpu_study_toy.yaml), one torch thread.
+STUDY = ["task=toy_reach", "preset=small", "frames=4000", "snapshots=[]",
+         "train.seed_frames=1000", "train.train_every=10", "train.log_every=250",
+         "train.checkpoint_every=0", "train.media_every=0", "logger.progress=false",
+         "logger.tensorboard=false"]
+#: Largest share of saturated action components, and the least grid coverage / random's.
+MAX_SATURATED = 0.25
+BEHAVIOUR = ("pretrain/action/saturated", "pretrain/action/mean_abs", "pretrain/actor/std",
+             "pretrain/actor/mean_abs", "pretrain/actor/saturated")
+
+
+# ------------------------------------------------------------------------ the reference
+def reference_agent_class():
+    """:class:`ReferenceAgent`, defined on first use (it needs torch and the reference)."""
+    import numpy as np
+    import torch
+    from torch import nn
+
+    class ReferenceAgent(nn.Module):
+        """URLB-pixels' Plan2Explore behind the interface seex's training loop calls (``act``,
+        ``update``, ``state_dict``), at a seex ``AgentConfig``'s sizes and hyper-parameters."""
+
+        def __init__(self, source: Path, config: Any, action_size: int):
+            super().__init__()
+            import parity
+
+            modules = parity.import_reference(parity.prepare_reference(source))
+            cfg, settings = parity.reference_config(modules.scratch, config, "plan2explore")
+            cfg = same_settings(cfg, config)
+            self.ref = parity.build_reference(modules, cfg, settings, "plan2explore",
+                                              action_size)
+            ref, common = self.ref, modules.common
+            disagreement = type(ref.disagreement)
+            ref.disagreement = disagreement(ref.wm.inp_size, action_size, config.intrinsic.units,
+                                            n_models=config.intrinsic.heads,
+                                            pred_dim=ref.wm.embed_dim)
+            ref.disagreement_opt = common.Optimizer(
+                "disagreement", ref.disagreement.parameters(),
+                **dict(cfg.model_opt, lr=config.optim.intrinsic_lr), use_amp=False)
+            ref.requires_grad_(requires_grad=False)
+            self.action_size, self.device, self.step = action_size, "cpu", 0
+            self.actor_stats: dict[str, float] = {}
+            ref._task_behavior.actor.register_forward_hook(self._record_actor)
+
+        def _record_actor(self, module, inputs, output) -> None:
+            base = output.base_dist
+            self.actor_stats = {"actor/std": float(base.scale.mean()),
+                                "actor/mean_abs": float(base.loc.abs().mean())}
+
+        @torch.no_grad()
+        def act(self, obs: dict, state, mode: str = "train"):
+            wm, actor = self.ref.wm, self.ref._task_behavior.actor
+            image = torch.as_tensor(np.asarray(obs["image"])).permute(0, 3, 1, 2)
+            is_first = torch.as_tensor(np.asarray(obs["is_first"]))
+            n = len(image)
+            if state is None:
+                latent = wm.rssm.initial(n)
+                action = torch.zeros(n, self.action_size)
+            else:
+                latent, action = state
+            data = wm.preprocess({"observation": image, "reward": torch.zeros(n),
+                                  "is_first": is_first, "is_terminal": torch.zeros(n)})
+            latent, _ = wm.rssm.obs_step(latent, action, wm.encoder(data), is_first,
+                                         mode == "train")
+            policy = actor(wm.rssm.get_feat(latent))
+            action = policy.sample() if mode == "train" else policy.mean
+            return action.numpy(), (latent, action)
+
+        def update(self, batch: dict, reward: str = "intrinsic",
+                   world_model_only: bool = False) -> dict[str, float]:
+            import parity
+
+            if reward != "intrinsic" or world_model_only:
+                raise SystemExit("the reference agent here only pre-trains Plan2Explore")
+            _, metrics = self.ref.update(parity.reference_batch(batch), self.step)
+            self.step += 1
+            out = {f"ref/{k}": float(v) for k, v in metrics.items()
+                   if torch.as_tensor(v).numel() == 1}
+            return {**out, **self.actor_stats}
+
+    return ReferenceAgent
+
+
+def same_settings(cfg: Any, config: Any) -> Any:
+    """The reference's config with seex's hyper-parameters (those ``bench/parity.py``'s
+    ``config_rows`` compares), so that only the implementations differ."""
+    from omegaconf import OmegaConf
+
+    wm, behavior, optim = config.world_model, config.behavior, config.optim
+    opt = {"eps": optim.eps, "clip": optim.clip, "wd": optim.weight_decay}
+    return OmegaConf.merge(cfg, {
+        "kl": {"balance": wm.kl_balance, "free": wm.kl_free},
+        "discount": behavior.discount, "discount_lambda": behavior.return_lambda,
+        "imag_horizon": behavior.horizon, "slow_target_update": behavior.target_every,
+        "actor": {"min_std": behavior.actor_min_std},
+        "model_opt": {**opt, "lr": optim.world_model_lr},
+        "actor_opt": {**opt, "lr": optim.actor_lr},
+        "critic_opt": {**opt, "lr": optim.critic_lr}})
+
+
+def run_job(job: dict) -> None:
+    """One pre-training (in this process): seex's agent, or the reference's in its place."""
+    import torch
+
+    torch.set_num_threads(1)
+    sys.path.insert(0, str(HERE))
+    from seex.cli import main
+    from seex.run import commands
+
+    if job["impl"] == "reference":
+        cls = reference_agent_class()
+
+        def build(agent_config, env, device_name="auto"):
+            from omegaconf import OmegaConf
+
+            from seex.agent import AgentConfig
+
+            config = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(AgentConfig),
+                                                         agent_config))
+            torch.manual_seed(int(job["seed"]))
+            return cls(Path(job["reference"]), config, env.action_space.shape[0])
+
+        commands.build_agent = build
+    else:
+        torch.manual_seed(int(job["seed"]))
+    options = {o.partition("=")[0]: o for o in [
+        f"agent={job['agent']}", f"seed={job['seed']}", f"distractors={job['distractors']}",
+        *STUDY, *job["overrides"], f"run_dir={job['run_dir']}"]}  # a variant's value wins
+    code = main(["pretrain", *options.values()])
+    raise SystemExit(code)
+
+
+# --------------------------------------------------------------------------- the analysis
+def summarise(run_dir: Path) -> dict[str, Any]:
+    """A finished run's behaviour (the windows after the seed frames) and coverage."""
+    from seex.analysis.coverage import run_coverage
+    from seex.jsonio import read_jsonl
+
+    lines = [line for line in read_jsonl(run_dir / "metrics.jsonl") if "frame" in line]
+    curves = {key: [[line["frame"], line[key]] for line in lines if line.get(key) is not None]
+              for key in BEHAVIOUR}
+    collected = [v for _, v in curves["pretrain/action/saturated"]]
+    magnitude = [v for _, v in curves["pretrain/action/mean_abs"]]
+    coverage = run_coverage(run_dir, episodes=0)
+    run, base = coverage["run"], coverage["baseline"]
+    last = {key.removeprefix("pretrain/"): values[-1][1] for key, values in curves.items()
+            if values and key.startswith("pretrain/actor/")}
+    return {"saturated": sum(collected) / max(len(collected), 1),
+            "mean_abs": sum(magnitude) / max(len(magnitude), 1),
+            "final": last, "grid": run.get("grid_coverage"),
+            "grid_random": base.get("grid_coverage"), "knn": run["knn_entropy"],
+            "knn_random": base["knn_entropy"], "verified": coverage["verified"],
+            "curves": curves}
+
+
+def passes(row: dict) -> bool:
+    """The exploration criteria (module docstring)."""
+    return row["saturated"] <= MAX_SATURATED and row["grid"] >= row["grid_random"]
+
+
+# ---------------------------------------------------------------------------------- main
+def parse(argv: list[str] | None = None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--agents", nargs="+", default=["seex", "plan2explore"])
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    parser.add_argument("--variant", action="append", default=[],
+                        help="NAME:OVERRIDE,OVERRIDE (repeatable); 'default' is always run "
+                        "unless --no-default")
+    parser.add_argument("--no-default", action="store_true")
+    parser.add_argument("--reference", type=Path, help="a checkout of mazpie/mastering-urlb")
+    parser.add_argument("--distractors", default="driving")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--root", type=Path, default=Path("/tmp/seex-explore"))
+    parser.add_argument("--out", type=Path, default=HERE / "results" / "explore.json")
+    parser.add_argument("--check", action="store_true")
+    parser.add_argument("--job", help=argparse.SUPPRESS)
+    return parser.parse_args(argv)
+
+
+def jobs_of(args: argparse.Namespace) -> list[dict]:
+    variants = [] if args.no_default else [("default", [])]
+    for text in args.variant:
+        name, _, overrides = text.partition(":")
+        variants.append((name, [o for o in overrides.split(",") if o]))
+    jobs = []
+    for name, overrides in variants:
+        implementations = [(agent, "seex") for agent in args.agents]
+        if args.reference is not None and (name == "default" or args.no_default):
+            implementations.append(("plan2explore", "reference"))
+        for agent, impl in implementations:
+            for seed in args.seeds:
+                label = agent if impl == "seex" else "reference:plan2explore"
+                run_dir = args.root / f"{label.replace(':', '_')}-{name}-{args.distractors}-{seed}"
+                jobs.append({"agent": agent, "impl": impl, "variant": name, "label": label,
+                             "overrides": overrides, "seed": seed, "run_dir": str(run_dir),
+                             "distractors": args.distractors,
+                             "reference": str(args.reference) if args.reference else None})
+    return jobs
+
+
+def launch(job: dict) -> dict:
+    """Run ``job`` in a child process (one thread) unless its run is done; then summarise."""
+    run_dir = Path(job["run_dir"])
+    start = time.perf_counter()
+    if not (run_dir / "done.json").is_file():
+        env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+        log = run_dir.with_suffix(".log")
+        run_dir.parent.mkdir(parents=True, exist_ok=True)
+        with open(log, "w") as out:
+            code = subprocess.call([sys.executable, __file__, "--job", json.dumps(job)],
+                                   stdout=out, stderr=subprocess.STDOUT, env=env)
+        if code != 0:
+            raise SystemExit(f"{job['label']} {job['variant']} seed {job['seed']} failed "
+                             f"({code}): see {log}")
+    seconds = time.perf_counter() - start
+    return {**{k: job[k] for k in ("label", "variant", "seed", "overrides", "run_dir")},
+            "seconds": round(seconds, 1), **summarise(run_dir)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse(argv)
+    if args.job:
+        run_job(json.loads(args.job))
+    sys.path.insert(0, str(HERE))
+    from timing import machine
+
+    jobs = jobs_of(args)
+    with ThreadPoolExecutor(max_workers=args.workers) as pool:
+        rows = list(pool.map(launch, jobs))
+    print(f"{'run':34} {'seed':>4} {'sat.':>5} {'|a|':>5} {'σ':>5} {'|μ|':>5} "
+          f"{'grid':>5} {'rand.':>5} {'kNN':>6} {'rand.':>6}")
+    for row in rows:
+        final = row["final"]
+        print(f"{row['label'] + ' ' + row['variant']:34} {row['seed']:>4} "
+              f"{row['saturated']:5.2f} {row['mean_abs']:5.2f} "
+              f"{final.get('actor/std', float('nan')):5.2f} "
+              f"{final.get('actor/mean_abs', float('nan')):5.2f} {row['grid']:5.3f} "
+              f"{row['grid_random']:5.3f} {row['knn']:6.2f} {row['knn_random']:6.2f}"
+              f"{'' if passes(row) else '  (fails)'}")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps({"machine": {**machine(), "torch_threads": 1,
+                                                "workers": args.workers},
+                                    "study": STUDY, "distractors": args.distractors,
+                                    "max_saturated": MAX_SATURATED, "runs": rows}, indent=1))
+    print(f"wrote {args.out}")
+    return 1 if args.check and not all(passes(row) for row in rows) else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -245,3 +245,23 @@ def test_every_method_s_actor_is_urlb_pixels_with_its_entropy_weight(method, ent
     behavior = load_agent_config("paper", method, "walker").behavior
     assert (behavior.actor_dist, behavior.actor_min_std) == ("trunc_normal", 0.1)
     assert behavior.actor_entropy == entropy
+
+
+def test_a_zero_initialised_critic_values_every_state_zero_and_learns():
+    model = agent("seex", "behavior.critic_init=zero")
+    behavior = model.behavior
+    feat = torch.randn(64, behavior.critic.inputs)
+    assert torch.equal(behavior.critic(feat), torch.zeros(64, 1))
+    assert torch.equal(behavior.critic_target(feat), torch.zeros(64, 1))
+    random = agent("seex").behavior.critic(feat)
+    assert random.abs().min() > 0  # PyTorch's default initialisation otherwise
+    _, output = starts(model, fake_batch())
+    model.train_behavior(output, "intrinsic")
+    assert behavior.critic(feat).abs().max() > 0  # its output layer still learns
+
+
+def test_an_unknown_critic_initialisation_is_refused():
+    from seex.errors import SeexError
+
+    with pytest.raises(SeexError, match="critic_init='ones': give random or zero"):
+        agent("seex", "behavior.critic_init=ones")

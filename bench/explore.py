@@ -119,8 +119,8 @@ def reference_agent_class():
                 raise SystemExit("the reference agent here only pre-trains Plan2Explore")
             _, metrics = self.ref.update(parity.reference_batch(batch), self.step)
             self.step += 1
-            out = {f"ref/{k}": float(v) for k, v in metrics.items()
-                   if torch.as_tensor(v).numel() == 1}
+            values = {k: torch.as_tensor(v) for k, v in metrics.items()}
+            out = {f"ref/{k}": float(v.reshape(())) for k, v in values.items() if v.numel() == 1}
             return {**out, **self.actor_stats}
 
     return ReferenceAgent

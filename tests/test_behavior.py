@@ -265,3 +265,28 @@ def test_an_unknown_critic_initialisation_is_refused():
 
     with pytest.raises(SeexError, match="critic_init='ones': give random or zero"):
         agent("seex", "behavior.critic_init=ones")
+
+
+@pytest.mark.parametrize("init_std", [0.3, 0.5, 1.5])
+def test_the_trunc_normal_actor_starts_at_its_init_std(init_std):
+    from seex.behavior.actor_critic import Actor
+
+    actor = Actor(8, ACTIONS, 1, 16, 0.1, "trunc_normal", init_std)
+    torch.nn.init.zeros_(actor.net.net[-1].weight)
+    torch.nn.init.zeros_(actor.net.net[-1].bias)
+    assert actor(torch.randn(4, 8)).std == pytest.approx(torch.full((4, ACTIONS), init_std))
+    default = Actor(8, ACTIONS, 1, 16, 0.1, "trunc_normal")
+    torch.nn.init.zeros_(default.net.net[-1].weight)
+    torch.nn.init.zeros_(default.net.net[-1].bias)
+    assert default(torch.randn(4, 8)).std == pytest.approx(torch.full((4, ACTIONS), 1.1))
+
+
+@pytest.mark.parametrize("overrides", [["behavior.actor_init_std=2.2"],
+                                       ["behavior.actor_init_std=0.05"],
+                                       ["behavior.actor_dist=tanh_normal",
+                                        "behavior.actor_init_std=0.5"]])
+def test_an_impossible_actor_init_std_is_refused(overrides):
+    from seex.errors import SeexError
+
+    with pytest.raises(SeexError, match="actor_init_std="):
+        agent("seex", *overrides)

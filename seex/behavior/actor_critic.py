@@ -35,6 +35,7 @@ imagined by the exogenous branch's own action-free prior (the paper's both-branc
 from __future__ import annotations
 
 import copy
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -83,19 +84,26 @@ class Actor(nn.Module):
     DISTS = ("tanh_normal", "trunc_normal")
 
     def __init__(self, inputs: int, action_size: int, layers: int, units: int, min_std: float,
-                 dist: str = "trunc_normal"):
+                 dist: str = "trunc_normal", init_std: float = 0.0):
         super().__init__()
         if dist not in self.DISTS:
             raise SeexError(f"agent.behavior.actor_dist={dist!r} is not one of "
                             f"{', '.join(self.DISTS)}")
         self.net = MLP(inputs, 2 * action_size, layers, units)
         self.min_std, self.dist = min_std, dist
+        self.std_offset = 0.0  # the pre-activation offset that gives init_std at y = 0
+        if init_std:
+            if dist != "trunc_normal" or not min_std < init_std < 2.0 + min_std:
+                raise SeexError(f"agent.behavior.actor_init_std={init_std} needs actor_dist="
+                                f"trunc_normal and a value in ({min_std}, {2.0 + min_std})")
+            self.std_offset = 2.0 * math.log((init_std - min_std) / (2.0 + min_std - init_std))
 
     def forward(self, feat: Tensor) -> TanhNormal | TruncNormal:
         """The action distribution for features ``[..., F]`` (event ``[..., A]``)."""
         mean, std = self.net(feat).float().chunk(2, -1)
         if self.dist == "trunc_normal":
-            return TruncNormal(torch.tanh(mean), 2.0 * torch.sigmoid(std / 2.0) + self.min_std)
+            std = 2.0 * torch.sigmoid((std + self.std_offset) / 2.0) + self.min_std
+            return TruncNormal(torch.tanh(mean), std)
         mean = 5.0 * torch.tanh(mean / 5.0)
         std = nn.functional.softplus(std + _STD_OFFSET) + self.min_std
         return TanhNormal(mean, std)
@@ -143,7 +151,7 @@ class ActorCritic(nn.Module):
         super().__init__()
         self.config, self.both = config, both
         self.actor = Actor(feat_size, action_size, config.actor_layers, config.actor_units,
-                           config.actor_min_std, config.actor_dist)
+                           config.actor_min_std, config.actor_dist, config.actor_init_std)
         self.critic = MLP(feat_size, 1, config.critic_layers, config.critic_units)
         if config.critic_init == "zero":
             nn.init.zeros_(self.critic.net[-1].weight)

@@ -26,6 +26,9 @@ class BehaviorConfig:
                                           "a Normal around tanh(x), clipped to [-1, 1]) | "
                                           "tanh_normal (a tanh-squashed Normal)")
     actor_min_std: float = opt(0.1, "minimum std of the actor's Normal")
+    actor_init_std: float = opt(0.0, "trunc_normal: the std of the actor's Normal at the start "
+                                     "(0: URLB-pixels', 1 + actor_min_std; it lies in "
+                                     "(actor_min_std, 2 + actor_min_std))")
     critic_init: str = opt("random", "the critic's output layer at the start: random "
                                      "(PyTorch's default, as URLB-pixels) | zero (DreamerV3: "
                                      "v ≡ 0, so no actor climbs a random critic)")

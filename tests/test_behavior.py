@@ -274,11 +274,13 @@ def test_the_trunc_normal_actor_starts_at_its_init_std(init_std):
     actor = Actor(8, ACTIONS, 1, 16, 0.1, "trunc_normal", init_std)
     torch.nn.init.zeros_(actor.net.net[-1].weight)
     torch.nn.init.zeros_(actor.net.net[-1].bias)
-    assert actor(torch.randn(4, 8)).std == pytest.approx(torch.full((4, ACTIONS), init_std))
+    std = actor(torch.randn(4, 8)).std.detach()
+    torch.testing.assert_close(std, torch.full((4, ACTIONS), init_std))
     default = Actor(8, ACTIONS, 1, 16, 0.1, "trunc_normal")
     torch.nn.init.zeros_(default.net.net[-1].weight)
     torch.nn.init.zeros_(default.net.net[-1].bias)
-    assert default(torch.randn(4, 8)).std == pytest.approx(torch.full((4, ACTIONS), 1.1))
+    torch.testing.assert_close(default(torch.randn(4, 8)).std.detach(),
+                               torch.full((4, ACTIONS), 1.1))
 
 
 @pytest.mark.parametrize("overrides", [["behavior.actor_init_std=2.2"],

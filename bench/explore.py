@@ -33,6 +33,7 @@ and its curves; the runs stay in ``--root``.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import subprocess
@@ -198,6 +199,48 @@ def summarise(run_dir: Path) -> dict[str, Any]:
             "curves": curves}
 
 
+def probe(run_dir: Path, starts: int = 16, seed: int = 0) -> dict[str, float]:
+    """Where the final agent's raw disagreement (before its normaliser) is high: the mean over
+    ``H`` imagined steps from the posteriors of ``starts`` replay chunks, with constant actions
+    ``c · d`` (``d`` a random direction per start, scaled to a largest component of 1), with
+    uniform random actions, and with the actor's samples. A reward that grows with ``c`` pays
+    the actor for speed wherever it is."""
+    import torch
+
+    from seex.intrinsic.disagreement import disagreement
+    from seex.replay import Replay
+    from seex.run.snapshot import open_snapshot
+
+    snapshot = open_snapshot(sorted((run_dir / "snapshots").glob("*.pt"))[-1])
+    agent = snapshot.agent(snapshot.env(), "cpu")
+    generator = torch.Generator().manual_seed(seed)
+    replay = Replay(run_dir / "replay", length=agent.config.batch_length, seed=seed)
+    horizon = agent.config.behavior.horizon
+    with torch.no_grad():
+        data = agent.prepare(replay.sample(starts))
+        post = agent.world_model.loss(data, False, int(agent.updates)).observed["endo"].post
+        start = {"endo": post.flatten()}
+        size = start["endo"].feat().shape[0]
+        direction = torch.randn(size, agent.action_size, generator=generator)
+        direction = direction / direction.abs().amax(-1, keepdim=True)
+        policies = {f"c={c}": functools.partial(constant, c * direction)
+                    for c in (0.0, 0.5, 1.0)}
+        policies["uniform"] = lambda feat: torch.rand(
+            size, agent.action_size, generator=generator) * 2 - 1
+        policies["actor"] = lambda feat: agent.behavior.actor(feat).rsample()[0]
+        out = {}
+        for name, policy in policies.items():
+            imagined = agent.world_model.imagine(start, horizon, policy)
+            predictions = agent.intrinsic.predict(imagined.endo.feat()[:, :-1], imagined.action)
+            out[name] = float(disagreement(predictions).mean())
+    return out
+
+
+def constant(action, feat):
+    """A policy that takes ``action [N, A]`` whatever the features."""
+    return action
+
+
 def passes(row: dict) -> bool:
     """The exploration criteria (module docstring)."""
     return row["saturated"] <= MAX_SATURATED and row["grid"] >= row["grid_random"]
@@ -258,8 +301,11 @@ def launch(job: dict) -> dict:
             raise SystemExit(f"{job['label']} {job['variant']} seed {job['seed']} failed "
                              f"({code}): see {log}")
     seconds = time.perf_counter() - start
-    return {**{k: job[k] for k in ("label", "variant", "seed", "overrides", "run_dir")},
-            "seconds": round(seconds, 1), **summarise(run_dir)}
+    row = {**{k: job[k] for k in ("label", "variant", "seed", "overrides", "run_dir")},
+           "seconds": round(seconds, 1), **summarise(run_dir)}
+    if job["impl"] == "seex" and job["agent"] in ("seex", "plan2explore"):
+        row["disagreement"] = probe(run_dir)
+    return row
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -282,6 +328,12 @@ def main(argv: list[str] | None = None) -> int:
               f"{final.get('actor/mean_abs', float('nan')):5.2f} {row['grid']:5.3f} "
               f"{row['grid_random']:5.3f} {row['knn']:6.2f} {row['knn_random']:6.2f}"
               f"{'' if passes(row) else '  (fails)'}")
+    print("raw disagreement in imagination, relative to uniform random actions':")
+    for row in rows:
+        if "disagreement" in row:
+            found = row["disagreement"]
+            print(f"  {row['label'] + ' ' + row['variant']:34} {row['seed']:>4} " + " ".join(
+                f"{name} {value / found['uniform']:.3f}" for name, value in found.items()))
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps({"machine": {**machine(), "torch_threads": 1,
                                                 "workers": args.workers},

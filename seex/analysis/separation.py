@@ -116,7 +116,7 @@ class EpisodeSet:
         return out
 
 
-def fit_world_model(agent: Any, data: EpisodeSet, updates: int, zero_actions: bool = False,
+def fit_world_model(agent: Any, data: EpisodeSet, updates: int,
                     callback: Callable[[int, dict[str, float]], None] | None = None,
                     every: int = 100) -> None:
     """Train only the agent's world model for ``updates`` steps on ``data``.
@@ -124,17 +124,14 @@ def fit_world_model(agent: Any, data: EpisodeSet, updates: int, zero_actions: bo
     Args:
         agent: a SeeX (or any) agent from ``make_agent``.
         data: the episodes.
-        updates: number of updates.
-        zero_actions: the control experiment: the model is shown all-zero actions, so only
-            what the actions do is hidden from it.
+        updates: number of updates (the zero-action control is the agent's own
+            ``world_model.zero_actions`` switch, not a change of the data).
         callback: called as ``callback(update, metrics)`` every ``every`` updates and at the end.
         every: callback period.
     """
     config = agent.config
     for update in range(1, updates + 1):
         batch = data.sample(config.batch_size, config.batch_length)
-        if zero_actions:
-            batch["action"].zero_()
         metrics = agent.update(batch, reward="intrinsic", world_model_only=True)
         if callback is not None and (update % every == 0 or update == updates):
             callback(update, metrics)
@@ -146,23 +143,19 @@ def episode_batch(episode: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
 
 
 @torch.no_grad()
-def episode_parts(agent: Any, episode: dict[str, np.ndarray],
-                  zero_actions: bool = False) -> tuple[Batch, dict[str, torch.Tensor]]:
+def episode_parts(agent: Any,
+                  episode: dict[str, np.ndarray]) -> tuple[Batch, dict[str, torch.Tensor]]:
     """One episode through the world model's posteriors: the prepared batch and
     :meth:`decode_parts` (``endo``, ``exo``, ``mask``, ``recon``), each ``[1, L + 1, ...]``."""
-    batch = episode_batch(episode)
-    if zero_actions:
-        batch["action"].zero_()
-    data: Batch = agent.prepare(batch)
+    data: Batch = agent.prepare(episode_batch(episode))
     world_model = agent.world_model
     with agent.autocast():
         return data, world_model.decode_parts(world_model.observe(data))
 
 
-def episode_masks(agent: Any, episode: dict[str, np.ndarray],
-                  zero_actions: bool = False) -> np.ndarray:
+def episode_masks(agent: Any, episode: dict[str, np.ndarray]) -> np.ndarray:
     """The world model's final mask, channel-averaged, over one episode ``[L + 1, 64, 64]``."""
-    parts = episode_parts(agent, episode, zero_actions)[1]
+    parts = episode_parts(agent, episode)[1]
     return parts["mask"][0].float().mean(1).cpu().numpy()
 
 
@@ -188,7 +181,7 @@ def _iou(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def separation_scores(agent: Any, env: Any, episodes: int, seed: int,
-                      policy: str = "agent", zero_actions: bool = False) -> dict[str, float]:
+                      policy: str = "agent") -> dict[str, float]:
     """Roll the world model over fresh episodes and score its mask (module docstring).
 
     Args:
@@ -197,14 +190,13 @@ def separation_scores(agent: Any, env: Any, episodes: int, seed: int,
         episodes: number of fresh episodes.
         seed: seed of their resets (and of the random policy).
         policy: ``"agent"`` (the agent's exploration policy, sampled) or ``"random"``.
-        zero_actions: show the model zero actions (the control of ``bench/separation.py``).
 
     Returns:
         ``{"mask_iou", "soft_iou", "agent_area", "mask_area"[, "distractor_iou",
         "objects_iou"]}``.
     """
     rollouts = separation_rollouts(agent, env, episodes, seed, policy)
-    return score_rollouts(agent, rollouts, zero_actions)
+    return score_rollouts(agent, rollouts)
 
 
 def separation_rollouts(agent: Any, env: Any, episodes: int, seed: int,
@@ -242,18 +234,16 @@ def separation_strip(agent: Any, episode: dict[str, np.ndarray], frames: int = 1
     return np.concatenate([np.concatenate(list(row[::step][:frames]), 1) for row in rows], 0)
 
 
-def score_rollouts(agent: Any, rollouts: list[dict[str, np.ndarray]],
-                   zero_actions: bool = False) -> dict[str, float]:
+def score_rollouts(agent: Any, rollouts: list[dict[str, np.ndarray]]) -> dict[str, float]:
     """:func:`score_masks` of the world model's masks over episodes already collected."""
-    masks = np.concatenate([episode_masks(agent, e, zero_actions) for e in rollouts])
+    masks = np.concatenate([episode_masks(agent, e) for e in rollouts])
     keys = [k for k in TRUTH_KEYS if k in rollouts[0]]
     truth = {k: np.concatenate([e[k] for e in rollouts]) for k in keys}
     return score_masks(masks, truth)
 
 
 @torch.no_grad()
-def region_errors(agent: Any, rollouts: list[dict[str, np.ndarray]],
-                  zero_actions: bool = False) -> dict[str, float]:
+def region_errors(agent: Any, rollouts: list[dict[str, np.ndarray]]) -> dict[str, float]:
     """Which branch draws what: per-frame squared errors of each image, split by region.
 
     For every region ``R`` (``agent``: ``info["agent_mask"]``; ``lookalike``:
@@ -267,7 +257,7 @@ def region_errors(agent: Any, rollouts: list[dict[str, np.ndarray]],
     sums: dict[str, float] = {}
     frames = 0
     for episode in rollouts:
-        data, parts = episode_parts(agent, episode, zero_actions)
+        data, parts = episode_parts(agent, episode)
         target = data.image[0].float()
         regions = {"agent": torch.from_numpy(episode["agent_mask"])}
         if "distractor_mask" in episode:

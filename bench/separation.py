@@ -8,6 +8,10 @@ sharpen the endogenous prior (its KL with the actions shuffled in time minus wit
 taken) and which branch draws what (``seex.analysis.separation.region_errors``): ``e+ag`` /
 ``e-ag`` the endo / exo image's error on the agent's pixels, ``e+la`` / ``e-la`` on the
 look-alike's (½ Σ (x̂ - o)² per frame; the JSON has every region and the mask's mean on each).
+With a contingency head (``--ablation contingency``) it also prints the head's mean per-pixel
+scores on the agent and on the look-alike (``cE`` expected, ``cP`` pointwise, nats) and the
+share of their changed pixels labelled endogenous (``y``)
+(``seex.analysis.separation.contingency_scores``).
 ``--zero-actions`` is the control: the same run with the actions hidden from the model (all
 zeros), which must not separate the agent. ``--checkpoint`` saves the agent at the end and
 ``--resume`` continues from such a file (weights, optimisers and the update counter that drives
@@ -44,6 +48,7 @@ from seex.analysis.separation import (
     EpisodeSet,
     action_information,
     collect_episodes,
+    contingency_scores,
     fit_world_model,
     region_errors,
     score_rollouts,
@@ -55,7 +60,14 @@ from seex.envs import domain_of, make_env
 # terms beyond the paper, printed and recorded when the run has them
 EXTRA_METRICS = ("wm/inverse", "wm/action_nats", "wm/mask_action_gate", "wm/mask_action",
                  "wm/mask_action_unweighted", "wm/mask_action_target", "wm/endo_rec",
-                 "wm/exo_adversary_r2")
+                 "wm/exo_adversary_r2", "wm/contingency", "wm/contingency_mask",
+                 "wm/contingency_target", "wm/contingency_changed")
+# the contingency head's score on the agent / look-alike (printed when the model has one)
+CONTINGENCY_COLUMNS = {"contingency_expected_agent": "cE_ag",
+                       "contingency_expected_lookalike": "cE_la",
+                       "contingency_pointwise_agent": "cP_ag",
+                       "contingency_pointwise_lookalike": "cP_la",
+                       "contingency_target_agent": "y_ag", "contingency_target_lookalike": "y_la"}
 REGION_COLUMNS = {"err_endo_agent": "e+ag", "err_exo_agent": "e-ag",
                   "err_endo_lookalike": "e+la", "err_exo_lookalike": "e-la"}
 
@@ -172,12 +184,14 @@ def main() -> None:
         scores = score_rollouts(agent, fresh)
         actions = action_information(agent, fresh, seed=args.seed)
         regions = region_errors(agent, fresh)
+        contingency = contingency_scores(agent, fresh)
         minutes = (time.perf_counter() - start) / 60
         exo_rec = metrics.get("wm/exo_rec", metrics.get("wm/exo_rec_unweighted", float("nan")))
         curve.append({"updates": update, "minutes": minutes, **scores,
                       "recon": metrics["wm/recon"], "exo_rec": exo_rec,
                       "endo_kl": metrics["wm/endo/kl_value"],
                       "exo_kl": metrics["wm/exo/kl_value"], **actions, **regions,
+                      **contingency,
                       **{k: v for k, v in metrics.items() if k in EXTRA_METRICS}})
         print(f"{update:7d} {minutes:6.2f} {scores['mask_iou']:6.3f} {scores['soft_iou']:6.3f} "
               f"{scores.get('distractor_iou', float('nan')):6.3f} "
@@ -186,6 +200,8 @@ def main() -> None:
               f"{exo_rec:8.2f} {metrics['wm/endo/kl_value']:6.2f} "
               f"{metrics['wm/exo/kl_value']:6.2f} {actions['action_nats']:6.2f} "
               + " ".join(f"{regions.get(k, float('nan')):5.1f}" for k in REGION_COLUMNS)
+              + "".join(f" {c}={contingency[k]:.2f}" for k, c in CONTINGENCY_COLUMNS.items()
+                        if k in contingency)
               + "".join(f" {k.split('/')[-1]}={metrics[k]:.3g}" for k in EXTRA_METRICS
                         if k in metrics), flush=True)
         if args.minutes and minutes >= args.minutes:

@@ -32,6 +32,7 @@ import numpy as np
 import torch
 
 from seex.nets.distributions import categorical_kl
+from seex.world_model.contingency import SCORES, changed_pixels, score, transitions
 from seex.world_model.data import Batch
 
 TRAIN_KEYS = ("image", "action", "reward", "is_first", "is_terminal")
@@ -213,11 +214,11 @@ def separation_report(agent: Any, env: Any, episodes: int, seed: int,
                       policy: str = "agent") -> dict[str, float]:
     """What ``seex analyze separation`` reports: :func:`separation_scores`, the
     :func:`action_information` of the endogenous prior (``action_nats``, ``endo_kl``,
-    ``endo_kl_shuffled``) and the :func:`region_errors` (which branch draws what), all on the
-    same fresh episodes."""
+    ``endo_kl_shuffled``), the :func:`region_errors` (which branch draws what) and, for a model
+    with a contingency head, its :func:`contingency_scores`, all on the same fresh episodes."""
     rollouts = separation_rollouts(agent, env, episodes, seed, policy)
     return {**score_rollouts(agent, rollouts), **action_information(agent, rollouts, seed),
-            **region_errors(agent, rollouts)}
+            **region_errors(agent, rollouts), **contingency_scores(agent, rollouts)}
 
 
 STRIP_ROWS = ("obs", "recon", "endo", "exo", "mask")
@@ -259,10 +260,7 @@ def region_errors(agent: Any, rollouts: list[dict[str, np.ndarray]]) -> dict[str
     for episode in rollouts:
         data, parts = episode_parts(agent, episode)
         target = data.image[0].float()
-        regions = {"agent": torch.from_numpy(episode["agent_mask"])}
-        if "distractor_mask" in episode:
-            regions["lookalike"] = torch.from_numpy(episode["distractor_mask"])
-        regions["rest"] = ~torch.stack(list(regions.values())).any(0)
+        regions = truth_regions(episode)
         mask = parts["mask"][0].float().mean(1).cpu()
         for image in ("endo", "exo", "recon"):
             error = 0.5 * (parts[image][0].float() - target).square().sum(1).cpu()
@@ -276,6 +274,62 @@ def region_errors(agent: Any, rollouts: list[dict[str, np.ndarray]]) -> dict[str
     result = {k: v / frames for k, v in sums.items() if k.startswith("err_")}
     for name in [k[len("pixels_"):] for k in sums if k.startswith("pixels_")]:
         result[f"mask_{name}"] = sums[f"mask_{name}"] / max(sums[f"pixels_{name}"], 1.0)
+    return result
+
+
+def truth_regions(episode: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
+    """The ground-truth regions of an episode's frames, bool ``[L + 1, 64, 64]`` each:
+    ``agent``, ``lookalike`` (when the environment has one) and ``rest``."""
+    regions = {"agent": torch.from_numpy(episode["agent_mask"])}
+    if "distractor_mask" in episode:
+        regions["lookalike"] = torch.from_numpy(episode["distractor_mask"])
+    regions["rest"] = ~torch.stack(list(regions.values())).any(0)
+    return regions
+
+
+@torch.no_grad()
+def contingency_scores(agent: Any, rollouts: list[dict[str, np.ndarray]]) -> dict[str, float]:
+    """The contingency head's per-pixel score on each region (``{}`` without the head).
+
+    For every region ``R`` of :func:`truth_regions` (frames ``1 … L``, the frames ``g`` reads
+    with their predecessors): ``contingency_expected_<R>`` and ``contingency_pointwise_<R>``,
+    the mean of each score (``seex.world_model.contingency.score``, nats) over the region's
+    pixels, and ``contingency_target_<R>``, the share of the region's changed pixels that the
+    model's own score labels endogenous. With the actions as the world model sees them (zeros
+    under ``world_model.zero_actions``). Evaluation only.
+    """
+    world_model = agent.world_model
+    term = getattr(world_model, "contingency", None)
+    if term is None:
+        return {}
+    sums: dict[str, float] = {}
+    for episode in rollouts:
+        data: Batch = agent.prepare(episode_batch(episode))
+        now, before, taken, inside = transitions(data.image, world_model.seen_actions(data),
+                                                 data.is_first)
+        with agent.autocast():
+            mean, log_std = term.head(now, before)
+        values = {kind: score(mean, log_std, taken, inside, kind) for kind in SCORES}
+        labelled = term.label(values[term.kind], taken, inside)[0].cpu().bool()
+        values = {kind: value[0].cpu() for kind, value in values.items()}
+        changed = changed_pixels(now, before, term.change)[0].cpu()
+        for name, region in truth_regions(episode).items():
+            region = region[1:]
+            for kind, value in values.items():
+                key = f"contingency_{kind}_{name}"
+                sums[key] = sums.get(key, 0.0) + float(value[region].sum())
+            sums[f"pixels_{name}"] = sums.get(f"pixels_{name}", 0.0) + float(region.sum())
+            sums[f"labelled_{name}"] = (sums.get(f"labelled_{name}", 0.0)
+                                        + float((labelled & changed & region).sum()))
+            sums[f"changed_{name}"] = (sums.get(f"changed_{name}", 0.0)
+                                       + float((changed & region).sum()))
+    result = {}
+    for name in [k[len("pixels_"):] for k in sums if k.startswith("pixels_")]:
+        for kind in SCORES:
+            key = f"contingency_{kind}_{name}"
+            result[key] = sums[key] / max(sums[f"pixels_{name}"], 1.0)
+        result[f"contingency_target_{name}"] = (sums[f"labelled_{name}"]
+                                                / max(sums[f"changed_{name}"], 1.0))
     return result
 
 

@@ -111,11 +111,17 @@ class WorldModel(nn.Module, abc.ABC):
         pairs = torch.cat([feat[:, :-1], feat[:, 1:]], -1)
         predicted = self.inverse(pairs).float()
         inside = (~data.is_first[:, 1:]).float()
-        action = data.action[:, 1:]
-        if self.config.zero_actions:  # the control: the world model never sees an action
-            action = torch.zeros_like(action)
+        action = self.seen_actions(data)[:, 1:]
         error = 0.5 * (predicted - action).square().sum(-1)
         return (error * inside).sum() / inside.sum().clamp(min=1.0)
+
+    def seen_actions(self, data: Batch) -> Tensor:
+        """The actions ``[B, T, A]`` the world model's own heads read: ``data.action``, or
+        zeros under ``zero_actions`` (the control: the world model never sees an action; the
+        RSSM zeroes its own input)."""
+        if self.config.zero_actions:
+            return torch.zeros_like(data.action)
+        return data.action
 
     def kl_scales(self, update: int) -> dict[str, float]:
         """Weight of each branch's KL term at this update."""

@@ -15,6 +15,7 @@ from seex.options import check_choice, opt
 
 DOMAIN_EXO_REC = {"walker": 3.0, "quadruped": 1.0, "jaco": 1.0, "toy": 1.0}
 MASK_SQUASHES = ("sigmoid", "softmax")
+CONTINGENCY_SCORES = ("expected", "pointwise")  # seex.world_model.contingency.score
 
 
 @dataclass
@@ -85,6 +86,25 @@ class WorldModelConfig:
         0.0, "beyond the paper: weight of the exogeneity adversary: a head predicts a_{t-1} "
         "from [s-_{t-1}, s-_t] (wm/exo_adversary, trains the head only) and s- is trained "
         "to make it predict the batch-mean action (wm/exo_confusion, trains s- only); 0 = off")
+    contingency_scale: float = opt(
+        0.0, "beyond the paper: weight of the contingency head g's NLL (wm/contingency): a "
+        "3-layer 3x3 conv head on [o_t, o_t - o_t-1] predicts a Gaussian over a_t-1 at every "
+        "pixel; only g learns from it; 0 = off (no head)")
+    contingency_width: int = opt(32, "hidden channels of the contingency head g")
+    contingency_mask_scale: float = opt(
+        0.0, "weight of wm/contingency_mask: the final mask is trained (BCE, summed over "
+        "changed pixels and channels) towards 1[c_p > contingency_threshold] on the pixels that "
+        "changed between frames; needs contingency_scale > 0; 0 = off")
+    contingency_threshold: float = opt(
+        0.5, "τ_c: nats of g's per-pixel action information above which a changed pixel is "
+        "labelled endogenous")
+    contingency_change: float = opt(
+        0.05, "δ: a pixel changed between frames when max_c |o_t - o_t-1| > δ (images in "
+        "[-0.5, 0.5])")
+    contingency_score: str = opt(
+        "expected", "g's per-pixel score c: 'expected' = ½ ln(σ̄²/σ_p²), 'pointwise' = "
+        "ln N(a; μ_p, σ_p) - ln N(a; ā, σ̄) for the action taken (nats, summed over action "
+        "dims)")
     reward_scale: float = opt(1.0, "weight of the reward loss (when a reward is learned)")
     reward_layers: int = opt(4, "hidden layers of the reward head")
     reward_units: int = opt(400, "hidden width of the reward head")
@@ -94,6 +114,11 @@ class WorldModelConfig:
         if self.mask_action_steps < 1:
             raise SeexError("world_model.mask_action_steps must be at least 1, got "
                             f"{self.mask_action_steps}")
+        check_choice("world_model.contingency_score", self.contingency_score,
+                     CONTINGENCY_SCORES)
+        if self.contingency_mask_scale > 0 and self.contingency_scale <= 0:
+            raise SeexError("world_model.contingency_mask_scale needs the contingency head: "
+                            "set world_model.contingency_scale > 0")
         if self.mask_action_temperature <= 0 or self.mask_action_gate < 0:
             raise SeexError("world_model.mask_action_temperature must be > 0 and "
                             "world_model.mask_action_gate >= 0")

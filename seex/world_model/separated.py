@@ -46,6 +46,7 @@ from seex.nets.mix import (
 from seex.types import Observed, check_shape
 from seex.world_model.base import WorldModel
 from seex.world_model.branch import Branch
+from seex.world_model.contingency import Contingency
 from seex.world_model.exclusive import (
     ExoAdversary,
     action_dependence,
@@ -178,6 +179,11 @@ class SeparatedWorldModel(WorldModel):
         if config.exo_adversary_scale > 0:  # exclusive separation (seex.world_model.exclusive)
             self.adversary = ExoAdversary(self.exo.feat_size, action_size,
                                           config.reward_layers, config.reward_units)
+        if config.contingency_scale > 0:  # seex.world_model.contingency
+            self.contingency = Contingency(
+                action_size, config.contingency_width, config.contingency_scale,
+                config.contingency_mask_scale, config.contingency_threshold,
+                config.contingency_change, config.contingency_score)
 
     def decode_parts(self, observed: dict[str, Observed]) -> dict[str, Tensor]:
         """Both decoders and the mixer on the posteriors: ``endo``, ``exo``, ``mask``,
@@ -204,6 +210,12 @@ class SeparatedWorldModel(WorldModel):
         if config.endo_rec_scale > 0:
             losses["wm/endo_rec"] = self.nll(data.image, endo)
             scales["wm/endo_rec"] = config.endo_rec_scale
+        if hasattr(self, "contingency"):
+            logit = (self.mixer.logit(endo_logits[:, 1:], exo_logits[:, 1:])
+                     if config.contingency_mask_scale > 0 else None)
+            for part, found in zip((losses, scales, metrics), self.contingency.losses(
+                    data.image, self.seen_actions(data), data.is_first, logit), strict=True):
+                part |= found
         if config.mask_action_scale > 0:
             found, scale, gated = self.mask_action(data, observed["endo"], endo_logits,
                                                    exo_logits)
@@ -237,11 +249,8 @@ class SeparatedWorldModel(WorldModel):
         """The exogeneity adversary's two terms, when it is on."""
         if not hasattr(self, "adversary"):
             return {}, {}, {}
-        action = data.action
-        if self.config.zero_actions:
-            action = torch.zeros_like(action)
-        head, confusion, r2 = self.adversary.losses(observed["exo"].post.feat(), action,
-                                                    data.is_first)
+        head, confusion, r2 = self.adversary.losses(observed["exo"].post.feat(),
+                                                    self.seen_actions(data), data.is_first)
         scale = self.config.exo_adversary_scale
         return ({"wm/exo_adversary": head, "wm/exo_confusion": confusion},
                 {"wm/exo_adversary": scale, "wm/exo_confusion": scale},

@@ -1,13 +1,17 @@
 """Every ablation preset changes what it claims and nothing else, and runs end to end."""
 
+import json
+
 import pytest
 import torch
 from omegaconf import OmegaConf
 
 from seex.agent import make_agent
 from seex.agent.config import AgentConfig
+from seex.cli import main as seex
 from seex.envs import make_env
 from seex.run.hydra_app import CONFIG_DIR, compose
+from seex.run.logger import read_metrics
 from seex.run.rundir import differences as _differences
 
 #: ablation → the exact config keys it changes (besides its recorded name)
@@ -27,6 +31,9 @@ CLAIMS = {
     "fda": {"augment.finetune": True},
     "pda_fda": {"augment.pretrain": True, "augment.finetune": True},
     "zero_actions": {"agent.world_model.zero_actions": True},
+    "contingency": {"agent.world_model.contingency_scale": 1.0,
+                    "agent.world_model.contingency_mask_scale": 1.0,
+                    "agent.world_model.endo_rec_scale": 0.1},
     "exclusive": {"agent.world_model.mask_action_scale": 0.1,
                   "agent.world_model.endo_rec_scale": 0.1,
                   "agent.world_model.exo_adversary_scale": 1.0,
@@ -105,3 +112,21 @@ def test_every_ablation_runs_debug_updates(name):
     obs, _ = env.reset(seed=0)
     action, _ = agent.act({"image": obs["image"][None], "is_first": [True]}, None, mode="eval")
     assert action.shape == (1, 2)
+
+
+def test_contingency_pretrains_finetunes_and_evaluates(tmp_path):
+    common = ["task=toy_reach", "distractors=driving", "preset=debug", "logger.progress=false",
+              "logger.tensorboard=false"]
+    pt, ft = tmp_path / "pt", tmp_path / "ft"
+    assert seex(["pretrain", "agent=seex", "ablation=contingency", "frames=400",
+                 f"run_dir={pt}", *common]) == 0
+    keys = set().union(*read_metrics(pt))
+    assert {"pretrain/wm/contingency", "pretrain/wm/contingency_mask"} <= keys
+    assert seex(["finetune", f"snapshot={pt / 'snapshots' / 'snapshot_400.pt'}", "frames=300",
+                 "train.eval_every=300", "train.eval_episodes=1", f"run_dir={ft}",
+                 *common]) == 0
+    assert "finetune/wm/contingency" in set().union(*read_metrics(ft))
+    out = tmp_path / "eval.json"
+    assert seex(["eval", f"snapshot={ft / 'snapshots' / 'snapshot_300.pt'}", "episodes=1",
+                 f"out={out}"]) == 0
+    assert len(json.loads(out.read_text())["returns"]) == 1

@@ -1,0 +1,231 @@
+"""Contingency separation: a per-pixel target of what the actions move, learned from the frames.
+
+A separation term beyond the paper (``ablation=contingency``; ``docs/separation.md``), after the
+contingent regions of Bellemare et al. (2012) and Choi et al. (ICLR 2019). A small fully
+convolutional head ``g`` (3 convs 3×3, width 32, ELU; receptive field 7 px) reads the frame and
+its change, ``[o_t, o_t - o_{t-1}]``, and predicts at every pixel ``p`` a Gaussian over the
+action that led to the frame, ``N(a_{t-1}; μ_p, σ_p)`` per action dimension:
+
+* ``wm/contingency`` — its negative log-likelihood, averaged over the pixels and the
+  transitions inside episodes (summed over action dimensions). Its inputs are data, so only
+  ``g`` learns from it, and ``g``'s outputs reach the rest of the model only through the target
+  below, which carries no gradient.
+* ``wm/contingency_mask`` — the final mask of frame ``t`` is trained towards ``y_p = 1[c_p > τ_c]``
+  on the pixels that changed between the frames (``max_c |o_t - o_{t-1}| > δ``) and nowhere else:
+  ``Σ_{changed p} Σ_c BCE(m_{p,c}, y_p)`` per frame, averaged over the transitions. Summed, not
+  averaged, over the channels: the reconstruction's pull on one channel's mask logit is
+  ``(o - ô)(ô⁺ - ô⁻) m(1 - m) ≤ ¼`` for images in [-½, ½], the BCE's is ``scale · |m - y|``, so
+  at scale 1 the label wins on every pixel where the mask is on the wrong side of ½. On the
+  pixels that did not change the reconstruction alone decides (the decoders carry the label
+  over a disc's uniform interior).
+
+The score ``c_p`` (nats, summed over the action dimensions whose batch variance ``σ̄²_d`` exceeds
+:data:`MIN_VARIANCE`; 0 where none does) is one of:
+
+* ``"expected"`` — ``½ ln(σ̄²_d / σ²_{p,d})``: how much narrower ``g``'s prediction is at the
+  pixel than the batch's spread of the actions (the information ``g`` expects to have there);
+  ≈ 0 where ``g`` regresses to the batch mean because the pixel says nothing about the action.
+* ``"pointwise"`` — ``ln N(a_d; μ_{p,d}, σ_{p,d}) - ln N(a_d; ā_d, σ̄_d)``: the same for the
+  action actually taken (its pointwise mutual information with the pixel's view). The
+  difference matters where two things look alike within the receptive field: ``g`` then
+  predicts the same distribution at both, so the expected score is the same at both, but only
+  at the one the actions moved does the prediction fit the action taken (positive on average);
+  at the other it is on average ≤ 0.
+
+Under ``world_model.zero_actions`` ``g`` is shown zeros (the caller routes the actions, as for
+the inverse head): the batch variance is then 0, ``c ≡ 0`` and the target is 0 everywhere.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from seex.world_model.config import CONTINGENCY_SCORES as SCORES
+
+#: Range of ``g``'s log standard deviation (a smooth squashing of its output into it).
+LOG_STD_RANGE = (-5.0, 1.0)
+#: Action dimensions whose batch variance is below this carry no information (``c = 0``).
+MIN_VARIANCE = 1e-6
+
+
+class ContingencyHead(nn.Module):
+    """``g``: ``[o_t, o_t - o_{t-1}]`` ``[N, 6, H, W]`` → per-pixel ``(μ, ln σ)`` ``[N, A, H, W]``.
+
+    Args:
+        action_size: ``A``.
+        width: channels of the two hidden convs.
+    """
+
+    def __init__(self, action_size: int, width: int = 32):
+        super().__init__()
+        self.action_size = action_size
+        self.net = nn.Sequential(nn.Conv2d(6, width, 3, padding=1), nn.ELU(),
+                                 nn.Conv2d(width, width, 3, padding=1), nn.ELU(),
+                                 nn.Conv2d(width, 2 * action_size, 3, padding=1))
+        with torch.no_grad():  # start at the spread of uniform actions, σ = ½ (not overconfident)
+            low, high = LOG_STD_RANGE
+            last = self.net[-1]
+            last.bias[action_size:] = math.log((math.log(0.5) - low) / (high - math.log(0.5)))
+
+    def forward(self, image: Tensor, previous: Tensor) -> tuple[Tensor, Tensor]:
+        """Frames ``o_t`` and ``o_{t-1}`` ``[..., 3, H, W]`` → ``(mean, log_std)``
+        ``[..., A, H, W]`` (fp32)."""
+        lead = image.shape[:-3]
+        inputs = torch.cat([image, image - previous], -3).flatten(0, -4)
+        out = self.net(inputs).float().unflatten(0, lead)
+        mean, raw = out.split(self.action_size, -3)
+        low, high = LOG_STD_RANGE
+        return mean, low + (high - low) * torch.sigmoid(raw)
+
+
+def transitions(image: Tensor, action: Tensor, is_first: Tensor) -> tuple[Tensor, Tensor,
+                                                                         Tensor, Tensor]:
+    """The frame pairs ``g`` reads: ``(o_t, o_{t-1}, a_{t-1}, inside)`` for ``t = 1 … T - 1``.
+
+    Args:
+        image: ``[B, T, 3, H, W]``; action: ``[B, T, A]`` (``action[:, t] = a_{t-1}``);
+        is_first: ``[B, T]``.
+
+    Returns:
+        ``[B, T-1, 3, H, W]`` twice, ``[B, T-1, A]`` and ``[B, T-1]`` float (1 where the pair
+        lies inside one episode).
+    """
+    return image[:, 1:], image[:, :-1], action[:, 1:].float(), (~is_first[:, 1:]).float()
+
+
+def action_spread(action: Tensor, inside: Tensor) -> tuple[Tensor, Tensor]:
+    """Batch mean ``ā`` and variance ``σ̄²`` of the actions ``[B, T', A]`` over the pairs inside
+    episodes (``inside [B, T']``): two ``[A]`` tensors."""
+    weight = inside[..., None]
+    count = weight.sum((0, 1)).clamp(min=1.0)
+    mean = (action * weight).sum((0, 1)) / count
+    variance = ((action - mean).square() * weight).sum((0, 1)) / count
+    return mean, variance
+
+
+def log_normal(x: Tensor, mean: Tensor, log_std: Tensor) -> Tensor:
+    """``ln N(x; mean, exp(log_std))``, elementwise (broadcasting)."""
+    return (-0.5 * ((x - mean) * torch.exp(-log_std)).square() - log_std
+            - 0.5 * math.log(2 * math.pi))
+
+
+def head_nll(mean: Tensor, log_std: Tensor, action: Tensor, inside: Tensor) -> Tensor:
+    """``wm/contingency``: ``-ln N(a; μ_p, σ_p)`` summed over ``A``, averaged over pixels and
+    the pairs inside episodes. ``mean``/``log_std`` ``[B, T', A, H, W]``, ``action
+    [B, T', A]``, ``inside [B, T']``."""
+    nll = -log_normal(action[..., None, None], mean, log_std).sum(-3).mean((-2, -1))
+    return (nll * inside).sum() / inside.sum().clamp(min=1.0)
+
+
+def score(mean: Tensor, log_std: Tensor, action: Tensor, inside: Tensor,
+          kind: str = "expected") -> Tensor:
+    """The per-pixel contingency score ``c`` (module docstring), in nats: ``[B, T', H, W]``.
+
+    Args:
+        mean, log_std: ``g``'s outputs ``[B, T', A, H, W]``.
+        action: the actions ``g`` was trained on ``[B, T', A]``.
+        inside: ``[B, T']`` (the pairs that define the batch's spread).
+        kind: ``"expected"`` or ``"pointwise"``.
+    """
+    average, variance = action_spread(action, inside)
+    informative = (variance > MIN_VARIANCE).float()[:, None, None]  # [A, 1, 1]
+    spread = 0.5 * torch.log(variance.clamp(min=MIN_VARIANCE))[:, None, None]
+    if kind == "expected":
+        nats = spread - log_std
+    elif kind == "pointwise":
+        a = action[..., None, None]
+        nats = (log_normal(a, mean, log_std)
+                - log_normal(a, average[:, None, None], spread))
+    else:
+        raise ValueError(f"contingency score must be one of {SCORES}, got {kind!r}")
+    return (nats * informative).sum(-3)
+
+
+def changed_pixels(image: Tensor, previous: Tensor, threshold: float) -> Tensor:
+    """Pixels whose colour changed between two frames: ``max_c |o_t - o_{t-1}| > δ``,
+    ``[..., 3, H, W]`` → bool ``[..., H, W]``."""
+    return (image.float() - previous.float()).abs().amax(-3) > threshold
+
+
+def mask_loss(mask_logit: Tensor, target: Tensor, changed: Tensor, inside: Tensor) -> Tensor:
+    """``wm/contingency_mask``: ``Σ_{changed p} Σ_c BCE(σ(logit), y_p)`` per frame, averaged
+    over the pairs inside episodes.
+
+    Args:
+        mask_logit: final mask logits ``[B, T', 3, H, W]``.
+        target: ``y`` ``[B, T', H, W]`` in {0, 1}.
+        changed: ``[B, T', H, W]`` bool, the pixels that changed.
+        inside: ``[B, T']`` float.
+    """
+    bce = F.binary_cross_entropy_with_logits(
+        mask_logit.float(), target[:, :, None].expand_as(mask_logit), reduction="none")
+    per_frame = (bce.sum(-3) * changed.float()).flatten(-2).sum(-1)
+    return (per_frame * inside).sum() / inside.sum().clamp(min=1.0)
+
+
+class Contingency(nn.Module):
+    """The contingency term: ``g`` and its two losses (module docstring).
+
+    Args:
+        action_size: ``A``.
+        width: ``g``'s hidden channels.
+        head_scale: weight of ``wm/contingency``.
+        mask_scale: weight of ``wm/contingency_mask`` (0: ``g`` learns, the mask is left alone).
+        threshold: ``τ_c`` in nats.
+        change: ``δ``, the colour change that makes a pixel "changed" (images in [-½, ½]).
+        kind: the score, ``"expected"`` or ``"pointwise"``.
+    """
+
+    def __init__(self, action_size: int, width: int, head_scale: float, mask_scale: float,
+                 threshold: float, change: float, kind: str):
+        super().__init__()
+        if kind not in SCORES:
+            raise ValueError(f"contingency score must be one of {SCORES}, got {kind!r}")
+        self.head = ContingencyHead(action_size, width)
+        self.head_scale, self.mask_scale = head_scale, mask_scale
+        self.threshold, self.change, self.kind = threshold, change, kind
+
+    def label(self, c: Tensor, action: Tensor, inside: Tensor) -> Tensor:
+        """``y = 1[c > τ_c]`` ``[B, T', H, W]`` float, and 0 everywhere when no action
+        dimension varies in the batch (the zero-action control), whatever ``τ_c``."""
+        varies = (action_spread(action, inside)[1] > MIN_VARIANCE).any()
+        return ((c > self.threshold) & varies).float()
+
+    def target(self, image: Tensor, action: Tensor, is_first: Tensor
+               ) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """``(nll, c, y, changed)`` of the pairs ``t = 1 … T - 1``: ``g``'s loss (with
+        gradient into ``g`` only), the score ``c`` and its :meth:`label` ``y`` (no gradient)
+        ``[B, T-1, H, W]`` and the changed pixels.
+
+        Args:
+            image: ``[B, T, 3, H, W]``.
+            action: ``[B, T, A]``, the actions the world model sees.
+            is_first: ``[B, T]``.
+        """
+        now, before, taken, inside = transitions(image, action, is_first)
+        mean, log_std = self.head(now.detach(), before.detach())
+        nll = head_nll(mean, log_std, taken, inside)
+        with torch.no_grad():
+            c = score(mean, log_std, taken, inside, self.kind)
+            y = self.label(c, taken, inside)
+        return nll, c, y, changed_pixels(now, before, self.change)
+
+    def losses(self, image: Tensor, action: Tensor, is_first: Tensor, mask_logit: Tensor | None
+               ) -> tuple[dict[str, Tensor], dict[str, float], dict[str, Tensor]]:
+        """``(losses, scales, metrics)``: ``wm/contingency`` and, given the final mask's logits
+        of frames ``1 … T - 1`` ``[B, T-1, 3, H, W]``, ``wm/contingency_mask``; metrics: the
+        share of pixels that changed and the share of those labelled 1."""
+        nll, c, y, changed = self.target(image, action, is_first)
+        inside = (~is_first[:, 1:]).float()
+        moved = changed.float() * inside[..., None, None]
+        metrics = {"wm/contingency_changed": moved.mean(),
+                   "wm/contingency_target": (y * moved).sum() / moved.sum().clamp(min=1.0)}
+        losses, scales = {"wm/contingency": nll}, {"wm/contingency": self.head_scale}
+        if mask_logit is not None:
+            losses["wm/contingency_mask"] = mask_loss(mask_logit, y, changed, inside)
+            scales["wm/contingency_mask"] = self.mask_scale
+        return losses, scales, metrics

@@ -1,0 +1,134 @@
+"""The contingency-separation term (seex/world_model/contingency.py)."""
+
+import math
+
+import pytest
+import torch
+
+from seex.agent import load_agent_config, make_agent
+from seex.errors import SeexError
+from seex.world_model.contingency import (
+    action_spread,
+    mask_loss,
+    score,
+    transitions,
+)
+from tests.test_exclusive import data, model
+from tests.test_world_model import ACTIONS, fake_batch
+
+torch.set_num_threads(1)
+CONTINGENCY = ["world_model.contingency_scale=1", "world_model.contingency_mask_scale=1",
+               "world_model.contingency_threshold=-100"]  # every changed pixel labelled 1
+
+
+def _touched(module):
+    return any(p.grad is not None and p.grad.abs().sum() > 0 for p in module.parameters())
+
+
+def _parts(wm, batch):
+    observed = wm.observe(batch)
+    endo, endo_logits = wm.endo.decode(observed["endo"].post.feat())
+    exo, exo_logits = wm.exo.decode(observed["exo"].post.feat())
+    return wm.mixer.logit(endo_logits[:, 1:], exo_logits[:, 1:])
+
+
+def test_head_nll_trains_only_the_head():
+    wm = model(*CONTINGENCY)
+    batch = data()
+    losses, scales, metrics = wm.contingency.losses(batch.image, batch.action, batch.is_first,
+                                                    _parts(wm, batch))
+    assert scales == {"wm/contingency": 1.0, "wm/contingency_mask": 1.0}
+    losses["wm/contingency"].backward()
+    assert _touched(wm.contingency.head)
+    for name, child in wm.named_children():
+        if name != "contingency":
+            assert not _touched(child), name
+
+
+def test_mask_term_reaches_the_mask_path_only():
+    wm = model(*CONTINGENCY)
+    batch = data()
+    losses, _, metrics = wm.contingency.losses(batch.image, batch.action, batch.is_first,
+                                               _parts(wm, batch))
+    assert float(metrics["wm/contingency_target"]) == 1.0  # τ_c = -100: all changed pixels
+    losses["wm/contingency_mask"].backward()
+    assert not _touched(wm.contingency)  # the target carries no gradient into g
+    assert wm.mixer.conv.weight.grad.abs().sum() > 0
+    for branch in (wm.endo, wm.exo):  # the mask-logit channels learn, the image channels not
+        bias = branch.decoder.net[-1].bias.grad
+        assert bias[3:].abs().sum() > 0 and bias[:3].abs().sum() == 0
+
+
+def test_mask_loss_sums_bce_over_changed_pixels_and_channels():
+    logit = torch.zeros(2, 3, 3, 4, 4, requires_grad=True)
+    target = torch.ones(2, 3, 4, 4)
+    changed = torch.zeros(2, 3, 4, 4, dtype=torch.bool)
+    changed[0, 0, :2] = True  # 8 pixels of one frame
+    inside = torch.tensor([[1.0, 1.0, 0.0], [1.0, 1.0, 1.0]])
+    loss = mask_loss(logit, target, changed, inside)
+    torch.testing.assert_close(loss, torch.tensor(8 * 3 * math.log(2.0) / 5))
+    loss.backward()
+    assert logit.grad[0, 0, :, :2].abs().min() > 0 and logit.grad[0, 0, :, 2:].abs().sum() == 0
+
+
+def test_zero_action_control_gives_a_zero_target():
+    wm = model(*CONTINGENCY, "world_model.zero_actions=true")
+    batch = data()
+    torch.manual_seed(1)
+    output = wm.loss(batch, use_reward=False)
+    assert float(output.metrics["wm/contingency_target"]) == 0.0  # even at τ_c = -100
+    assert float(output.metrics["wm/contingency_changed"]) > 0  # random frames: all change
+    zeros = torch.zeros_like(batch.action)
+    now, before, taken, inside = transitions(batch.image, zeros, batch.is_first)
+    mean, log_std = wm.contingency.head(now, before)
+    for kind in ("expected", "pointwise"):
+        assert score(mean, log_std, taken, inside, kind).abs().max() == 0.0
+
+
+def test_scores_are_zero_for_a_head_at_the_batch_spread():
+    action = torch.rand(3, 4, ACTIONS) * 2 - 1
+    inside = torch.ones(3, 4)
+    average, variance = action_spread(action, inside)
+    mean = average[:, None, None].expand(3, 4, ACTIONS, 5, 5)
+    log_std = 0.5 * torch.log(variance)[:, None, None].expand_as(mean)
+    torch.testing.assert_close(score(mean, log_std, action, inside, "expected"),
+                               torch.zeros(3, 4, 5, 5))
+    torch.testing.assert_close(score(mean, log_std, action, inside, "pointwise"),
+                               torch.zeros(3, 4, 5, 5))
+    # half the spread on one action dimension: ln 2 nats
+    narrow = log_std.clone()
+    narrow[:, :, 0] -= math.log(2.0)
+    torch.testing.assert_close(score(mean, narrow, action, inside, "expected"),
+                               torch.full((3, 4, 5, 5), math.log(2.0)))
+
+
+# ---------------------------------------------------------------------------- configuration
+def test_contingency_loss_keys_and_scales():
+    wm = model(*CONTINGENCY)
+    output = wm.loss(data(), use_reward=False)
+    for key in ("wm/contingency", "wm/contingency_mask"):
+        assert output.scales[key] == 1.0 and torch.isfinite(output.losses[key])
+    plain = model().loss(data(), use_reward=False)
+    assert not {"wm/contingency", "wm/contingency_mask"} & set(plain.losses)
+    assert not hasattr(model(), "contingency")  # off by default: the paper's SeeX
+    head_only = model("world_model.contingency_scale=1").loss(data(), use_reward=False)
+    assert "wm/contingency" in head_only.losses
+    assert "wm/contingency_mask" not in head_only.losses
+
+
+def test_contingency_preset_and_bad_settings():
+    preset = load_agent_config("debug", "seex", "toy", ablation="contingency").world_model
+    assert preset.contingency_scale > 0 and preset.contingency_mask_scale > 0
+    assert preset.contingency_score == "expected" and not preset.zero_actions
+    with pytest.raises(SeexError, match="contingency_scale"):
+        load_agent_config("debug", "seex", "toy", ["world_model.contingency_mask_scale=1"])
+    with pytest.raises(SeexError, match="contingency_score"):
+        load_agent_config("debug", "seex", "toy", ["world_model.contingency_score=mean"])
+
+
+def test_contingency_agent_updates_and_stays_finite():
+    agent = make_agent(load_agent_config("debug", "seex", "toy", CONTINGENCY[:2]), ACTIONS)
+    for seed in range(2):
+        metrics = agent.update(fake_batch(2, 8, seed), reward="intrinsic")
+        assert all(torch.isfinite(torch.tensor(v)) for v in metrics.values())
+        assert "wm/contingency_mask" in metrics

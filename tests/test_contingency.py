@@ -8,7 +8,9 @@ import torch
 from seex.agent import load_agent_config, make_agent
 from seex.errors import SeexError
 from seex.world_model.contingency import (
+    ContingencyHead,
     action_spread,
+    head_nll,
     mask_loss,
     score,
     transitions,
@@ -100,6 +102,58 @@ def test_scores_are_zero_for_a_head_at_the_batch_spread():
     narrow[:, :, 0] -= math.log(2.0)
     torch.testing.assert_close(score(mean, narrow, action, inside, "expected"),
                                torch.full((3, 4, 5, 5), math.log(2.0)))
+
+
+# ---------------------------------------------------------------- learning on synthetic data
+SIZE = 16
+_Y, _X = torch.meshgrid(torch.arange(SIZE) - SIZE / 2, torch.arange(SIZE) - SIZE / 2,
+                        indexing="ij")
+_LEFT = (torch.arange(SIZE) < SIZE // 2)[None, :].expand(SIZE, SIZE)  # region A: left half
+
+
+def _pairs(count, generator):
+    """Frame pairs ``[N, 2, 3, H, W]`` of two windows onto moving colour ramps: in the left
+    half a ramp in channels 0 (along x) and 1 (along y) moves by 2 px × the action; in the
+    right half a ramp in channel 2 moves by its own random step. The two look different within
+    the head's receptive field, so it can learn which one follows the actions."""
+    action, own = (torch.rand(2, count, 2, generator=generator) * 2 - 1).unbind(0)
+    offset = torch.rand(2, count, 2, generator=generator) * 4 - 2
+
+    def frame(a, b):
+        x, y = _X - a[:, 0, None, None], _Y - a[:, 1, None, None]
+        left = torch.stack([x, y, torch.zeros_like(x)], 1) * 0.04
+        right = torch.stack([torch.zeros_like(x), torch.zeros_like(x),
+                             _X - b[:, 0, None, None] + _Y - b[:, 1, None, None]], 1) * 0.03
+        return torch.where(_LEFT, left, right)
+
+    a, b = offset
+    image = torch.stack([frame(a, b), frame(a + 2 * action, b + 2 * own)], 1)
+    actions = torch.stack([torch.zeros_like(action), action], 1)
+    is_first = torch.tensor([[True, False]]).expand(count, 2)
+    return image, actions, is_first
+
+
+def test_head_learns_a_high_score_where_the_action_moves_things_and_none_elsewhere():
+    torch.manual_seed(0)
+    generator = torch.Generator().manual_seed(0)
+    head = ContingencyHead(ACTIONS)
+    optimiser = torch.optim.Adam(head.parameters(), 3e-3)
+    for _ in range(400):  # g alone, 8 pairs of 16 × 16 frames per step (seconds on one thread)
+        now, before, taken, inside = transitions(*_pairs(8, generator))
+        loss = head_nll(*head(now, before), taken, inside)
+        optimiser.zero_grad()
+        loss.backward()
+        optimiser.step()
+    now, before, taken, inside = transitions(*_pairs(256, generator))
+    with torch.no_grad():
+        mean, log_std = head(now, before)
+    inner = torch.zeros(SIZE, SIZE, dtype=torch.bool)  # away from the border between halves
+    inner[2:-2, 2:SIZE // 2 - 3] = True
+    outer = inner.flip(-1)
+    for kind in ("expected", "pointwise"):
+        c = score(mean, log_std, taken, inside, kind)[:, 0]
+        on, off = float(c[:, inner].mean()), float(c[:, outer].mean())
+        assert on > 1.5 and abs(off) < 0.3, (kind, on, off)  # the preset labels c > 0.5
 
 
 # ---------------------------------------------------------------------------- configuration

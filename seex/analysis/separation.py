@@ -32,6 +32,7 @@ import numpy as np
 import torch
 
 from seex.nets.distributions import categorical_kl
+from seex.world_model.contingency import SCORES, changed_pixels, score, transitions
 from seex.world_model.data import Batch
 
 TRAIN_KEYS = ("image", "action", "reward", "is_first", "is_terminal")
@@ -116,7 +117,7 @@ class EpisodeSet:
         return out
 
 
-def fit_world_model(agent: Any, data: EpisodeSet, updates: int, zero_actions: bool = False,
+def fit_world_model(agent: Any, data: EpisodeSet, updates: int,
                     callback: Callable[[int, dict[str, float]], None] | None = None,
                     every: int = 100) -> None:
     """Train only the agent's world model for ``updates`` steps on ``data``.
@@ -124,17 +125,14 @@ def fit_world_model(agent: Any, data: EpisodeSet, updates: int, zero_actions: bo
     Args:
         agent: a SeeX (or any) agent from ``make_agent``.
         data: the episodes.
-        updates: number of updates.
-        zero_actions: the control experiment: the model is shown all-zero actions, so only
-            what the actions do is hidden from it.
+        updates: number of updates (the zero-action control is the agent's own
+            ``world_model.zero_actions`` switch, not a change of the data).
         callback: called as ``callback(update, metrics)`` every ``every`` updates and at the end.
         every: callback period.
     """
     config = agent.config
     for update in range(1, updates + 1):
         batch = data.sample(config.batch_size, config.batch_length)
-        if zero_actions:
-            batch["action"].zero_()
         metrics = agent.update(batch, reward="intrinsic", world_model_only=True)
         if callback is not None and (update % every == 0 or update == updates):
             callback(update, metrics)
@@ -146,23 +144,19 @@ def episode_batch(episode: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
 
 
 @torch.no_grad()
-def episode_parts(agent: Any, episode: dict[str, np.ndarray],
-                  zero_actions: bool = False) -> tuple[Batch, dict[str, torch.Tensor]]:
+def episode_parts(agent: Any,
+                  episode: dict[str, np.ndarray]) -> tuple[Batch, dict[str, torch.Tensor]]:
     """One episode through the world model's posteriors: the prepared batch and
     :meth:`decode_parts` (``endo``, ``exo``, ``mask``, ``recon``), each ``[1, L + 1, ...]``."""
-    batch = episode_batch(episode)
-    if zero_actions:
-        batch["action"].zero_()
-    data: Batch = agent.prepare(batch)
+    data: Batch = agent.prepare(episode_batch(episode))
     world_model = agent.world_model
     with agent.autocast():
         return data, world_model.decode_parts(world_model.observe(data))
 
 
-def episode_masks(agent: Any, episode: dict[str, np.ndarray],
-                  zero_actions: bool = False) -> np.ndarray:
+def episode_masks(agent: Any, episode: dict[str, np.ndarray]) -> np.ndarray:
     """The world model's final mask, channel-averaged, over one episode ``[L + 1, 64, 64]``."""
-    parts = episode_parts(agent, episode, zero_actions)[1]
+    parts = episode_parts(agent, episode)[1]
     return parts["mask"][0].float().mean(1).cpu().numpy()
 
 
@@ -188,7 +182,7 @@ def _iou(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def separation_scores(agent: Any, env: Any, episodes: int, seed: int,
-                      policy: str = "agent", zero_actions: bool = False) -> dict[str, float]:
+                      policy: str = "agent") -> dict[str, float]:
     """Roll the world model over fresh episodes and score its mask (module docstring).
 
     Args:
@@ -197,14 +191,13 @@ def separation_scores(agent: Any, env: Any, episodes: int, seed: int,
         episodes: number of fresh episodes.
         seed: seed of their resets (and of the random policy).
         policy: ``"agent"`` (the agent's exploration policy, sampled) or ``"random"``.
-        zero_actions: show the model zero actions (the control of ``bench/separation.py``).
 
     Returns:
         ``{"mask_iou", "soft_iou", "agent_area", "mask_area"[, "distractor_iou",
         "objects_iou"]}``.
     """
     rollouts = separation_rollouts(agent, env, episodes, seed, policy)
-    return score_rollouts(agent, rollouts, zero_actions)
+    return score_rollouts(agent, rollouts)
 
 
 def separation_rollouts(agent: Any, env: Any, episodes: int, seed: int,
@@ -221,11 +214,11 @@ def separation_report(agent: Any, env: Any, episodes: int, seed: int,
                       policy: str = "agent") -> dict[str, float]:
     """What ``seex analyze separation`` reports: :func:`separation_scores`, the
     :func:`action_information` of the endogenous prior (``action_nats``, ``endo_kl``,
-    ``endo_kl_shuffled``) and the :func:`region_errors` (which branch draws what), all on the
-    same fresh episodes."""
+    ``endo_kl_shuffled``), the :func:`region_errors` (which branch draws what) and, for a model
+    with a contingency head, its :func:`contingency_scores`, all on the same fresh episodes."""
     rollouts = separation_rollouts(agent, env, episodes, seed, policy)
     return {**score_rollouts(agent, rollouts), **action_information(agent, rollouts, seed),
-            **region_errors(agent, rollouts)}
+            **region_errors(agent, rollouts), **contingency_scores(agent, rollouts)}
 
 
 STRIP_ROWS = ("obs", "recon", "endo", "exo", "mask")
@@ -242,18 +235,16 @@ def separation_strip(agent: Any, episode: dict[str, np.ndarray], frames: int = 1
     return np.concatenate([np.concatenate(list(row[::step][:frames]), 1) for row in rows], 0)
 
 
-def score_rollouts(agent: Any, rollouts: list[dict[str, np.ndarray]],
-                   zero_actions: bool = False) -> dict[str, float]:
+def score_rollouts(agent: Any, rollouts: list[dict[str, np.ndarray]]) -> dict[str, float]:
     """:func:`score_masks` of the world model's masks over episodes already collected."""
-    masks = np.concatenate([episode_masks(agent, e, zero_actions) for e in rollouts])
+    masks = np.concatenate([episode_masks(agent, e) for e in rollouts])
     keys = [k for k in TRUTH_KEYS if k in rollouts[0]]
     truth = {k: np.concatenate([e[k] for e in rollouts]) for k in keys}
     return score_masks(masks, truth)
 
 
 @torch.no_grad()
-def region_errors(agent: Any, rollouts: list[dict[str, np.ndarray]],
-                  zero_actions: bool = False) -> dict[str, float]:
+def region_errors(agent: Any, rollouts: list[dict[str, np.ndarray]]) -> dict[str, float]:
     """Which branch draws what: per-frame squared errors of each image, split by region.
 
     For every region ``R`` (``agent``: ``info["agent_mask"]``; ``lookalike``:
@@ -267,12 +258,9 @@ def region_errors(agent: Any, rollouts: list[dict[str, np.ndarray]],
     sums: dict[str, float] = {}
     frames = 0
     for episode in rollouts:
-        data, parts = episode_parts(agent, episode, zero_actions)
+        data, parts = episode_parts(agent, episode)
         target = data.image[0].float()
-        regions = {"agent": torch.from_numpy(episode["agent_mask"])}
-        if "distractor_mask" in episode:
-            regions["lookalike"] = torch.from_numpy(episode["distractor_mask"])
-        regions["rest"] = ~torch.stack(list(regions.values())).any(0)
+        regions = truth_regions(episode)
         mask = parts["mask"][0].float().mean(1).cpu()
         for image in ("endo", "exo", "recon"):
             error = 0.5 * (parts[image][0].float() - target).square().sum(1).cpu()
@@ -286,6 +274,62 @@ def region_errors(agent: Any, rollouts: list[dict[str, np.ndarray]],
     result = {k: v / frames for k, v in sums.items() if k.startswith("err_")}
     for name in [k[len("pixels_"):] for k in sums if k.startswith("pixels_")]:
         result[f"mask_{name}"] = sums[f"mask_{name}"] / max(sums[f"pixels_{name}"], 1.0)
+    return result
+
+
+def truth_regions(episode: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
+    """The ground-truth regions of an episode's frames, bool ``[L + 1, 64, 64]`` each:
+    ``agent``, ``lookalike`` (when the environment has one) and ``rest``."""
+    regions = {"agent": torch.from_numpy(episode["agent_mask"])}
+    if "distractor_mask" in episode:
+        regions["lookalike"] = torch.from_numpy(episode["distractor_mask"])
+    regions["rest"] = ~torch.stack(list(regions.values())).any(0)
+    return regions
+
+
+@torch.no_grad()
+def contingency_scores(agent: Any, rollouts: list[dict[str, np.ndarray]]) -> dict[str, float]:
+    """The contingency head's per-pixel score on each region (``{}`` without the head).
+
+    For every region ``R`` of :func:`truth_regions` (frames ``1 … L``, the frames ``g`` reads
+    with their predecessors): ``contingency_expected_<R>`` and ``contingency_pointwise_<R>``,
+    the mean of each score (``seex.world_model.contingency.score``, nats) over the region's
+    pixels, and ``contingency_target_<R>``, the share of the region's changed pixels that the
+    model's own score labels endogenous. With the actions as the world model sees them (zeros
+    under ``world_model.zero_actions``). Evaluation only.
+    """
+    world_model = agent.world_model
+    term = getattr(world_model, "contingency", None)
+    if term is None:
+        return {}
+    sums: dict[str, float] = {}
+    for episode in rollouts:
+        data: Batch = agent.prepare(episode_batch(episode))
+        now, before, taken, inside = transitions(data.image, world_model.seen_actions(data),
+                                                 data.is_first)
+        with agent.autocast():
+            mean, log_std = term.head(now, before)
+        values = {kind: score(mean, log_std, taken, inside, kind) for kind in SCORES}
+        labelled = term.label(values[term.kind], taken, inside)[0].cpu().bool()
+        values = {kind: value[0].cpu() for kind, value in values.items()}
+        changed = changed_pixels(now, before, term.change)[0].cpu()
+        for name, region in truth_regions(episode).items():
+            region = region[1:]
+            for kind, value in values.items():
+                key = f"contingency_{kind}_{name}"
+                sums[key] = sums.get(key, 0.0) + float(value[region].sum())
+            sums[f"pixels_{name}"] = sums.get(f"pixels_{name}", 0.0) + float(region.sum())
+            sums[f"labelled_{name}"] = (sums.get(f"labelled_{name}", 0.0)
+                                        + float((labelled & changed & region).sum()))
+            sums[f"changed_{name}"] = (sums.get(f"changed_{name}", 0.0)
+                                       + float((changed & region).sum()))
+    result = {}
+    for name in [k[len("pixels_"):] for k in sums if k.startswith("pixels_")]:
+        for kind in SCORES:
+            key = f"contingency_{kind}_{name}"
+            result[key] = sums[key] / max(sums[f"pixels_{name}"], 1.0)
+        result[f"contingency_target_{name}"] = (sums[f"labelled_{name}"]
+                                                / max(sums[f"changed_{name}"], 1.0))
     return result
 
 

@@ -202,3 +202,21 @@ def test_intrinsic_target_is_checked():
 
     with pytest.raises(SeexError, match="intrinsic.target='embed' is not valid"):
         load_agent_config("debug", "seex", "toy", ["intrinsic.target=embed"])
+
+
+def test_heads_without_the_action_input_predict_from_the_feature_alone():
+    model = agent("plan2explore", "intrinsic.action_input=false")
+    heads = model.intrinsic.heads
+    assert heads.layers[0].weight.shape[-2] == model.intrinsic.feat_size
+    feat = torch.randn(6, model.intrinsic.feat_size)
+    first, second = torch.rand(6, ACTIONS) * 2 - 1, torch.rand(6, ACTIONS) * 2 - 1
+    torch.testing.assert_close(model.intrinsic.predict(feat, first),
+                               model.intrinsic.predict(feat, second))
+    with_action = agent("plan2explore")
+    assert with_action.intrinsic.heads.layers[0].weight.shape[-2] == (
+        with_action.intrinsic.feat_size + ACTIONS)
+    assert not torch.allclose(with_action.intrinsic.predict(feat, first),
+                              with_action.intrinsic.predict(feat, second))
+    data = model.prepare(fake_batch(length=5))
+    output = model.world_model.loss(data, use_reward=False)
+    assert torch.isfinite(model.intrinsic.loss(data, output))

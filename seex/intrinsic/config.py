@@ -34,6 +34,8 @@ class IntrinsicConfig:
         "norm", "what the disagreement heads minimise: 'norm', the L2 norm of each head's error "
         "averaged over heads and pairs (URLB-pixels' Plan2Explore), or 'mse', each head's mean "
         "squared error summed over heads (the fixed-variance Gaussian likelihood of SeeX §4.2)")
+    action_input: bool = opt(True, "the disagreement heads read the action beside the feature "
+                                   "(URLB-pixels, SeeX §4.2); false: the feature alone")
     layers: int = opt(1, "hidden layers per head")
     units: int = opt(1536, "hidden width of each head")
     scale: float = opt(1.0, "multiplier of the intrinsic reward")

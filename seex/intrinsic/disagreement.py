@@ -23,6 +23,10 @@ The target is the paper's (§4.2, ``ĥ⁺_{t+1}``) and URLB-pixels' (``embed``) 
 ``intrinsic.target=endo_stoch`` predicts the posterior's one-hot stochastic state
 ``s_{t+1}`` (``S × C``) instead, as DreamerV2's Plan2Explore offers (``disag_target: stoch``).
 
+``intrinsic.action_input=false`` leaves the action out of the heads' input: they predict
+``h_{t+1}`` from ``s_t`` alone (a measured variant, ``docs/parity.md``: with the action in
+their input the heads disagree more the larger the action, wherever the state).
+
 In imagination the heads read the imagined feature with gradients (the actor learns through
 the dynamics) and the action with its gradient stopped, as URLB-pixels does
 (``stop_gradient(seq['action'])``): the actor must not learn to fool the heads through their
@@ -155,8 +159,10 @@ class Disagreement(nn.Module):
         rssm = world_model.endo.rssm
         self.embed_size = (world_model.endo.encoder.outputs if self.target == "embedding"
                            else rssm.stoch * rssm.classes)
-        self.heads = EnsembleMLP(settings.heads, self.feat_size + action_size, self.embed_size,
-                                 settings.layers, settings.units, nn.functional.relu)
+        self.action_input = settings.action_input
+        inputs = self.feat_size + (action_size if self.action_input else 0)
+        self.heads = EnsembleMLP(settings.heads, inputs, self.embed_size, settings.layers,
+                                 settings.units, nn.functional.relu)
         self.head_loss = settings.head_loss
         self.norm = StreamNorm(settings.momentum) if settings.normalize else None
         self.scale = settings.scale
@@ -169,9 +175,12 @@ class Disagreement(nn.Module):
         return {"intrinsic": self.optimizer}
 
     def predict(self, feat: Tensor, action: Tensor) -> Tensor:
-        """Predicted next embeddings ``[K, ..., E]`` from ``[..., F]`` and ``[..., A]``."""
+        """Predicted next embeddings ``[K, ..., E]`` from ``[..., F]`` and ``[..., A]`` (the
+        action is left out with ``action_input=false``)."""
         check_shape("intrinsic feat", feat, (*feat.shape[:-1], self.feat_size))
         check_shape("intrinsic action", action, (*feat.shape[:-1], self.action_size))
+        if not self.action_input:
+            return self.heads(feat)
         return self.heads(torch.cat([feat, action.to(feat.dtype)], -1))
 
     def loss(self, data: Batch, output: WorldModelOutput) -> Tensor:

@@ -261,6 +261,8 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--root", type=Path, default=Path("/tmp/seex-explore"))
     parser.add_argument("--out", type=Path, default=HERE / "results" / "explore.json")
     parser.add_argument("--check", action="store_true")
+    parser.add_argument("--table", nargs="+", type=Path, metavar="JSON",
+                        help="print the markdown table of finished results and exit")
     parser.add_argument("--job", help=argparse.SUPPRESS)
     return parser.parse_args(argv)
 
@@ -308,10 +310,32 @@ def launch(job: dict) -> dict:
     return row
 
 
+def markdown(rows: list[dict]) -> str:
+    """One line per run and variant (``docs/parity.md``): the behaviour, the coverage against
+    random actions' and the disagreement probe (relative to uniform actions')."""
+    lines = ["| run | seed | saturated | mean \\|a\\| | σ (end) | \\|μ\\| (end) | grid "
+             "| random's | kNN entropy | random's | disagreement c=1 / c=0 | actor's / "
+             "uniform's |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for row in sorted(rows, key=lambda r: (r["variant"], r["label"], r["seed"])):
+        final, probe = row["final"], row.get("disagreement")
+        ratios = (f"{probe['c=1.0'] / probe['c=0.0']:.3f} | {probe['actor'] / probe['uniform']:.3f}"
+                  if probe else "— | —")
+        lines.append(
+            f"| {row['label']} {row['variant']} | {row['seed']} | {row['saturated']:.2f} | "
+            f"{row['mean_abs']:.2f} | {final.get('actor/std', float('nan')):.2f} | "
+            f"{final.get('actor/mean_abs', float('nan')):.2f} | {row['grid']:.3f} | "
+            f"{row['grid_random']:.3f} | {row['knn']:.2f} | {row['knn_random']:.2f} | {ratios} |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse(argv)
     if args.job:
         run_job(json.loads(args.job))
+    if args.table:
+        print(markdown([row for path in args.table
+                        for row in json.loads(path.read_text())["runs"]]))
+        return 0
     sys.path.insert(0, str(HERE))
     from timing import machine
 

@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 import pytest
+import torch
 
 from seex.cli import main
 from seex.envs import EXPERT_SCORES
@@ -88,6 +89,21 @@ def test_finetune_and_eval(toy_pretrain, tmp_path):
                 "distractors=random", "episodes=2", f"out={out}") == 0
     evaluated = json.loads(out.read_text())
     assert evaluated["distractors"] == "random" and len(evaluated["returns"]) == 2
+
+
+def test_the_same_seed_builds_the_same_initial_weights(tmp_path):
+    def initial(seed: int, name: str) -> dict:
+        torch.manual_seed(1000 + seed + len(name))  # whatever the global state before the run
+        run_dir = tmp_path / name
+        assert seex("pretrain", "agent=plan2explore", *TOY, "frames=100", "snapshots=[]",
+                    "train.seed_frames=100", "logger.tensorboard=false", f"seed={seed}",
+                    f"run_dir={run_dir}") == 0
+        return checkpoint.load(run_dir / "snapshots" / "snapshot_100.pt")["agent"]
+
+    first, again, other = initial(3, "a"), initial(3, "bb"), initial(4, "c")
+    floats = [k for k, v in first.items() if v.is_floating_point() and v.numel() > 1]
+    assert floats and all(torch.equal(first[k], again[k]) for k in floats)
+    assert not all(torch.equal(first[k], other[k]) for k in floats)
 
 
 def test_dmc_pretrain_finetune_eval(tmp_path):

@@ -145,6 +145,7 @@ def make_run(cfg, run_dir: Path, resolved: dict, kind: str, source: Snapshot | N
     # before any worker starts or any file is written
     eval_env = make_env(cfg.task, distractors=cfg.distractors, seed=int(cfg.seed) + 10_000,
                         render=cfg.render)
+    torch.manual_seed(int(cfg.seed))  # the same seed builds the same initial weights
     agent = build_agent(cfg.agent, eval_env, cfg.device)
     if source is not None:
         transfer(agent, source, critic=bool(cfg.transfer_critic))

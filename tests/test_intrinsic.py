@@ -220,3 +220,25 @@ def test_heads_without_the_action_input_predict_from_the_feature_alone():
     data = model.prepare(fake_batch(length=5))
     output = model.world_model.loss(data, use_reward=False)
     assert torch.isfinite(model.intrinsic.loss(data, output))
+
+
+def test_head_activation_and_loss_are_checked_and_used():
+    from seex.errors import SeexError
+    from seex.intrinsic.disagreement import heads_loss
+
+    assert agent("seex", "intrinsic.head_activation=elu").intrinsic.heads.activation is (
+        torch.nn.functional.elu)
+    with pytest.raises(SeexError, match="intrinsic.head_activation"):
+        agent("seex", "intrinsic.head_activation=tanh")
+    with pytest.raises(SeexError, match="heads loss 'l1' is not one of norm, mse"):
+        heads_loss(torch.zeros(2, 3, 4), torch.zeros(3, 4), torch.ones(3, dtype=torch.bool), "l1")
+
+
+def test_the_uncertainty_refit_uses_the_snapshot_s_activation():
+    from seex.analysis.uncertainty import fit_heads
+
+    inputs, targets = torch.randn(64, 6), torch.randn(64, 3)
+    relu = fit_heads(inputs, targets, 2, 1, 8, 1e-3, 0, activation="relu")
+    elu = fit_heads(inputs, targets, 2, 1, 8, 1e-3, 0, activation="elu")
+    assert relu.activation is torch.nn.functional.relu and elu.activation is torch.nn.functional.elu
+    assert not torch.allclose(relu(inputs), elu(inputs))  # same seed, same weights: only ELU < 0

@@ -13,10 +13,11 @@ over those states, per snapshot:
   Other agents (Dreamer, the baselines) have no such ensemble: they get the refit and KL rows.
 * ``U(s-)`` (SeeX): the same ensemble-variance measure on the exogenous branch. SeeX trains no
   ensemble on ``s⁻``, so one is fitted here: ``K`` heads of the snapshot's intrinsic
-  architecture (layers, units, ReLU, loss, learning rate) predicting ``h⁻_{t+1} = E⁻(o_{t+1})`` from
-  ``s⁻_t`` alone (the exogenous transition takes no action, Def. 2.1), trained for
-  ``fit_updates`` Adam steps on a *separate* set of ``fit_states`` transitions collected with
-  the same policy (other episode seeds), then evaluated on the collected states.
+  architecture (layers, units, activation, loss, learning rate) predicting
+  ``h⁻_{t+1} = E⁻(o_{t+1})`` from ``s⁻_t`` alone (the exogenous transition takes no action,
+  Def. 2.1), trained for ``fit_updates`` Adam steps on a *separate* set of ``fit_states``
+  transitions collected with the same policy (other episode seeds), then evaluated on the
+  collected states.
   Why this and not the exogenous prior/posterior disagreement: Table 1 puts ``U(s+)``,
   ``U(s-)`` and ``U(z)`` on one scale and the paper's claim ``U(s+) < U(z) < U(s-)`` compares
   them, which only means something for one measure; §5.2's remark that the uncertainty "is
@@ -40,10 +41,10 @@ from typing import Any
 
 import numpy as np
 import torch
-from torch import Tensor, nn
+from torch import Tensor
 
 from seex.analysis.separation import collect_episodes, episode_batch
-from seex.intrinsic.disagreement import Disagreement, disagreement, heads_loss
+from seex.intrinsic.disagreement import ACTIVATIONS, Disagreement, disagreement, heads_loss
 from seex.nets import EnsembleMLP
 from seex.nets.distributions import categorical_kl
 
@@ -135,17 +136,18 @@ def collect_transitions(agent: Any, env: Any, states: int, seed: int,
 
 def fit_heads(inputs: Tensor, targets: Tensor, heads: int, layers: int, units: int,
               lr: float, updates: int, batch: int = 256, seed: int = 0,
-              loss: str = "norm") -> EnsembleMLP:
+              loss: str = "norm", activation: str = "relu") -> EnsembleMLP:
     """Fit ``heads`` MLPs to predict ``targets [N, E]`` from ``inputs [N, I]`` (Adam).
 
-    Every head sees the same mini-batches and the heads are the intrinsic module's (ReLU, its
-    loss :func:`~seex.intrinsic.disagreement.heads_loss`: ``"norm"`` or ``"mse"``); they differ
-    by their independent initialisation. The global torch RNG is left as it was.
+    Every head sees the same mini-batches and the heads are the intrinsic module's (its
+    ``activation``, ``"relu"`` or ``"elu"``, and its loss
+    :func:`~seex.intrinsic.disagreement.heads_loss`: ``"norm"`` or ``"mse"``); they differ by
+    their independent initialisation. The global torch RNG is left as it was.
     """
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
         model = EnsembleMLP(heads, inputs.shape[-1], targets.shape[-1], layers, units,
-                            nn.functional.relu)
+                            ACTIVATIONS[activation])
     model = model.to(inputs.device)
     optimizer = torch.optim.Adam(model.parameters(), lr=lr)
     generator = torch.Generator().manual_seed(seed)
@@ -184,18 +186,21 @@ def refit_uncertainty(agent: Any, fit: Transitions, data: Transitions, branch: s
                       updates: int, seed: int) -> Tensor:
     """Disagreement of heads fitted on ``fit`` for one branch, evaluated on ``data``: ``[N]``.
 
-    The endogenous branch's heads read ``(s_t, a_t)``, the exogenous branch's ``s_t`` only.
+    The endogenous branch's heads read ``(s_t, a_t)`` (``s_t`` alone when the snapshot's heads
+    do, ``intrinsic.action_input=false``), the exogenous branch's ``s_t`` only.
     """
     config = agent.config
+    action = branch == "endo" and config.intrinsic.action_input
 
     def inputs(t: Transitions) -> Tensor:
-        parts = [t.feat[branch]] + ([t.action] if branch == "endo" else [])
+        parts = [t.feat[branch]] + ([t.action] if action else [])
         return torch.cat(parts, -1).to(agent.device)
 
     model = fit_heads(inputs(fit), fit.next_embed[branch].to(agent.device),
                       config.intrinsic.heads, config.intrinsic.layers, config.intrinsic.units,
                       config.optim.intrinsic_lr, updates, seed=seed,
-                      loss=config.intrinsic.head_loss)
+                      loss=config.intrinsic.head_loss,
+                      activation=config.intrinsic.head_activation)
     with torch.no_grad():
         return disagreement(model(inputs(data))).float().cpu()
 

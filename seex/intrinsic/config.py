@@ -18,6 +18,8 @@ if TYPE_CHECKING:
 
 INTRINSIC_TARGETS = ("embedding", "endo_stoch")
 HEAD_LOSSES = ("norm", "mse")
+#: Activations of the disagreement heads' hidden layers.
+HEAD_ACTIVATIONS = ("relu", "elu")
 
 
 @dataclass
@@ -36,6 +38,8 @@ class IntrinsicConfig:
         "squared error summed over heads (the fixed-variance Gaussian likelihood of SeeX §4.2)")
     action_input: bool = opt(True, "the disagreement heads read the action beside the feature "
                                    "(URLB-pixels, SeeX §4.2); false: the feature alone")
+    head_activation: str = opt("relu", "activation of the disagreement heads' hidden layers: "
+                                       "relu (URLB-pixels' Plan2Explore) or elu")
     layers: int = opt(1, "hidden layers per head")
     units: int = opt(1536, "hidden width of each head")
     scale: float = opt(1.0, "multiplier of the intrinsic reward")
@@ -52,6 +56,7 @@ class IntrinsicConfig:
     def __post_init__(self) -> None:
         check_choice("intrinsic.target", self.target, INTRINSIC_TARGETS)
         check_choice("intrinsic.head_loss", self.head_loss, HEAD_LOSSES)
+        check_choice("intrinsic.head_activation", self.head_activation, HEAD_ACTIVATIONS)
 
 
 class PluginConfig(Protocol):

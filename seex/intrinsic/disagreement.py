@@ -3,10 +3,11 @@
 ``K`` heads ``q_k(ĥ_{t+1} | s_t, a_t) = N(μ_k(s_t, a_t), σ²)`` are trained on replay to predict
 the next encoder embedding ``h_{t+1} = E(o_{t+1})`` from the current latent feature and the
 action taken in it, with gradients stopped on both inputs and targets (the world model is not
-changed by this training). Each head is one hidden layer with ReLU, and the heads minimise the
-L2 norm of their error ``‖h_{t+1} - μ_k‖₂`` averaged over heads and pairs, as URLB-pixels'
-Plan2Explore (``agent/plan2explore.py``, ``Disagreement``); ``intrinsic.head_loss=mse`` sums
-each head's mean squared error instead, the fixed-variance Gaussian likelihood that SeeX §4.2
+changed by this training). Each head is one hidden layer with ReLU (``head_activation=elu``:
+ELU, seex's heads before they followed the reference), and the heads minimise the L2 norm of
+their error ``‖h_{t+1} - μ_k‖₂`` averaged over heads and pairs, as URLB-pixels' Plan2Explore
+(``agent/plan2explore.py``, ``Disagreement``); ``intrinsic.head_loss=mse`` sums each head's
+mean squared error instead, the fixed-variance Gaussian likelihood that SeeX §4.2
 names (the paper says neither which loss nor which activation). The intrinsic reward of an
 imagined transition is the variance of the ``K`` predicted means, averaged over the embedding
 dims::
@@ -50,6 +51,8 @@ import torch
 from torch import Tensor, nn
 
 from seex.behavior.returns import StreamNorm
+from seex.errors import SeexError
+from seex.intrinsic.config import HEAD_LOSSES
 from seex.nets import EnsembleMLP
 from seex.nets.optim import Optimizer
 from seex.types import Imagined, WorldModelOutput, check_shape
@@ -59,6 +62,9 @@ if TYPE_CHECKING:
     from seex.world_model.base import WorldModel
     from seex.world_model.data import Batch
 
+
+#: The heads' hidden activation by ``intrinsic.head_activation``.
+ACTIVATIONS = {"relu": nn.functional.relu, "elu": nn.functional.elu}
 
 BLOCK_ELEMENTS = 1 << 17
 """Elements of one block of :func:`disagreement`'s forward pass (``K × rows × E`` fp32, 512 KiB):
@@ -88,6 +94,8 @@ def heads_loss(predictions: Tensor, target: Tensor, valid: Tensor, kind: str = "
     """The heads' loss on the ``valid [...]`` pairs: predictions ``[K, ..., E]`` of ``target
     [..., E]``. ``"norm"``: the mean over heads and pairs of the error's L2 norm (URLB-pixels);
     ``"mse"``: the sum over heads of each head's mean squared error."""
+    if kind not in HEAD_LOSSES:
+        raise SeexError(f"heads loss {kind!r} is not one of {', '.join(HEAD_LOSSES)}")
     valid = valid.float()
     count = valid.sum().clamp(min=1.0)
     if kind == "norm":
@@ -162,7 +170,7 @@ class Disagreement(nn.Module):
         self.action_input = settings.action_input
         inputs = self.feat_size + (action_size if self.action_input else 0)
         self.heads = EnsembleMLP(settings.heads, inputs, self.embed_size, settings.layers,
-                                 settings.units, nn.functional.relu)
+                                 settings.units, ACTIVATIONS[settings.head_activation])
         self.head_loss = settings.head_loss
         self.norm = StreamNorm(settings.momentum) if settings.normalize else None
         self.scale = settings.scale

@@ -242,7 +242,9 @@ def finetune_config(cfg, source, given: list[str] = ()):
     options = OmegaConf.from_dotlist([])
     for key in keys:
         OmegaConf.update(options, key[len("agent."):], OmegaConf.select(cfg, key), merge=False)
-    merged = OmegaConf.merge(OmegaConf.structured(AgentConfig), source.agent, options)
+    saved = OmegaConf.to_container(source.agent, resolve=True)
+    saved = rundir.with_former_defaults(saved, "agent.")
+    merged = OmegaConf.merge(OmegaConf.structured(AgentConfig), saved, options)
     if merged.precision_auto and "agent.precision" not in keys:
         merged.precision = "auto"  # resolved again on this machine
     cfg = OmegaConf.merge(cfg, {"agent": merged})

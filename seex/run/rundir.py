@@ -42,9 +42,30 @@ from seex.jsonio import read_jsonl, write_json
 VOLATILE = ("debug", "device", "logger.progress")
 #: Options added with a default other than the behaviour seex had before them: a saved config
 #: without the key ran with the value given here.
-FORMER_DEFAULTS = {"agent.behavior.actor_dist": "tanh_normal", "agent.intrinsic.head_loss": "mse"}
+FORMER_DEFAULTS = {"agent.behavior.actor_dist": "tanh_normal", "agent.intrinsic.head_loss": "mse",
+                   "agent.intrinsic.head_activation": "elu"}
 #: A run whose metrics changed this recently (seconds) on another host counts as running.
 HEARTBEAT = 600
+
+
+def with_former_defaults(saved: dict, prefix: str = "") -> dict:
+    """A saved config (or its section at dotted ``prefix``, e.g. ``"agent."``) with each
+    :data:`FORMER_DEFAULTS` key it lacks set to the value it ran with (a copy)."""
+    import copy
+
+    out = copy.deepcopy(saved)
+    for path, value in FORMER_DEFAULTS.items():
+        if not path.startswith(prefix):
+            continue
+        *parents, leaf = path.removeprefix(prefix).split(".")
+        node = out
+        for key in parents:
+            if not isinstance(node.get(key), dict):
+                break
+            node = node[key]
+        else:
+            node.setdefault(leaf, value)
+    return out
 
 
 def final_file(run_dir: Path, kind: str) -> Path:

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from seex.errors import SeexError
+from seex.run.rundir import with_former_defaults
 
 #: State-dict prefixes that fine-tuning copies from a pre-training snapshot; ``updates`` is the
 #: agent's update counter, which drives the schedules (Exo-Rec's delay and ramp, KL weights).
@@ -111,13 +112,18 @@ def device(name: str) -> str:
 
 
 def build_agent(agent_config: Any, env, device_name: str = "auto"):
-    """A fresh agent from a run config's ``agent`` section for ``env``'s action space."""
+    """A fresh agent from a run config's ``agent`` section for ``env``'s action space (an
+    option the section lacks takes its :data:`~seex.run.rundir.FORMER_DEFAULTS` value, if it
+    has one, else its default)."""
     from omegaconf import OmegaConf
 
     from seex.agent import AgentConfig, make_agent
 
-    config = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(AgentConfig),
-                                                 agent_config))
+    saved = agent_config if isinstance(agent_config, dict) else OmegaConf.to_container(
+        agent_config, resolve=True)
+    # a snapshot made before an option that changed the behaviour ran with its former value
+    saved = with_former_defaults(saved, "agent.")
+    config = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(AgentConfig), saved))
     if config.precision_auto:  # the run chose its precision from its machine: so does this one
         config.precision = "auto"
     return make_agent(config, action_dim=env.action_space.shape[0], device=device(device_name))

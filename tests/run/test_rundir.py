@@ -2,6 +2,7 @@
 at its default, and a real difference is still refused."""
 
 import pytest
+import torch
 from omegaconf import OmegaConf
 
 from seex.errors import SeexError
@@ -41,3 +42,44 @@ def test_differences_without_defaults_and_volatile_keys():
     assert differences({"a": 1}, {"a": 1, "new": 0}) == ["new"]  # no schema: a difference
     assert differences({"a": 1}, {"a": 1, "new": 0}, defaults={"new": 0}) == []
     assert differences({"device": "cpu"}, {"device": "cuda"}) == []
+
+
+def _older_agent():
+    """A pre-training config's agent section from before the options that changed behaviour."""
+    agent = _schema()["agent"]
+    del agent["behavior"]["actor_dist"], agent["intrinsic"]["head_loss"]
+    del agent["intrinsic"]["head_activation"]
+    return agent
+
+
+def test_an_older_snapshot_builds_the_agent_it_was_trained_as():
+    from seex.envs import make_env
+    from seex.run.snapshot import build_agent
+
+    env = make_env("toy_reach")
+    agent = build_agent({**_older_agent(), "name": "plan2explore"}, env, "cpu")
+    assert agent.config.behavior.actor_dist == "tanh_normal"
+    assert agent.config.intrinsic.head_loss == "mse"
+    assert agent.config.intrinsic.head_activation == "elu"
+    assert agent.intrinsic.heads.activation is torch.nn.functional.elu
+    today = build_agent({**_schema()["agent"], "name": "plan2explore"}, env, "cpu")
+    assert today.config.behavior.actor_dist == "trunc_normal"
+    assert today.intrinsic.heads.activation is torch.nn.functional.relu
+
+
+def test_fine_tuning_an_older_snapshot_keeps_its_behaviour_unless_told_otherwise():
+    from types import SimpleNamespace
+
+    from seex.run.commands import finetune_config
+
+    cfg = OmegaConf.create(_schema("finetune"))
+    source = SimpleNamespace(agent=OmegaConf.create(_older_agent()), distractors="none",
+                             augment=SimpleNamespace(finetune=False), ablation_name="none",
+                             frame=100, seed=0, task="toy_reach")
+    cfg.snapshot, cfg.task = "/x/run/snapshots/snapshot_100.pt", "toy_reach"
+    merged = finetune_config(cfg, source)
+    assert merged.agent.behavior.actor_dist == "tanh_normal"
+    assert merged.agent.intrinsic.head_activation == "elu"
+    cfg.agent.behavior.actor_dist = "trunc_normal"
+    merged = finetune_config(cfg, source, ["agent.behavior.actor_dist=trunc_normal"])
+    assert merged.agent.behavior.actor_dist == "trunc_normal"

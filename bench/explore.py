@@ -64,7 +64,9 @@ def reference_agent_class():
 
     class ReferenceAgent(nn.Module):
         """URLB-pixels' Plan2Explore behind the interface seex's training loop calls (``act``,
-        ``update``, ``state_dict``), at a seex ``AgentConfig``'s sizes and hyper-parameters."""
+        ``update``, ``state_dict``), at a seex ``AgentConfig``'s sizes and hyper-parameters.
+        Its ``actor/std`` and ``actor/mean_abs`` are the actor's on the imagined states its
+        actor loss reads (all but the last two; seex's: along its whole imagination)."""
 
         def __init__(self, source: Path, config: Any, action_size: int):
             super().__init__()
@@ -72,7 +74,7 @@ def reference_agent_class():
 
             modules = parity.import_reference(parity.prepare_reference(source))
             cfg, settings = parity.reference_config(modules.scratch, config, "plan2explore")
-            cfg = same_settings(cfg, config)
+            cfg = parity.with_seex_settings(cfg, config)
             self.ref = parity.build_reference(modules, cfg, settings, "plan2explore",
                                               action_size)
             ref, common = self.ref, modules.common
@@ -127,23 +129,6 @@ def reference_agent_class():
     return ReferenceAgent
 
 
-def same_settings(cfg: Any, config: Any) -> Any:
-    """The reference's config with seex's hyper-parameters (those ``bench/parity.py``'s
-    ``config_rows`` compares), so that only the implementations differ."""
-    from omegaconf import OmegaConf
-
-    wm, behavior, optim = config.world_model, config.behavior, config.optim
-    opt = {"eps": optim.eps, "clip": optim.clip, "wd": optim.weight_decay}
-    return OmegaConf.merge(cfg, {
-        "kl": {"balance": wm.kl_balance, "free": wm.kl_free},
-        "discount": behavior.discount, "discount_lambda": behavior.return_lambda,
-        "imag_horizon": behavior.horizon, "slow_target_update": behavior.target_every,
-        "actor": {"min_std": behavior.actor_min_std},
-        "model_opt": {**opt, "lr": optim.world_model_lr},
-        "actor_opt": {**opt, "lr": optim.actor_lr},
-        "critic_opt": {**opt, "lr": optim.critic_lr}})
-
-
 def run_job(job: dict) -> None:
     """One pre-training (in this process): seex's agent, or the reference's in its place."""
     import torch
@@ -163,12 +148,9 @@ def run_job(job: dict) -> None:
 
             config = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(AgentConfig),
                                                          agent_config))
-            torch.manual_seed(int(job["seed"]))
             return cls(Path(job["reference"]), config, env.action_space.shape[0])
 
-        commands.build_agent = build
-    else:
-        torch.manual_seed(int(job["seed"]))
+        commands.build_agent = build  # built after the run seeds torch with its seed
     options = {o.partition("=")[0]: o for o in [
         f"agent={job['agent']}", f"seed={job['seed']}", f"distractors={job['distractors']}",
         *STUDY, *job["overrides"], f"run_dir={job['run_dir']}"]}  # a variant's value wins
@@ -213,6 +195,8 @@ def probe(run_dir: Path, starts: int = 16, seed: int = 0) -> dict[str, float]:
 
     snapshot = open_snapshot(sorted((run_dir / "snapshots").glob("*.pt"))[-1])
     agent = snapshot.agent(snapshot.env(), "cpu")
+    if agent.both:
+        return {}  # the actor reads [s⁺, s⁻]: not probed
     generator = torch.Generator().manual_seed(seed)
     replay = Replay(run_dir / "replay", length=agent.config.batch_length, seed=seed)
     horizon = agent.config.behavior.horizon
@@ -289,22 +273,32 @@ def jobs_of(args: argparse.Namespace) -> list[dict]:
 
 
 def launch(job: dict) -> dict:
-    """Run ``job`` in a child process (one thread) unless its run is done; then summarise."""
+    """Run ``job`` in a child process (one thread) unless the same job finished its run
+    already (``bench_job.json`` in the run directory: the job and its wall time); then
+    summarise."""
     run_dir = Path(job["run_dir"])
-    start = time.perf_counter()
-    if not (run_dir / "done.json").is_file():
+    record = run_dir / "bench_job.json"
+    if (run_dir / "done.json").is_file():
+        done = json.loads(record.read_text()) if record.is_file() else {}
+        if done.get("job") != job:
+            raise SystemExit(f"{run_dir} holds a run of another job (or of none); remove it or "
+                             "give another --root")
+        seconds = done["seconds"]
+    else:
         env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
         log = run_dir.with_suffix(".log")
         run_dir.parent.mkdir(parents=True, exist_ok=True)
+        start = time.perf_counter()
         with open(log, "w") as out:
             code = subprocess.call([sys.executable, __file__, "--job", json.dumps(job)],
                                    stdout=out, stderr=subprocess.STDOUT, env=env)
         if code != 0:
             raise SystemExit(f"{job['label']} {job['variant']} seed {job['seed']} failed "
                              f"({code}): see {log}")
-    seconds = time.perf_counter() - start
+        seconds = round(time.perf_counter() - start, 1)
+        record.write_text(json.dumps({"job": job, "seconds": seconds}))
     row = {**{k: job[k] for k in ("label", "variant", "seed", "overrides", "run_dir")},
-           "seconds": round(seconds, 1), **summarise(run_dir)}
+           "seconds": seconds, **summarise(run_dir)}
     if job["impl"] == "seex" and job["agent"] in ("seex", "plan2explore"):
         row["disagreement"] = probe(run_dir)
     return row
@@ -317,7 +311,7 @@ def markdown(rows: list[dict]) -> str:
              "| random's | kNN entropy | random's | disagreement c=1 / c=0 | actor's / "
              "uniform's |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for row in sorted(rows, key=lambda r: (r["variant"], r["label"], r["seed"])):
-        final, probe = row["final"], row.get("disagreement")
+        final, probe = row["final"], row.get("disagreement") or None
         ratios = (f"{probe['c=1.0'] / probe['c=0.0']:.3f} | {probe['actor'] / probe['uniform']:.3f}"
                   if probe else "— | —")
         lines.append(

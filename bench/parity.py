@@ -690,25 +690,58 @@ def compare(got: dict[str, Any], expected: dict[str, Any], tolerance: float) -> 
     return rows
 
 
+#: seex's hyper-parameters and the reference's keys for them (``configs/dreamer.yaml``): the
+#: optimiser settings are each of its three optimisers' (``model_opt`` stands for them).
+SETTINGS = (
+    ("kl balance", "world_model.kl_balance", "kl.balance"),
+    ("kl free nats", "world_model.kl_free", "kl.free"),
+    ("discount", "behavior.discount", "discount"),
+    ("return λ", "behavior.return_lambda", "discount_lambda"),
+    ("horizon", "behavior.horizon", "imag_horizon"),
+    ("actor min std", "behavior.actor_min_std", "actor.min_std"),
+    ("target critic period", "behavior.target_every", "slow_target_update"),
+    ("world model lr", "optim.world_model_lr", "model_opt.lr"),
+    ("actor lr", "optim.actor_lr", "actor_opt.lr"),
+    ("critic lr", "optim.critic_lr", "critic_opt.lr"),
+    ("adam eps", "optim.eps", "model_opt.eps"),
+    ("grad clip", "optim.clip", "model_opt.clip"),
+    ("weight decay", "optim.weight_decay", "model_opt.wd"),
+)
+_SHARED_OPTIM = ("eps", "clip", "wd")
+
+
+def seex_value(config: AgentConfig, path: str) -> Any:
+    """``config``'s value at dotted ``path``."""
+    value: Any = config
+    for part in path.split("."):
+        value = getattr(value, part)
+    return value
+
+
+def with_seex_settings(cfg: Any, config: AgentConfig) -> Any:
+    """The reference's config with seex's :data:`SETTINGS` (the optimiser settings in all
+    three of its optimisers), so that only the implementations differ."""
+    cfg = copy.deepcopy(cfg)
+    for _, path, key in SETTINGS:
+        value = seex_value(config, path)
+        OmegaConf.update(cfg, key, value, merge=False)
+        name, _, leaf = key.partition(".")
+        if name == "model_opt" and leaf in _SHARED_OPTIM:
+            for other in ("actor_opt", "critic_opt"):
+                OmegaConf.update(cfg, f"{other}.{leaf}", value, merge=False)
+    return cfg
+
+
 def config_rows(config: AgentConfig, scratch: Path) -> list[dict]:
     """seex's hyper-parameters against the reference's configs (the paper size)."""
     cfg = OmegaConf.load(scratch / "configs" / "dreamer.yaml")
     p2e = OmegaConf.load(scratch / "agent" / "plan2explore.yaml")
     dreamer = OmegaConf.load(scratch / "agent" / "dreamer.yaml")
-    wm, behavior, optim = config.world_model, config.behavior, config.optim
-    pairs = {
-        "kl balance": (wm.kl_balance, cfg.kl.balance), "kl free nats": (wm.kl_free, cfg.kl.free),
-        "discount": (behavior.discount, cfg.discount),
-        "return λ": (behavior.return_lambda, cfg.discount_lambda),
-        "horizon": (behavior.horizon, cfg.imag_horizon),
-        "actor min std": (behavior.actor_min_std, cfg.actor.min_std),
-        "target critic period": (behavior.target_every, cfg.slow_target_update),
-        "world model lr": (optim.world_model_lr, cfg.model_opt.lr),
-        "actor lr": (optim.actor_lr, cfg.actor_opt.lr),
-        "critic lr": (optim.critic_lr, cfg.critic_opt.lr),
+    optim = config.optim
+    pairs = {name: (seex_value(config, path), OmegaConf.select(cfg, key))
+             for name, path, key in SETTINGS}
+    pairs |= {
         "heads lr": (optim.intrinsic_lr, cfg.model_opt.lr),
-        "adam eps": (optim.eps, cfg.model_opt.eps), "grad clip": (optim.clip, cfg.model_opt.clip),
-        "weight decay": (optim.weight_decay, cfg.model_opt.wd),
         "p2e reward norm momentum": (config.intrinsic.momentum, p2e.reward_norm.momentum),
         "batch": ((config.batch_size, config.batch_length), (cfg.batch_size, cfg.batch_length)),
     }

@@ -17,7 +17,15 @@ over repeats, the peak memory, and ratios measured in the same process:
 * ``intrinsic_k10_over_k5``: the intrinsic part of SeeX with K = 10 heads over K = 5
   (``ms_intrinsic + ms_intrinsic_reward``: training the heads on replay plus labelling the
   imagined transitions; the backward pass of that label belongs to the actor's loss and stays
-  in ``ms_behavior``); ``update_k10_over_k5``: the whole update.
+  in ``ms_behavior``); ``update_k10_over_k5``: the whole update;
+* ``plan2explore_over_reference`` (with its world-model and behaviour phases,
+  ``..._world_model``, ``..._behavior``), ``seex_over_reference``, ``dreamer_over_reference``:
+  seex's update over the reference's (URLB-pixels, mazpie/mastering-urlb) with ``--reference
+  DIR``, a checkout of it. That adds the row ``reference:plan2explore`` (``reference:dreamer``
+  can be named as an agent): the reference's own ``agent.update``, built at the preset's sizes
+  by ``bench/parity.py`` (:func:`parity.reference_agent`, fp32) and fed the same synthetic
+  batch in its layout, timed by the same code, its phases its ``wm.update``,
+  ``update_disagreement``, ``_task_behavior.update`` and ``compute_intr_reward``.
 
 An agent is ``NAME[:REWARD][@KEY=VALUE...]``: the reward of the update (default: intrinsic if
 the agent has an intrinsic module, else extrinsic) and config overrides of that agent alone
@@ -30,6 +38,8 @@ APS) get a ``skill`` entry in the batch as the training loop stores it (resample
     python bench/update.py --presets small --agents all seex@intrinsic.heads=10
     python bench/update.py --presets paper --repeats 1 --merge  # keep the other presets' rows
     python bench/update.py --presets small --rounds 3  # fresh agents 3 times, medians
+    python bench/update.py --presets paper --agents plan2explore seex \
+        --reference ../mastering-urlb --repeats 1 --warmup 1 --no-peak  # against URLB-pixels
 
 Writes ``bench/results/update.json``:
 ``{"machine": ..., "results": {PRESET: {AGENT: {"ms_per_update", "ms_world_model",
@@ -44,6 +54,7 @@ Peak memory is measured per agent, alone, in a fresh process of its own before t
 (built, ``max(1, --warmup)`` updates; ``bench/peak.py``): on CPU the peak resident set
 ``VmHWM``, so it includes the process's baseline (torch itself, a few hundred MiB) plus that
 agent, its batch and its updates; on CUDA it is the allocator's peak for that agent.
+``--no-peak`` skips it (``peak_mb`` is then ``null``).
 """
 
 from __future__ import annotations
@@ -51,10 +62,13 @@ from __future__ import annotations
 import argparse
 import contextlib
 import functools
+import io
 import json
 import multiprocessing
 import statistics
+import tempfile
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -67,6 +81,7 @@ from seex.agent import agent_names, load_agent_config, make_agent
 ACTIONS = 6  # walker's action size
 DEFAULT_AGENTS = ["seex", "dreamer", "seex:extrinsic", "plan2explore"]
 K10 = "seex@intrinsic.heads=10"
+REFERENCE = "reference"  # the agent spec reference:METHOD (METHOD: plan2explore or dreamer)
 
 
 def parse(argv: list[str] | None = None) -> argparse.Namespace:
@@ -84,6 +99,12 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
                              "report per-agent medians over rounds and each round's ratios")
     parser.add_argument("--threads", type=int, default=2, help="torch CPU threads")
     parser.add_argument("--out", default="bench/results/update.json", help="JSON output")
+    parser.add_argument("--reference", type=Path, default=None,
+                        help="a checkout of mazpie/mastering-urlb (URLB-pixels): adds the row "
+                             "reference:plan2explore, its own update, and the ratios of seex's "
+                             "updates over it")
+    parser.add_argument("--peak", action=argparse.BooleanOptionalAction, default=True,
+                        help="measure each agent's peak memory in a fresh process first")
     parser.add_argument("--merge", action="store_true",
                         help="keep the presets of an existing --out file (same machine) that "
                              "this run does not time")
@@ -93,6 +114,11 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     agents = [a for value in args.agents for a in value.split(",") if a]
     args.agents = list(dict.fromkeys(
         expanded for a in agents for expanded in (agent_names() if a == "all" else [a])))
+    references = [a for a in args.agents if parse_spec(a)[0] == REFERENCE]
+    if references and args.reference is None:
+        parser.error(f"{references[0]} needs --reference DIR")
+    if args.reference is not None and not references:
+        args.agents.append(f"{REFERENCE}:plan2explore")
     return args
 
 
@@ -105,13 +131,16 @@ def parse_spec(spec: str) -> tuple[str, str, list[str]]:
 
 def synthetic_batch(agent, size: int, length: int) -> dict[str, torch.Tensor]:
     """A replay batch ``[B, T, ...]`` of random images and actions, plus, for skill agents, the
-    skills the loop stores with each step (:meth:`Agent.random_extras`, one call a step)."""
+    skills the loop stores with each step (:meth:`Agent.random_extras`, one call a step; none
+    for the reference)."""
     is_first = torch.zeros(size, length, dtype=torch.bool)
     is_first[:, 0] = True
     batch = {"image": torch.randint(0, 256, (size, length, 64, 64, 3), dtype=torch.uint8),
              "action": torch.rand(size, length, agent.action_size) * 2 - 1,
              "reward": torch.rand(size, length), "is_first": is_first,
              "is_terminal": torch.zeros(size, length, dtype=torch.bool)}
+    if isinstance(agent, Reference):
+        return batch
     steps = [agent.random_extras(size) for _ in range(length)]
     for key in steps[0]:
         batch[key] = torch.as_tensor(np.stack([s[key] for s in steps], 1))
@@ -152,12 +181,53 @@ PHASES = {"world_model": "train_world_model", "intrinsic": "train_intrinsic",
           "behavior": "train_behavior"}
 
 
-@contextlib.contextmanager
-def instrumented(agent, watch: Stopwatch):
-    """While inside, ``agent``'s phases (and its intrinsic reward's labelling) are timed."""
+class Reference:
+    """The reference's agent (URLB-pixels' ``Plan2Explore`` or ``DreamerAgent``, built by
+    :func:`parity.reference_agent`) behind what :func:`timed_update` calls: ``update(batch,
+    reward)`` on a seex batch (converted by :func:`parity.reference_batch` before the clock
+    starts, in :func:`build`) and the methods that are its phases."""
+
+    precision = "fp32"  # the reference's precision 32 (its 16 is CUDA autocast)
+
+    def __init__(self, agent, action_size: int = ACTIONS):
+        self.agent, self.action_size = agent, action_size
+        self.device, self.updates = torch.device("cpu"), 0
+
+    def update(self, batch: dict[str, torch.Tensor], reward: str) -> None:
+        """One update of the reference (its reward is its method's: intrinsic for
+        Plan2Explore, the reward head for Dreamer), its prints silenced."""
+        with contextlib.redirect_stdout(io.StringIO()), warnings.catch_warnings():
+            warnings.simplefilter("ignore", FutureWarning)  # its torch.cuda.amp calls
+            self.agent.update(batch, self.updates)
+        self.updates += 1
+
+    def phases(self) -> list[tuple[object, str, str]]:
+        """``(owner, method, phase)`` of the reference's world model, heads, behaviour and
+        intrinsic reward (those its method has)."""
+        agent = self.agent
+        found = [(agent.wm, "update", "world_model"),
+                 (agent._task_behavior, "update", "behavior")]
+        if hasattr(agent, "update_disagreement"):
+            found += [(agent, "update_disagreement", "intrinsic"),
+                      (agent, "compute_intr_reward", "intrinsic_reward")]
+        return found
+
+
+def phases(agent) -> list[tuple[object, str, str]]:
+    """``(owner, method, phase)`` timed in ``agent``'s update: :data:`PHASES` and its intrinsic
+    reward's labelling (the reference's: :meth:`Reference.phases`)."""
+    if isinstance(agent, Reference):
+        return agent.phases()
     targets = [(agent, attribute, name) for name, attribute in PHASES.items()]
     if agent.intrinsic is not None:
         targets.append((agent.intrinsic, "reward", "intrinsic_reward"))
+    return targets
+
+
+@contextlib.contextmanager
+def instrumented(agent, watch: Stopwatch):
+    """While inside, ``agent``'s phases (and its intrinsic reward's labelling) are timed."""
+    targets = phases(agent)
     for owner, attribute, name in targets:
         object.__setattr__(owner, attribute, watch.timed(name, getattr(owner, attribute)))
     try:
@@ -179,11 +249,37 @@ def timed_update(agent, batch: dict[str, torch.Tensor], reward: str) -> dict[str
 def build(preset: str, spec: str, args: argparse.Namespace):
     """``(agent, batch, reward, config, overrides)`` of one agent spec at one preset."""
     name, reward, overrides = parse_spec(spec)
+    if name == REFERENCE:
+        return build_reference(preset, reward, overrides, args)
     config = load_agent_config(preset, name, "walker", [*args.overrides, *overrides])
     torch.manual_seed(0)
     agent = make_agent(config, ACTIONS, args.device)
     reward = reward or ("extrinsic" if agent.intrinsic is None else "intrinsic")
     batch = synthetic_batch(agent, config.batch_size, config.batch_length)
+    return agent, batch, reward, config, overrides
+
+
+def build_reference(preset: str, method: str, overrides: list[str], args: argparse.Namespace):
+    """:func:`build` of ``reference:METHOD``: the reference's agent at the sizes of seex's
+    ``METHOD`` config (fp32, on the CPU) and the synthetic batch in its layout. The checkout is
+    prepared once per process into ``args.reference_scratch`` (or a new scratch folder)."""
+    import parity  # bench/parity.py: needs omegaconf, and the reference only here
+
+    if args.device != "cpu":
+        raise SystemExit("the reference runs on the CPU here (bench/parity.py)")
+    config = load_agent_config(preset, method, "walker",
+                               [*args.overrides, *overrides, "precision=fp32"])
+    if getattr(args, "reference_scratch", None) is None:
+        args.reference_scratch = parity.prepare_reference(args.reference)
+    modules = parity.import_reference(args.reference_scratch)
+    cfg, settings = parity.reference_config(modules.scratch, config, method)
+    torch.manual_seed(0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        agent = Reference(parity.build_reference(modules, cfg, settings, method, ACTIONS))
+    batch = parity.reference_batch(synthetic_batch(agent, config.batch_size,
+                                                   config.batch_length))
+    reward = "intrinsic" if method == "plan2explore" else "extrinsic"
     return agent, batch, reward, config, overrides
 
 
@@ -249,6 +345,15 @@ RATIOS = {  # name: (numerator, denominator, the timings compared)
     "seex_bf16_over_fp32": ("seex@precision=bf16", "seex@precision=fp32", ("ms_per_update",)),
     "dreamer_bf16_over_fp32": ("dreamer@precision=bf16", "dreamer@precision=fp32",
                                ("ms_per_update",)),
+    # seex against the reference's own update (--reference): both fp32 on a CPU
+    "plan2explore_over_reference": ("plan2explore", "reference:plan2explore",
+                                    ("ms_per_update",)),
+    "plan2explore_over_reference_world_model": ("plan2explore", "reference:plan2explore",
+                                                ("ms_world_model",)),
+    "plan2explore_over_reference_behavior": ("plan2explore", "reference:plan2explore",
+                                             ("ms_behavior",)),
+    "seex_over_reference": ("seex", "reference:plan2explore", ("ms_per_update",)),
+    "dreamer_over_reference": ("dreamer", "reference:dreamer", ("ms_per_update",)),
 }
 
 
@@ -281,11 +386,16 @@ def main(argv: list[str] | None = None) -> dict:
     torch.set_num_threads(args.threads)
     where, out = machine(args.device), Path(args.out)
     results = previous_results(out, where) if args.merge else {}
+    if args.reference is not None:  # one scratch copy for this process and its children
+        args.reference_scratch = Path(tempfile.mkdtemp(prefix="mastering-urlb-"))
+        import parity
+        parity.prepare_reference(args.reference, args.reference_scratch)
     print(f"{'preset':<7}{'agent':<26}{'ms/update':>10}{'wm':>9}{'intr':>8}{'reward':>8}"
           f"{'behav':>9}{'peak MB':>9}")
     spread: dict[str, dict[str, list[float]]] = {label: {} for label in RATIOS}
     for preset in args.presets:
-        peaks = {spec: peak_memory(preset, spec, args) for spec in args.agents}
+        peaks = {spec: peak_memory(preset, spec, args) if args.peak else (None, "not measured")
+                 for spec in args.agents}
         rounds: list[dict[str, dict]] = []
         for index in range(args.rounds):
             rounds.append(measure_round(preset, args.agents, args, peaks))
@@ -294,7 +404,7 @@ def main(argv: list[str] | None = None) -> dict:
                 print(f"{preset:<7}{label:<26}{row['ms_per_update']:>10.0f}"
                       f"{row['ms_world_model']:>9.0f}{row['ms_intrinsic']:>8.0f}"
                       f"{row['ms_intrinsic_reward']:>8.0f}{row['ms_behavior']:>9.0f}"
-                      f"{row['peak_mb']:>9.0f}", flush=True)
+                      f"{megabytes(row['peak_mb']):>9}", flush=True)
         results[preset] = {spec: combine([r[spec] for r in rounds]) for spec in args.agents}
         for label, by_preset in ratios({str(i): r for i, r in enumerate(rounds)}).items():
             if by_preset:
@@ -313,12 +423,18 @@ def main(argv: list[str] | None = None) -> dict:
     return data
 
 
+def megabytes(value: float | None) -> str:
+    """A peak for the table: whole MiB, or ``-`` when not measured."""
+    return "-" if value is None else f"{value:.0f}"
+
+
 def combine(rows: list[dict]) -> dict:
     """One row from the rounds of one agent: median of each time, the highest peak."""
     row = dict(rows[0])
     for key in [k for k in row if k.startswith("ms_")]:
         row[key] = statistics.median(r[key] for r in rows)
-    row["peak_mb"] = max(r["peak_mb"] for r in rows)
+    peaks = [r["peak_mb"] for r in rows if r["peak_mb"] is not None]
+    row["peak_mb"] = max(peaks) if peaks else None
     row["rounds"] = len(rows)
     return row
 

@@ -114,3 +114,45 @@ def test_gpu_bench_refuses_cuda_without_a_gpu(tmp_path, monkeypatch):
         gpu.main(["--out", str(tmp_path / "gpu.json")])
     assert not (tmp_path / "gpu.json").exists()
     assert gpu.slug("NVIDIA H100 80GB HBM3") == "nvidia-h100-80gb-hbm3"
+
+
+def test_update_times_the_reference_by_its_own_phases(monkeypatch):
+    update = bench_module("update")
+    assert update.parse(["--reference", "ref"]).agents[-1] == "reference:plan2explore"
+    assert update.parse(["--agents", "seex", "reference:dreamer", "--reference", "ref"]
+                        ).agents == ["seex", "reference:dreamer"]
+    with pytest.raises(SystemExit):
+        update.parse(["--agents", "reference:plan2explore"])  # needs --reference DIR
+    calls = []
+
+    class Part:
+        def __init__(self, name):
+            self.name = name
+
+        def update(self, *args, **kwargs):
+            calls.append(self.name)
+            if self.name == "behavior":
+                kwargs["reward_fn"]()  # labels imagination inside its behaviour phase
+
+    class FakeReference:  # the methods of URLB-pixels' Plan2Explore that are its phases
+        wm, _task_behavior = Part("world_model"), Part("behavior")
+
+        def update_disagreement(self):
+            calls.append("intrinsic")
+
+        def compute_intr_reward(self):
+            calls.append("intrinsic_reward")
+
+        def update(self, batch, step):
+            print("Found 1 model parameters.")  # silenced
+            self.wm.update(batch)
+            self.update_disagreement()
+            self._task_behavior.update(reward_fn=self.compute_intr_reward)
+
+    agent = update.Reference(FakeReference())
+    times = update.timed_update(agent, {}, "intrinsic")
+    assert calls == ["world_model", "intrinsic", "behavior", "intrinsic_reward"]
+    assert all(times[name] > 0 for name in ("total", *update.PHASES, "intrinsic_reward"))
+    assert agent.updates == 1
+    assert "update" not in vars(agent.agent.wm)  # the timers are gone afterwards
+    assert "compute_intr_reward" not in vars(agent.agent)

@@ -5,8 +5,10 @@ import torch
 
 from seex.agent import load_agent_config, make_agent
 from seex.intrinsic import INTRINSIC, SEPARATED, Disagreement
-from seex.intrinsic.disagreement import BLOCK_ELEMENTS, block_rows, disagreement
-from seex.types import Imagined
+from seex.intrinsic.disagreement import BLOCK_ELEMENTS, block_rows, disagreement, is_one_hot
+from seex.nets.distributions import sample_one_hot
+from seex.nets.optim import frozen
+from seex.types import Imagined, State
 from tests.test_world_model import ACTIONS, fake_batch
 
 torch.set_num_threads(1)
@@ -202,3 +204,59 @@ def test_intrinsic_target_is_checked():
 
     with pytest.raises(SeexError, match="intrinsic.target='embed' is not valid"):
         load_agent_config("debug", "seex", "toy", ["intrinsic.target=embed"])
+
+
+def imagined_like(model, n=5, horizon=4, seed=0):
+    """Imagination-like states ``[n, horizon + 1]`` (straight-through one-hot samples, the start
+    gradient-stopped) with leaves ``deter`` and ``logits`` to differentiate in."""
+    generator = torch.Generator().manual_seed(seed)
+    rssm = model.world_model.endo.rssm
+    deter = torch.randn(n, horizon + 1, rssm.deter, generator=generator, requires_grad=True)
+    logits = torch.randn(n, horizon + 1, rssm.stoch, rssm.classes, generator=generator,
+                         requires_grad=True)
+    stoch = sample_one_hot(logits, torch.rand(logits.shape, generator=generator))
+    endo = State(deter=torch.cat([deter[:, :1].detach(), deter[:, 1:]], 1),
+                 stoch=torch.cat([stoch[:, :1].detach(), stoch[:, 1:]], 1), logits=logits)
+    action = torch.rand(n, horizon, ACTIONS, generator=generator)
+    return Imagined(endo=endo, action=action), (deter, logits)
+
+
+@pytest.mark.parametrize("layers", [1, 2])
+def test_imagination_fast_path_equals_the_plain_reward_and_its_gradients(layers):
+    model = agent("plan2explore", f"intrinsic.layers={layers}", "precision=fp32",
+                  "intrinsic.normalize=false")  # the norm's state would move between the two
+    module = model.intrinsic
+    outputs = {}
+    for fast in (False, True):
+        imagined, leaves = imagined_like(model)
+        weight = torch.randn(5, 4, generator=torch.Generator().manual_seed(1))
+        with frozen(module):
+            assert module.fast(imagined)
+            if fast:
+                reward = module.reward(imagined)
+            else:  # the plain path
+                reward = module.scale * disagreement(module.predict(
+                    imagined.endo.feat()[:, :-1], imagined.action.detach()))
+        outputs[fast] = reward.detach(), torch.autograd.grad((reward * weight).sum(), leaves)
+    plain, fast = outputs[False], outputs[True]
+    torch.testing.assert_close(fast[0], plain[0], rtol=1e-5, atol=1e-7)
+    for got, expected in zip(fast[1], plain[1], strict=True):
+        torch.testing.assert_close(got, expected, rtol=1e-4, atol=1e-7)
+    assert fast[1][0][:, 0].abs().sum() == 0  # the start state: no gradient
+
+
+def test_the_fast_path_applies_in_imagination_only():
+    model = agent("plan2explore", "precision=fp32")
+    module = model.intrinsic
+    imagined, _ = imagined_like(model)
+    assert not module.fast(imagined)  # the heads learn: their weights need gradients
+    with frozen(module):
+        assert module.fast(imagined)
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            assert not module.fast(imagined)
+        dense = Imagined(endo=imagined.endo.map(torch.randn_like), action=imagined.action)
+        assert not module.fast(dense)  # not one-hot
+        short = Imagined(endo=imagined.endo.map(lambda x: x[:, :2]),
+                         action=imagined.action[:, :1])
+        assert not module.fast(short)  # H = 1: nothing after the start
+    assert is_one_hot(imagined.endo.stoch)  # a straight-through sample's nonzero is 1 ± ε

@@ -32,6 +32,17 @@ Action convention of replay batches: ``action[:, t]`` is ``a_{t-1}``, so the act
 state ``t`` is ``action[:, t + 1]``; pairs that cross an episode start (``is_first[:, t+1]``)
 are left out (the reference trains on them too: the next embedding is then a new episode's).
 
+Imagination's fast path (:func:`frozen_reward`): there the heads are frozen (their weights
+get no gradient), the stochastic part of every feature is a one-hot sample in value and the
+start states' transitions read the detached start state and a detached action, so no
+gradient can flow through them. The reward of the start states is computed without autograd;
+for the others one autograd function computes the heads and the disagreement block by block
+of rows, the first layer gathering the rows of its weight that the one-hot variables select
+instead of multiplying by 1024 mostly-zero columns, and its backward computes the gradient in
+the features only (not in the weights, not in the detached action), the ReLUs' masks and the
+reward's gradient applied in cache. Same values and gradients as the plain path
+(``tests/test_intrinsic.py``); used in fp32 (under autocast the plain path runs).
+
 The reward normaliser averages the magnitude of the ``H`` imagined transitions' rewards; the
 reference's also averages the start state's reward of 0 (its rewards are the ``H + 1``
 imagined states'), so once warmed up its normalised rewards are ``(H + 1) / H`` times seex's:
@@ -48,7 +59,7 @@ from torch import Tensor, nn
 from seex.behavior.returns import StreamNorm
 from seex.nets import EnsembleMLP
 from seex.nets.optim import Optimizer
-from seex.types import Imagined, WorldModelOutput, check_shape
+from seex.types import Imagined, State, WorldModelOutput, check_shape
 
 if TYPE_CHECKING:
     from seex.intrinsic.config import PluginConfig
@@ -135,6 +146,110 @@ class _Disagreement(torch.autograd.Function):
         return (centred * scale).view(ctx.shape), None
 
 
+FROZEN_BLOCK_ROWS = 256
+"""Rows of one block of :func:`frozen_reward` on a CPU: its hidden activations (``K × rows ×
+units``, 7.5 MiB at ``paper``) and the gradients that replace them stay in cache."""
+
+
+def is_one_hot(stoch: Tensor) -> Tensor:
+    """``stoch [..., S, C]`` has one nonzero entry per variable everywhere (a 0-dim bool); its
+    value may differ from 1 (a straight-through sample's is ``(1 + p) - p``, 1 up to a
+    rounding): :func:`frozen_reward` multiplies by it."""
+    return (stoch.count_nonzero(-1) == 1).all()
+
+
+def frozen_reward(heads: EnsembleMLP, state: State, action: Tensor,
+                  block: int = FROZEN_BLOCK_ROWS) -> Tensor:
+    """``disagreement(heads(state.feat() ⊕ action))`` ``[...]`` for frozen ReLU heads
+    (``[...]`` states with a one-hot ``stoch``, ``action [..., A]`` detached): differentiable
+    in ``deter`` and ``stoch`` only (see the module docstring)."""
+    lead = state.batch_shape
+    deter, stoch = state.deter.reshape(-1, state.deter.shape[-1]), state.stoch.flatten(-2)
+    stoch = stoch.reshape(-1, stoch.shape[-1])
+    variables = state.stoch.detach().reshape(deter.shape[0], *state.stoch.shape[-2:])
+    index = variables.abs().argmax(-1, keepdim=True)
+    value = variables.gather(-1, index).squeeze(-1)  # the nonzero of each variable
+    index = index.squeeze(-1) + torch.arange(index.shape[1], device=index.device) * (
+        state.stoch.shape[-1])
+    dense = torch.cat([deter.detach(), action.reshape(deter.shape[0], -1).to(deter.dtype),
+                       deter.new_ones(deter.shape[0], 1)], -1)
+    rows = block if deter.device.type == "cpu" else max(1, deter.shape[0])
+    reward = _FrozenReward.apply(deter, stoch, dense, (index, value), heads, rows)
+    return reward.view(lead)
+
+
+def _first_layer(heads: EnsembleMLP, deter: int, stoch: int) -> tuple[Tensor, Tensor]:
+    """The first layer's weight as ``(dense [D + A + 1, K·U], one_hot [S·C, K·U])``: the rows
+    read by ``deter ⊕ action ⊕ 1`` (the bias last) and those the one-hot columns select."""
+    first = heads.layers[0]
+    weight = first.weight.detach().transpose(0, 1).reshape(heads.inputs, -1)
+    dense = torch.cat([weight[:deter], weight[deter + stoch:],
+                       first.bias.detach().reshape(1, -1)])
+    return dense, weight[deter:deter + stoch]
+
+
+def _heads_block(heads: EnsembleMLP, dense: Tensor, sparse: tuple[Tensor, Tensor],
+                 weights: tuple[Tensor, Tensor], masks: list[Tensor] | None) -> Tensor:
+    """The predictions ``[K, rows, E]`` of one block of rows (``sparse``: the index into the
+    one-hot columns and the value of each variable's nonzero, ``[rows, S]`` each); each hidden
+    layer's ReLU mask ``[K, rows, U]`` appended to ``masks`` (when given)."""
+    index, value = sparse
+    h = nn.functional.embedding_bag(index, weights[1], mode="sum", per_sample_weights=value)
+    h = h.addmm_(dense, weights[0]).view(dense.shape[0], heads.heads, -1).transpose(0, 1)
+    for layer in heads.layers[1:]:
+        if masks is not None:
+            masks.append(h > 0)
+        h = torch.baddbmm(layer.bias.detach(), h.relu_(), layer.weight.detach())
+    return h
+
+
+class _FrozenReward(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, deter: Tensor, stoch: Tensor, dense: Tensor,
+                sparse: tuple[Tensor, Tensor], heads: EnsembleMLP, block: int) -> Tensor:
+        weights = _first_layer(heads, deter.shape[1], stoch.shape[1])
+        total = deter.shape[0]
+        reward = torch.empty(total, dtype=torch.float32, device=deter.device)
+        saved: list[list[Tensor]] = []  # per block: its masks, then its centred predictions
+        for start in range(0, total, block):
+            part = slice(start, start + block)
+            masks: list[Tensor] = []
+            predictions = _heads_block(heads, dense[part], (sparse[0][part], sparse[1][part]),
+                                       weights, masks)
+            mean = predictions.mean(0)
+            centred = predictions.sub_(mean)
+            norms = torch.linalg.vector_norm(centred, 2, dim=-1)
+            reward[part] = norms.square_().sum(0)
+            saved.append([*masks, centred])
+        ctx.heads, ctx.saved, ctx.block = heads, saved, block
+        ctx.sizes = (deter.shape[1], stoch.shape[1])
+        heads_count, dims = heads.heads, heads.outputs
+        return reward.div_((heads_count - 1) * dims)
+
+    @staticmethod
+    def backward(ctx, grad: Tensor):
+        heads, (deter, stoch) = ctx.heads, ctx.sizes
+        scale = grad.float() * (2.0 / ((heads.heads - 1) * heads.outputs))
+        # transposed weights, copied contiguous, and the first layer's product per head: with
+        # the views (autograd's way) these products ran at 0.5-0.7× the speed on a 2-core CPU
+        first = heads.layers[0].weight.detach()[:, :deter + stoch].transpose(1, 2).contiguous()
+        layers = [layer.weight.detach().transpose(1, 2).contiguous()
+                  for layer in heads.layers[1:]]
+        out = torch.empty(scale.shape[0], deter + stoch, dtype=scale.dtype, device=scale.device)
+        for number, saved in enumerate(ctx.saved):
+            part = slice(number * ctx.block, (number + 1) * ctx.block)
+            *masks, g = saved
+            for weight, mask in zip(reversed(layers), reversed(masks), strict=True):
+                g = torch.bmm(g, weight).mul_(mask)
+            block = out[part]
+            torch.mm(g[0], first[0], out=block)
+            for k in range(1, heads.heads):
+                block.addmm_(g[k], first[k])
+            block.mul_(scale[part, None])
+        ctx.saved = None
+        return out[:, :deter], out[:, deter:], None, None, None, None
+
+
 class Disagreement(nn.Module):
     """``K`` vectorised heads predicting the next (endogenous) embedding.
 
@@ -189,11 +304,30 @@ class Disagreement(nn.Module):
         """One optimiser step of the heads on replay (no gradient reaches the world model)."""
         return self.optimizer.step(self.loss(data, output))
 
+    def fast(self, imagined: Imagined) -> bool:
+        """Whether :meth:`reward` takes imagination's fast path (:func:`frozen_reward`): the
+        heads frozen (behaviour learning, :func:`~seex.nets.optim.frozen`) and ReLU, no
+        autocast, ``H ≥ 2`` and a one-hot ``stoch``; index 0 of the states is the
+        gradient-stopped start (:meth:`~seex.behavior.ActorCritic.update`'s contract)."""
+        endo = imagined.endo
+        return (self.heads.activation is nn.functional.relu and imagined.action.shape[1] >= 2
+                and not any(p.requires_grad for p in self.heads.parameters())
+                and not torch.is_autocast_enabled(endo.deter.device.type)
+                and bool(is_one_hot(endo.stoch)))
+
     def reward(self, imagined: Imagined) -> Tensor:
         """Intrinsic reward of each imagined transition ``[N, H]`` (differentiable in the
-        states, for the actor's dynamics gradients; the heads' action input is detached)."""
-        predictions = self.predict(imagined.endo.feat()[:, :-1], imagined.action.detach())
-        reward = disagreement(predictions)
+        states, for the actor's dynamics gradients; the heads' action input is detached).
+        Imagination's fast path where it applies (:meth:`fast`), the plain one otherwise."""
+        action = imagined.action.detach()
+        if self.fast(imagined):
+            endo = imagined.endo
+            with torch.no_grad():  # the detached start state and action: no gradient
+                first = frozen_reward(self.heads, endo.map(lambda x: x[:, :1]), action[:, :1])
+            rest = frozen_reward(self.heads, endo.map(lambda x: x[:, 1:-1]), action[:, 1:])
+            reward = torch.cat([first, rest], 1)
+        else:
+            reward = disagreement(self.predict(imagined.endo.feat()[:, :-1], action))
         if self.norm is not None:
             reward = self.norm(reward)
         return self.scale * reward

@@ -12,15 +12,17 @@ from seex.agent import agent_names
 from seex.machine import resolve_precision
 
 
-def test_update_times_every_agent_with_its_phases_peak_and_ratios(tmp_path):
+def test_update_times_every_agent_with_its_phases_and_ratios(tmp_path):
+    # the peak memory (a fresh process per agent) is checked by the rounds' test below
     specs = ["all", "seex:extrinsic", "seex@intrinsic.heads=10"]
     data = run_bench("update.py", tmp_path / "update.json", "--presets", "debug", "--agents",
-                     *specs, "--repeats", "1", "--warmup", "1", "--threads", "1")
+                     *specs, "--repeats", "1", "--warmup", "1", "--threads", "1", "--no-peak")
     assert data["machine"]
     rows = data["results"]["debug"]
     assert set(rows) == {*agent_names(), "seex:extrinsic", "seex@intrinsic.heads=10"}
     for spec, row in rows.items():
-        for key in ("ms_per_update", "ms_world_model", "ms_behavior", "peak_mb"):
+        assert row["peak_mb"] is None, spec
+        for key in ("ms_per_update", "ms_world_model", "ms_behavior"):
             assert positive(row[key]), (spec, key, row[key])
         for key in ("ms_intrinsic", "ms_intrinsic_reward"):
             assert finite(row[key]) and row[key] >= 0, (spec, key, row[key])
@@ -48,12 +50,14 @@ def test_update_agent_specs_and_merging(tmp_path):
     assert update.previous_results(tmp_path / "missing.json", "here") == {}
 
 
-def test_update_rounds_take_medians_and_report_each_rounds_ratio(tmp_path):
+def test_update_rounds_take_medians_and_report_each_rounds_ratio_and_peaks(tmp_path):
     data = run_bench("update.py", tmp_path / "update.json", "--presets", "debug", "--agents",
                      "seex", "dreamer", "--repeats", "1", "--warmup", "1", "--threads", "1",
                      "--rounds", "2")
     rows = data["results"]["debug"]
     assert rows["seex"]["rounds"] == rows["dreamer"]["rounds"] == 2
+    for spec, row in rows.items():  # each measured alone, in a fresh process
+        assert positive(row["peak_mb"]) and row["peak_source"], spec
     spread = data["seex_over_dreamer_rounds"]["debug"]
     assert len(spread) == 2 and spread == sorted(spread) and all(positive(r) for r in spread)
     seex, dreamer = rows["seex"]["ms_per_update"], rows["dreamer"]["ms_per_update"]

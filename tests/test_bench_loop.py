@@ -21,36 +21,40 @@ def test_collect_measures_one_and_two_workers_and_their_ratio(tmp_path):
     assert positive(data["envs2_over_envs1"])
 
 
-def test_pipeline_reports_frames_per_second_and_time_shares(tmp_path):
-    data = run_bench("pipeline.py", tmp_path / "pipeline.json", "--task", "toy_reach",
-                     "--preset", "debug", "--frames", "400", "--log-every", "100",
-                     "--render", "fast", "--threads", "1")
-    row = data["results"]["fast"]
+PIPELINE = ["--task", "toy_reach", "--preset", "debug", "--frames", "400", "--log-every", "100",
+            "--render", "fast", "--threads", "1"]
+
+
+def _check_pipeline_row(row: dict) -> None:
     for key in ("fps", "fps_seeding", "act_share", "env_share", "update_share"):
         assert positive(row[key]), key
     assert finite(row["other_share"])
     assert sum(row[f"{p}_share"] for p in ("act", "env", "update", "other")) == pytest.approx(1)
-    assert data["fps_ratio"] == {}
 
 
-def test_pipeline_measures_a_baseline_commit_from_a_temporary_worktree(tmp_path):
+def test_pipeline_reports_speed_and_shares_and_measures_a_baseline_commit(tmp_path):
+    """One pipeline run with a baseline (the checkout's and the baseline's rows), or, where the
+    baseline commit is not in this checkout's history (a shallow clone), the checkout's alone."""
     baseline = "4876446"  # the first pipeline that logged its speed (make bench's baseline)
     known = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--verify", "--quiet",
                             f"{baseline}^{{commit}}"], capture_output=True, text=True)
     if known.returncode != 0:
-        pytest.skip(f"{baseline} is not in this checkout's history")
+        data = run_bench("pipeline.py", tmp_path / "pipeline.json", *PIPELINE)
+        _check_pipeline_row(data["results"]["fast"])
+        assert data["fps_ratio"] == {}
+        return
     trees = subprocess.run(["git", "-C", str(ROOT), "worktree", "list"], capture_output=True,
                            text=True, check=True).stdout
-    data = run_bench("pipeline.py", tmp_path / "pipeline.json", "--task", "toy_reach",
-                     "--preset", "debug", "--frames", "400", "--log-every", "100",
-                     "--render", "fast", "--threads", "1", "--baseline-commit", baseline)
+    data = run_bench("pipeline.py", tmp_path / "pipeline.json", *PIPELINE,
+                     "--baseline-commit", baseline)
     old, new = data["baseline"]["results"]["fast"], data["results"]["fast"]
+    _check_pipeline_row(new)
     assert data["baseline"]["commit"] == known.stdout.strip()
     assert not Path(old["seex_file"]).is_relative_to(ROOT)  # the worktree's seex ran there
     assert Path(old["seex_file"]).parts[-2:] == ("seex", "__init__.py")
     assert Path(new["seex_file"]) == ROOT / "seex" / "__init__.py"
     for key in ("fps", "act_share", "env_share", "update_share"):
-        assert positive(old[key]) and positive(new[key]), key
+        assert positive(old[key]), key
     assert data["fps_over_baseline"]["fast"] == pytest.approx(new["fps"] / old["fps"])
     assert not Path(old["seex_file"]).exists()  # the worktree is gone...
     assert subprocess.run(["git", "-C", str(ROOT), "worktree", "list"], capture_output=True,
@@ -87,6 +91,15 @@ def test_mix_times_the_four_layouts_of_the_mask_contraction(tmp_path):
     assert all(positive(v) for v in losses.values())
     assert data["losses_autograd_over_fused"]["bf16"] == pytest.approx(
         losses["autograd_bf16"] / losses["fused_bf16"])
+
+
+def test_heads_bench_times_the_fast_and_the_plain_reward_in_imagination(tmp_path):
+    data = run_bench("heads.py", tmp_path / "heads.json", "--preset", "debug", "--starts", "12",
+                     "--repeats", "2")
+    assert data["starts"] == 12 and data["heads"] == 5 and data["horizon"] == 4
+    ms = data["ms_forward_backward"]
+    assert set(ms) == {"plain", "fast"} and all(positive(v) for v in ms.values())
+    assert data["plain_over_fast"] == pytest.approx(ms["plain"] / ms["fast"])
 
 
 def test_disagreement_bench_times_the_three_variants_at_a_preset(tmp_path):

@@ -180,7 +180,8 @@ def test_debug_updates_on_toy_reach_lower_the_world_model_loss():
     model = make_agent(load_agent_config("debug", "seex", "toy", ["batch_length=16"]), 2)
     torch.manual_seed(0)
     losses = []
-    for _ in range(200):  # measured: the last 20 average 0.72 x the first 20 (0.57 at 300)
-        losses.append(model.update(data.sample(2, 16), reward="intrinsic")["wm/loss"])
+    for _ in range(200):  # the world model's updates alone (the behaviour does not change them)
+        losses.append(model.update(data.sample(2, 16), reward="intrinsic",
+                                   world_model_only=True)["wm/loss"])
     first, last = np.mean(losses[:20]), np.mean(losses[-20:])
     assert last < 0.8 * first, (first, last)

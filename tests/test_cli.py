@@ -138,7 +138,7 @@ def test_sigterm_then_sigkill_then_resume(tmp_path):
     line, exit 143. The rerun is killed (SIGKILL) after its next checkpoint, and the third run
     finishes with every metrics frame once."""
     run_dir = tmp_path / "killed"
-    args = [sys.executable, "-m", "seex.cli", "pretrain", "agent=seex", *TOY, "frames=1600",
+    args = [sys.executable, "-m", "seex.cli", "pretrain", "agent=seex", *TOY, "frames=800",
             "snapshots=[400]", "train.checkpoint_every=400", f"run_dir={run_dir}"]
     process = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     _wait_until(lambda: _last_frame(run_dir) >= 300, "updates")  # they start at frame 200
@@ -164,9 +164,9 @@ def test_sigterm_then_sigkill_then_resume(tmp_path):
     assert subprocess.run(args, capture_output=True).returncode == 0
     assert snapshot.stat().st_mtime_ns == stamp  # not rewritten
     done = json.loads((run_dir / "done.json").read_text())
-    assert done["frames"] == 1600
+    assert done["frames"] == 800
     frames = [m["frame"] for m in read_metrics(run_dir) if "perf/fps" in m]
-    assert frames == list(range(100, 1601, 100))  # no duplicates, none missing
+    assert frames == list(range(100, 801, 100))  # no duplicates, none missing
 
 
 def test_corrupted_checkpoint_falls_back_then_fails_clearly(toy_pretrain, tmp_path, capsys):

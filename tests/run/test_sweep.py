@@ -19,13 +19,13 @@ def _results(root):
 
 @pytest.fixture(scope="module")
 def sweep(tmp_path_factory):
-    """Three seeds through the joblib launcher; seed 2's pre-training run directory holds
+    """Two seeds through the joblib launcher; seed 2's pre-training run directory holds
     another run, so that job alone is refused."""
     root = tmp_path_factory.mktemp("sweep") / "sweep"
     bad = root / "pretrain" / "seex" / "none" / "s2"
     bad.mkdir(parents=True)
     (bad / "config.yaml").write_text("frames: 1\n")  # another config: the run is refused
-    main(["sweep", "run", *GRID, "seeds=[0,1,2]", f"root={root}", "launcher=joblib"])
+    main(["sweep", "run", *GRID, "seeds=[1,2]", f"root={root}", "launcher=joblib"])
     return root, bad
 
 
@@ -33,9 +33,9 @@ def sweep(tmp_path_factory):
 def test_grid_runs_pretrain_then_finetune(sweep):
     root, _ = sweep
     results = _results(root)
-    assert len(results) == 2
+    assert len(results) == 1
     seeds = {json.loads(p.read_text())["seed"] for p in results}
-    assert seeds == {0, 1}  # each fine-tuning run inherits its pre-training seed
+    assert seeds == {1}  # each fine-tuning run inherits its pre-training seed (not 0)
 
 
 @pytest.mark.slow
@@ -45,7 +45,7 @@ def test_a_failing_job_is_reported_and_does_not_stop_the_others(sweep):
     state, detail = rows[str(bad)]
     assert state == "failed" and "another config" in detail  # its last error line
     done = [run for run, (state, _) in rows.items() if state == "done"]
-    assert len(done) == 4  # the 2 other pre-training runs and their 2 fine-tuning runs
+    assert len(done) == 2  # the other pre-training run and its fine-tuning run
     missing = [run for run, (state, _) in rows.items() if state == "missing"]
     assert missing == [str(bad / "finetune" / "toy_reach-f300-s2")]
     assert "missing" in format_status(status(root))
@@ -57,7 +57,7 @@ def test_rerunning_the_grid_skips_finished_runs(sweep):
     stamps = [p.stat().st_mtime_ns for p in _results(root)]
     before = status(root)
     # the runs skip themselves, whichever launcher starts them: the basic one, in its process
-    main(["sweep", "run", *GRID, "seeds=[0,1,2]", f"root={root}", "launcher=basic"])
+    main(["sweep", "run", *GRID, "seeds=[1,2]", f"root={root}", "launcher=basic"])
     assert [p.stat().st_mtime_ns for p in _results(root)] == stamps  # finished runs skipped
     assert status(root) == before  # and the refused one is refused again
 

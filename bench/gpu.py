@@ -57,6 +57,8 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--repeats", type=int, default=10, help="timed updates per agent")
     parser.add_argument("--warmup", type=int, default=3, help="untimed updates first")
     parser.add_argument("--threads", type=int, default=4, help="torch CPU threads")
+    parser.add_argument("--peak", action=argparse.BooleanOptionalAction, default=True,
+                        help="measure each agent's peak memory in a process of its own")
     parser.add_argument("--task", default="walker_stand", help="pre-training task")
     parser.add_argument("--frames", type=int, default=6000, help="pre-training frames (the "
                         "first quarter are seed frames)")
@@ -90,7 +92,7 @@ def time_updates(args: argparse.Namespace, folder: Path) -> dict:
     return update.main(["--presets", args.preset, "--agents", *args.agents,
                         "--device", args.device, "--repeats", str(args.repeats),
                         "--warmup", str(args.warmup), "--threads", str(args.threads),
-                        "--out", str(folder / "update.json"),
+                        "--out", str(folder / "update.json"), *([] if args.peak else ["--no-peak"]),
                         f"precision={args.precision}", *args.overrides])
 
 

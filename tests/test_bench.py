@@ -89,13 +89,14 @@ def test_gpu_bench_cpu_path_times_the_updates_and_a_pretraining_with_workers(tmp
     data = run_bench("gpu.py", tmp_path / "gpu.json", "--device", "cpu", "--preset", "debug",
                      "--task", "toy_reach", "--frames", "400", "--log-every", "100",
                      "--render", "fast", "--repeats", "1", "--warmup", "1", "--threads", "1",
-                     timeout=300)
+                     "--no-peak", timeout=300)  # the peaks: the update benchmark's own test
     assert data["device_name"] and data["device"] == "cpu"
     rows = data["update"]["results"]["debug"]
     assert set(rows) == {"seex", "dreamer", "plan2explore"}
     for spec, row in rows.items():
         assert row["precision"] == resolve_precision("auto", "cpu")[0], spec  # never "auto"
-        for key in ("ms_per_update", "ms_world_model", "ms_behavior", "peak_mb"):
+        assert row["peak_mb"] is None, spec
+        for key in ("ms_per_update", "ms_world_model", "ms_behavior"):
             assert positive(row[key]), (spec, key, row[key])
     assert positive(data["update"]["seex_over_dreamer"]["debug"])
     assert positive(data["update"]["seex_over_plan2explore"]["debug"])

@@ -76,6 +76,11 @@ bench: setup
 	$(BIN)/python bench/mix.py --threads $(BENCH_THREADS)
 	$(BIN)/python bench/decoder.py --threads $(BENCH_THREADS)
 	$(BIN)/python bench/disagreement.py --threads $(BENCH_THREADS)
+	$(BIN)/python bench/heads.py --threads $(BENCH_THREADS)
+	@if [ -n "$(REFERENCE)" ]; then $(BIN)/python bench/update.py --presets paper \
+	  --agents plan2explore seex --reference $(REFERENCE) --threads 2 --repeats 1 --warmup 1 \
+	  --no-peak --out bench/results/update_paper_reference.json; \
+	else echo "REFERENCE=<a checkout of mazpie/mastering-urlb> also times the reference's update"; fi
 
 # On a machine with a CUDA GPU (a few minutes): the paper preset's update of SeeX, Dreamer and
 # Plan2Explore in bf16 and a short SeeX pre-training with environment workers; writes

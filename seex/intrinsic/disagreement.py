@@ -307,10 +307,12 @@ class Disagreement(nn.Module):
     def fast(self, imagined: Imagined) -> bool:
         """Whether :meth:`reward` takes imagination's fast path (:func:`frozen_reward`): the
         heads frozen (behaviour learning, :func:`~seex.nets.optim.frozen`) and ReLU, no
-        autocast, ``H ≥ 2`` and a one-hot ``stoch``; index 0 of the states is the
-        gradient-stopped start (:meth:`~seex.behavior.ActorCritic.update`'s contract)."""
+        autocast, ``H ≥ 2`` and a one-hot ``stoch``, :meth:`predict` not overridden; index 0
+        of the states is the gradient-stopped start (:meth:`~seex.behavior.ActorCritic.update`'s
+        contract)."""
         endo = imagined.endo
-        return (self.heads.activation is nn.functional.relu and imagined.action.shape[1] >= 2
+        return (type(self).predict is Disagreement.predict
+                and self.heads.activation is nn.functional.relu and imagined.action.shape[1] >= 2
                 and not any(p.requires_grad for p in self.heads.parameters())
                 and not torch.is_autocast_enabled(endo.deter.device.type)
                 and bool(is_one_hot(endo.stoch)))

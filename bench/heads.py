@@ -85,8 +85,11 @@ def main(argv: list[str] | None = None) -> dict:
                                                             retain_graph=True)
     torch.testing.assert_close(results[True][0], results[False][0], rtol=1e-4, atol=1e-7)
     for got, expected in zip(results[True][1], results[False][1], strict=True):
-        scale = float(expected.abs().max())  # a ReLU at its kink may flip: within 1e-3 of it
-        torch.testing.assert_close(got, expected, rtol=1e-3, atol=1e-3 * scale)
+        # a hidden unit at its ReLU's kink may fall on the other side in one of the two (its
+        # pre-activation rounded differently): a few entries then differ by that unit's share,
+        # so the gradients are compared as wholes
+        error = float((got - expected).norm() / expected.norm())
+        assert error < 1e-4, f"gradients differ: relative error {error:.2e}"
 
     def both(fast: bool) -> None:
         torch.autograd.grad((reward(agent, imagined, fast) * upstream).sum(), leaves,

@@ -12,15 +12,17 @@ from seex.agent import agent_names
 from seex.machine import resolve_precision
 
 
-def test_update_times_every_agent_with_its_phases_peak_and_ratios(tmp_path):
+def test_update_times_every_agent_with_its_phases_and_ratios(tmp_path):
+    # the peak memory (a fresh process per agent) is checked by the rounds' test below
     specs = ["all", "seex:extrinsic", "seex@intrinsic.heads=10"]
     data = run_bench("update.py", tmp_path / "update.json", "--presets", "debug", "--agents",
-                     *specs, "--repeats", "1", "--warmup", "1", "--threads", "1")
+                     *specs, "--repeats", "1", "--warmup", "1", "--threads", "1", "--no-peak")
     assert data["machine"]
     rows = data["results"]["debug"]
     assert set(rows) == {*agent_names(), "seex:extrinsic", "seex@intrinsic.heads=10"}
     for spec, row in rows.items():
-        for key in ("ms_per_update", "ms_world_model", "ms_behavior", "peak_mb"):
+        assert row["peak_mb"] is None, spec
+        for key in ("ms_per_update", "ms_world_model", "ms_behavior"):
             assert positive(row[key]), (spec, key, row[key])
         for key in ("ms_intrinsic", "ms_intrinsic_reward"):
             assert finite(row[key]) and row[key] >= 0, (spec, key, row[key])
@@ -48,12 +50,14 @@ def test_update_agent_specs_and_merging(tmp_path):
     assert update.previous_results(tmp_path / "missing.json", "here") == {}
 
 
-def test_update_rounds_take_medians_and_report_each_rounds_ratio(tmp_path):
+def test_update_rounds_take_medians_and_report_each_rounds_ratio_and_peaks(tmp_path):
     data = run_bench("update.py", tmp_path / "update.json", "--presets", "debug", "--agents",
                      "seex", "dreamer", "--repeats", "1", "--warmup", "1", "--threads", "1",
                      "--rounds", "2")
     rows = data["results"]["debug"]
     assert rows["seex"]["rounds"] == rows["dreamer"]["rounds"] == 2
+    for spec, row in rows.items():  # each measured alone, in a fresh process
+        assert positive(row["peak_mb"]) and row["peak_source"], spec
     spread = data["seex_over_dreamer_rounds"]["debug"]
     assert len(spread) == 2 and spread == sorted(spread) and all(positive(r) for r in spread)
     seex, dreamer = rows["seex"]["ms_per_update"], rows["dreamer"]["ms_per_update"]
@@ -85,13 +89,14 @@ def test_gpu_bench_cpu_path_times_the_updates_and_a_pretraining_with_workers(tmp
     data = run_bench("gpu.py", tmp_path / "gpu.json", "--device", "cpu", "--preset", "debug",
                      "--task", "toy_reach", "--frames", "400", "--log-every", "100",
                      "--render", "fast", "--repeats", "1", "--warmup", "1", "--threads", "1",
-                     timeout=300)
+                     "--no-peak", timeout=300)  # the peaks: the update benchmark's own test
     assert data["device_name"] and data["device"] == "cpu"
     rows = data["update"]["results"]["debug"]
     assert set(rows) == {"seex", "dreamer", "plan2explore"}
     for spec, row in rows.items():
         assert row["precision"] == resolve_precision("auto", "cpu")[0], spec  # never "auto"
-        for key in ("ms_per_update", "ms_world_model", "ms_behavior", "peak_mb"):
+        assert row["peak_mb"] is None, spec
+        for key in ("ms_per_update", "ms_world_model", "ms_behavior"):
             assert positive(row[key]), (spec, key, row[key])
     assert positive(data["update"]["seex_over_dreamer"]["debug"])
     assert positive(data["update"]["seex_over_plan2explore"]["debug"])
@@ -114,3 +119,45 @@ def test_gpu_bench_refuses_cuda_without_a_gpu(tmp_path, monkeypatch):
         gpu.main(["--out", str(tmp_path / "gpu.json")])
     assert not (tmp_path / "gpu.json").exists()
     assert gpu.slug("NVIDIA H100 80GB HBM3") == "nvidia-h100-80gb-hbm3"
+
+
+def test_update_times_the_reference_by_its_own_phases(monkeypatch):
+    update = bench_module("update")
+    assert update.parse(["--reference", "ref"]).agents[-1] == "reference:plan2explore"
+    assert update.parse(["--agents", "seex", "reference:dreamer", "--reference", "ref"]
+                        ).agents == ["seex", "reference:dreamer"]
+    with pytest.raises(SystemExit):
+        update.parse(["--agents", "reference:plan2explore"])  # needs --reference DIR
+    calls = []
+
+    class Part:
+        def __init__(self, name):
+            self.name = name
+
+        def update(self, *args, **kwargs):
+            calls.append(self.name)
+            if self.name == "behavior":
+                kwargs["reward_fn"]()  # labels imagination inside its behaviour phase
+
+    class FakeReference:  # the methods of URLB-pixels' Plan2Explore that are its phases
+        wm, _task_behavior = Part("world_model"), Part("behavior")
+
+        def update_disagreement(self):
+            calls.append("intrinsic")
+
+        def compute_intr_reward(self):
+            calls.append("intrinsic_reward")
+
+        def update(self, batch, step):
+            print("Found 1 model parameters.")  # silenced
+            self.wm.update(batch)
+            self.update_disagreement()
+            self._task_behavior.update(reward_fn=self.compute_intr_reward)
+
+    agent = update.Reference(FakeReference())
+    times = update.timed_update(agent, {}, "intrinsic")
+    assert calls == ["world_model", "intrinsic", "behavior", "intrinsic_reward"]
+    assert all(times[name] > 0 for name in ("total", *update.PHASES, "intrinsic_reward"))
+    assert agent.updates == 1
+    assert "update" not in vars(agent.agent.wm)  # the timers are gone afterwards
+    assert "compute_intr_reward" not in vars(agent.agent)

@@ -200,7 +200,8 @@ def probe(run_dir: Path, starts: int = 16, seed: int = 0) -> dict[str, float]:
     generator = torch.Generator().manual_seed(seed)
     replay = Replay(run_dir / "replay", length=agent.config.batch_length, seed=seed)
     horizon = agent.config.behavior.horizon
-    with torch.no_grad():
+    with torch.no_grad(), torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)  # the latents' and the actor's samples: the same every call
         data = agent.prepare(replay.sample(starts))
         post = agent.world_model.loss(data, False, int(agent.updates)).observed["endo"].post
         start = {"endo": post.flatten()}

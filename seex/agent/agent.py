@@ -31,7 +31,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from seex.agent.config import AgentConfig
+from seex.agent.config import AgentConfig, check_one_branch
 from seex.behavior.actor_critic import ActorCritic, with_skill
 from seex.behavior.returns import StreamNorm
 from seex.errors import SeexError
@@ -93,6 +93,8 @@ class Agent(nn.Module):
         if self.both and not isinstance(self.world_model, SeparatedWorldModel):
             raise SeexError(f"policy_input=both needs the separated world model; agent "
                             f"{config.name!r} uses the one-branch one")
+        if not isinstance(self.world_model, SeparatedWorldModel):  # plug-ins as built-ins
+            check_one_branch(config.name, config.world_model)
         intrinsic = registry.plugin_class(config.name)
         kind = getattr(intrinsic, "skill_kind", None)  # DIAYN, APS: skill-conditioned
         self.skills = (Skills(kind, config.intrinsic.skills, config.intrinsic.skill_every)

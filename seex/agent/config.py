@@ -74,12 +74,30 @@ class AgentConfig:
         check_choice("precision", self.precision, PRECISIONS)
         check_choice("policy_input", self.policy_input, POLICY_INPUTS)
         builtin = self.name == registry.DREAMER or self.name in registry.BUILTIN
-        if self.policy_input == "both" and builtin and self.name not in registry.SEPARATED:
-            raise SeexError("policy_input=both needs the separated world model (name=seex)")
+        if builtin and self.name not in registry.SEPARATED:
+            if self.policy_input == "both":
+                raise SeexError("policy_input=both needs the separated world model (name=seex)")
+            check_one_branch(self.name, self.world_model)
 
     def exo_rec_alpha(self) -> float:
         """α of Exo-Rec: ``world_model.exo_rec_scale`` or, if null, the domain's value."""
         return self.world_model.exo_rec_alpha(self.domain)
+
+
+#: World-model terms only the separated world model has (the one-branch one would ignore them).
+SEPARATED_TERMS = ("mask_action_scale", "exo_adversary_scale", "endo_rec_scale",
+                   "contingency_scale")
+
+
+def check_one_branch(name: str, world_model: WorldModelConfig) -> None:
+    """Refuse the separated model's terms (``ablation=exclusive`` / ``contingency``) for a
+    method with the one-branch world model, where they would silently do nothing."""
+    found = [key for key in SEPARATED_TERMS if getattr(world_model, key) > 0]
+    if found:
+        terms = ", ".join(f"world_model.{key}" for key in found)
+        raise SeexError(f"{terms} > 0 needs the separated world model, and agent {name!r} uses "
+                        "the one-branch one: use agent=seex, or drop the ablation that sets "
+                        "them (exclusive, contingency)")
 
 
 #: The config groups that set agent options, as the commands' defaults lists name them.

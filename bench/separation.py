@@ -61,7 +61,8 @@ from seex.envs import domain_of, make_env
 EXTRA_METRICS = ("wm/inverse", "wm/action_nats", "wm/mask_action_gate", "wm/mask_action",
                  "wm/mask_action_unweighted", "wm/mask_action_target", "wm/endo_rec",
                  "wm/exo_adversary_r2", "wm/contingency", "wm/contingency_mask",
-                 "wm/contingency_target", "wm/contingency_changed")
+                 "wm/contingency_target", "wm/contingency_changed",
+                 "wm/contingency_information", "wm/contingency_gate")
 # the contingency head's score on the agent / look-alike (printed when the model has one)
 CONTINGENCY_COLUMNS = {"contingency_expected_agent": "cE_ag",
                        "contingency_expected_lookalike": "cE_la",

@@ -2,15 +2,20 @@
 
 import math
 
+import numpy as np
 import pytest
 import torch
+from torch import nn
 
 from seex.agent import load_agent_config, make_agent
+from seex.analysis.separation import contingency_scores
 from seex.errors import SeexError
 from seex.world_model.contingency import (
+    Contingency,
     ContingencyHead,
     action_spread,
     head_nll,
+    marginal_nll,
     mask_loss,
     score,
     transitions,
@@ -20,7 +25,8 @@ from tests.test_world_model import ACTIONS, fake_batch
 
 torch.set_num_threads(1)
 CONTINGENCY = ["world_model.contingency_scale=1", "world_model.contingency_mask_scale=1",
-               "world_model.contingency_threshold=-100"]  # every changed pixel labelled 1
+               "world_model.contingency_threshold=-100",  # every changed pixel labelled 1
+               "world_model.contingency_gate=0"]  # the mask term on from update 0
 
 
 def _touched(module):
@@ -37,14 +43,30 @@ def _parts(wm, batch):
 def test_head_nll_trains_only_the_head():
     wm = model(*CONTINGENCY)
     batch = data()
-    losses, scales, metrics = wm.contingency.losses(batch.image, batch.action, batch.is_first,
+    image = batch.image.clone().requires_grad_(True)  # g's input: it must get no gradient
+    losses, scales, metrics = wm.contingency.losses(image, batch.action, batch.is_first,
                                                     _parts(wm, batch))
     assert scales == {"wm/contingency": 1.0, "wm/contingency_mask": 1.0}
     losses["wm/contingency"].backward()
     assert _touched(wm.contingency.head)
+    assert image.grad is None  # g reads the frames detached
     for name, child in wm.named_children():
         if name != "contingency":
             assert not _touched(child), name
+
+
+def test_g_learns_from_its_own_nll_alone():
+    """Through the whole world-model loss g gets exactly the gradient of ``wm/contingency``:
+    neither the mask term (its label) nor any other term reaches g."""
+    wm = model(*CONTINGENCY)
+    torch.manual_seed(1)
+    output = wm.loss(data(), use_reward=False)
+    assert output.scales["wm/contingency_mask"] == 1.0
+    head = list(wm.contingency.head.parameters())
+    alone = torch.autograd.grad(output.losses["wm/contingency"], head, retain_graph=True)
+    total = sum(output.scales[k] * v for k, v in output.losses.items())
+    for found, expected in zip(torch.autograd.grad(total, head), alone, strict=True):
+        torch.testing.assert_close(found, expected)
 
 
 def test_mask_term_reaches_the_mask_path_only():
@@ -54,7 +76,6 @@ def test_mask_term_reaches_the_mask_path_only():
                                                _parts(wm, batch))
     assert float(metrics["wm/contingency_target"]) == 1.0  # τ_c = -100: all changed pixels
     losses["wm/contingency_mask"].backward()
-    assert not _touched(wm.contingency)  # the target carries no gradient into g
     assert wm.mixer.conv.weight.grad.abs().sum() > 0
     for branch in (wm.endo, wm.exo):  # the mask-logit channels learn, the image channels not
         bias = branch.decoder.net[-1].bias.grad
@@ -156,6 +177,41 @@ def test_head_learns_a_high_score_where_the_action_moves_things_and_none_elsewhe
         assert on > 1.5 and abs(off) < 0.3, (kind, on, off)  # the preset labels c > 0.5
 
 
+def test_marginal_nll_is_the_nll_of_the_batch_gaussian():
+    action = torch.randn(4, 50, ACTIONS) * torch.tensor([0.5, 2.0])
+    inside = torch.ones(4, 50)
+    average, variance = action_spread(action, inside)
+    nll = -torch.distributions.Normal(average, variance.sqrt()).log_prob(action).sum(-1).mean()
+    torch.testing.assert_close(marginal_nll(variance), nll)
+
+
+def test_mask_term_is_gated_until_g_beats_the_batch_marginal():
+    """An untrained g is no better than the marginal: the gate is shut (scale 0, whatever the
+    labels); once g predicts the actions where they move things, it opens."""
+    torch.manual_seed(0)
+    generator = torch.Generator().manual_seed(0)
+    term = Contingency(ACTIONS, 32, 1.0, 1.0, 0.5, 0.01, "expected", gate_nats=0.1)
+    logit = torch.zeros(32, 1, 3, SIZE, SIZE)
+
+    def gated():
+        image, action, is_first = _pairs(32, generator)
+        _, scales, metrics = term.losses(image, action, is_first, logit)
+        assert scales["wm/contingency_mask"] == float(metrics["wm/contingency_gate"])
+        return float(metrics["wm/contingency_gate"]), float(metrics["wm/contingency_information"])
+
+    shut, information = gated()
+    assert shut == 0.0 and information < 0.05, information
+    optimiser = torch.optim.Adam(term.parameters(), 3e-3)
+    for _ in range(150):
+        now, before, taken, inside = transitions(*_pairs(8, generator))
+        loss = head_nll(*term.head(now, before), taken, inside)
+        optimiser.zero_grad()
+        loss.backward()
+        optimiser.step()
+    opened, information = gated()
+    assert opened == 1.0 and information > 0.1, information
+
+
 # ---------------------------------------------------------------------------- configuration
 def test_contingency_loss_keys_and_scales():
     wm = model(*CONTINGENCY)
@@ -178,11 +234,106 @@ def test_contingency_preset_and_bad_settings():
         load_agent_config("debug", "seex", "toy", ["world_model.contingency_mask_scale=1"])
     with pytest.raises(SeexError, match="contingency_score"):
         load_agent_config("debug", "seex", "toy", ["world_model.contingency_score=mean"])
+    for bad in ("contingency_width=0", "contingency_change=-0.1", "contingency_scale=-1",
+                "contingency_mask_scale=-1", "contingency_gate=-1"):
+        with pytest.raises(SeexError, match=bad.split("=")[0]):
+            load_agent_config("debug", "seex", "toy", [f"world_model.{bad}"])
+    with pytest.raises(SeexError, match="contingency_score"):
+        Contingency(ACTIONS, 8, 1.0, 1.0, 0.5, 0.05, "mean")
+    with pytest.raises(SeexError, match="contingency_score"):
+        score(*torch.zeros(2, 1, 1, ACTIONS, 2, 2), torch.zeros(1, 1, ACTIONS),
+              torch.ones(1, 1), "mean")
+
+
+@pytest.mark.parametrize("ablation", ["contingency", "exclusive"])
+@pytest.mark.parametrize("agent", ["dreamer", "plan2explore"])
+def test_separation_ablations_need_the_separated_world_model(agent, ablation):
+    with pytest.raises(SeexError, match="separated world model.*agent=seex"):
+        load_agent_config("debug", agent, "toy", ablation=ablation)
 
 
 def test_contingency_agent_updates_and_stays_finite():
-    agent = make_agent(load_agent_config("debug", "seex", "toy", CONTINGENCY[:2]), ACTIONS)
+    gated = make_agent(load_agent_config("debug", "seex", "toy", CONTINGENCY[:2]), ACTIONS)
+    metrics = gated.update(fake_batch(2, 8, 0), reward="intrinsic")
+    assert metrics["wm/contingency_gate"] == 0.0  # an untrained g: the mask term is shut
+    on = CONTINGENCY[:2] + CONTINGENCY[3:]
+    agent = make_agent(load_agent_config("debug", "seex", "toy", on), ACTIONS)
     for seed in range(2):
         metrics = agent.update(fake_batch(2, 8, seed), reward="intrinsic")
         assert all(torch.isfinite(torch.tensor(v)) for v in metrics.values())
-        assert "wm/contingency_mask" in metrics
+        assert "wm/contingency_mask" in metrics and metrics["wm/contingency_gate"] == 1.0
+
+
+# ------------------------------------------------------------------------------- evaluation
+def _episodes():
+    """Two hand-made episodes of 5 frames: rows 0-7 flip between black and white every frame
+    (the only changed pixels), the rest is grey; the agent is columns 0-15, the look-alike
+    columns 40-47; the second episode's actions spread 5 × wider than the first's."""
+    found = []
+    rng = np.random.default_rng(0)
+    for width in (0.2, 1.0):
+        image = np.full((5, 64, 64, 3), 128, np.uint8)
+        image[1::2, :8] = 255
+        image[0::2, :8] = 0
+        action = (rng.uniform(-width, width, (5, ACTIONS))).astype(np.float32)
+        action[0] = 0.0
+        agent, lookalike = np.zeros((5, 64, 64), bool), np.zeros((5, 64, 64), bool)
+        agent[:, :, :16], lookalike[:, :, 40:48] = True, True
+        found.append({"image": image, "action": action, "reward": np.zeros(5, np.float32),
+                      "is_first": np.arange(5) == 0, "is_terminal": np.zeros(5, bool),
+                      "agent_mask": agent, "distractor_mask": lookalike})
+    return found
+
+
+class _SpreadHead(nn.Module):
+    """A stand-in g: predicts the pooled spread of the episodes' actions at every pixel,
+    ``narrower`` nats narrower (per action dimension) on columns 0-31."""
+
+    def __init__(self, episodes, narrower=0.0):
+        super().__init__()
+        taken = torch.from_numpy(np.concatenate([e["action"][1:] for e in episodes]))
+        self.average, variance = action_spread(taken[None], torch.ones(1, len(taken)))
+        self.log_std = 0.5 * torch.log(variance)
+        self.narrower = narrower
+
+    def forward(self, image, previous):
+        shape = (*image.shape[:-3], ACTIONS, *image.shape[-2:])
+        log_std = self.log_std[:, None, None].expand(shape).clone()
+        log_std[..., :32] -= self.narrower
+        return self.average[:, None, None].expand(shape), log_std
+
+
+def _scores(episodes, head=None, *overrides):
+    agent = make_agent(load_agent_config("debug", "seex", "toy", [*CONTINGENCY[:2],
+                                                                   *overrides]), ACTIONS)
+    if head is not None:
+        agent.world_model.contingency.head = head
+    return contingency_scores(agent, episodes)
+
+
+def test_contingency_scores_of_a_head_at_the_pooled_spread_are_zero():
+    episodes = _episodes()
+    scores = _scores(episodes, _SpreadHead(episodes))
+    assert set(scores) == {f"contingency_{k}_{r}" for k in ("expected", "pointwise", "target")
+                           for r in ("agent", "lookalike", "rest")}
+    for key, value in scores.items():  # against each episode's own spread they would not be
+        assert value == pytest.approx(0.0, abs=1e-5), key
+
+
+def test_contingency_scores_under_zero_actions_are_zero():
+    torch.manual_seed(0)
+    scores = _scores(_episodes(), None, "world_model.zero_actions=true",
+                     "world_model.contingency_threshold=-100")
+    assert scores and all(value == 0.0 for value in scores.values()), scores
+
+
+def test_contingency_scores_and_targets_of_a_hand_labelled_case():
+    """g 1 nat narrower per dimension on columns 0-31: c = 2 nats there (τ_c = 0.5), 0 on
+    the rest; the changed pixels are rows 0-7."""
+    episodes = _episodes()
+    scores = _scores(episodes, _SpreadHead(episodes, narrower=1.0))
+    rest = 16 / 40  # of the rest's 40 columns (16-39, 48-63), 16-31 are labelled
+    expected = {"expected_agent": 2.0, "expected_lookalike": 0.0, "expected_rest": 2.0 * rest,
+                "target_agent": 1.0, "target_lookalike": 0.0, "target_rest": rest}
+    for key, value in expected.items():
+        assert scores[f"contingency_{key}"] == pytest.approx(value, abs=1e-5), key

@@ -32,7 +32,13 @@ import numpy as np
 import torch
 
 from seex.nets.distributions import categorical_kl
-from seex.world_model.contingency import SCORES, changed_pixels, score, transitions
+from seex.world_model.contingency import (
+    SCORES,
+    action_spread,
+    changed_pixels,
+    score,
+    transitions,
+)
 from seex.world_model.data import Batch
 
 TRAIN_KEYS = ("image", "action", "reward", "is_first", "is_terminal")
@@ -295,22 +301,27 @@ def contingency_scores(agent: Any, rollouts: list[dict[str, np.ndarray]]) -> dic
     with their predecessors): ``contingency_expected_<R>`` and ``contingency_pointwise_<R>``,
     the mean of each score (``seex.world_model.contingency.score``, nats) over the region's
     pixels, and ``contingency_target_<R>``, the share of the region's changed pixels that the
-    model's own score labels endogenous. With the actions as the world model sees them (zeros
-    under ``world_model.zero_actions``). Evaluation only.
+    model's own score labels endogenous. Every episode is scored against the spread of the
+    actions pooled over all the rollouts (as training scores a batch of many episodes against
+    the batch's spread), not against its own. With the actions as the world model sees them
+    (zeros under ``world_model.zero_actions``). Evaluation only.
     """
     world_model = agent.world_model
     term = getattr(world_model, "contingency", None)
     if term is None:
         return {}
-    sums: dict[str, float] = {}
+    pairs = []
     for episode in rollouts:
         data: Batch = agent.prepare(episode_batch(episode))
-        now, before, taken, inside = transitions(data.image, world_model.seen_actions(data),
-                                                 data.is_first)
+        pairs.append(transitions(data.image, world_model.seen_actions(data), data.is_first))
+    taken = torch.cat([p[2][p[3] > 0] for p in pairs])  # [M, A]: every pair inside an episode
+    spread = action_spread(taken[None], torch.ones(1, len(taken), device=taken.device))
+    sums: dict[str, float] = {}
+    for episode, (now, before, taken, inside) in zip(rollouts, pairs, strict=True):
         with agent.autocast():
             mean, log_std = term.head(now, before)
-        values = {kind: score(mean, log_std, taken, inside, kind) for kind in SCORES}
-        labelled = term.label(values[term.kind], taken, inside)[0].cpu().bool()
+        values = {kind: score(mean, log_std, taken, inside, kind, spread) for kind in SCORES}
+        labelled = term.label(values[term.kind], spread[1])[0].cpu().bool()
         values = {kind: value[0].cpu() for kind, value in values.items()}
         changed = changed_pixels(now, before, term.change)[0].cpu()
         for name, region in truth_regions(episode).items():

@@ -105,6 +105,10 @@ class WorldModelConfig:
         "expected", "g's per-pixel score c: 'expected' = ½ ln(σ̄²/σ_p²), 'pointwise' = "
         "ln N(a; μ_p, σ_p) - ln N(a; ā, σ̄) for the action taken (nats, summed over action "
         "dims)")
+    contingency_gate: float = opt(
+        0.05, "nats per pixel by which g's NLL must beat the batch marginal's, Σ_d ½ ln(2πe "
+        "σ̄²_d), for wm/contingency_mask to be fully on; it is off below half this value (an "
+        "untrained g labels every changed pixel 0); 0 = always on")
     reward_scale: float = opt(1.0, "weight of the reward loss (when a reward is learned)")
     reward_layers: int = opt(4, "hidden layers of the reward head")
     reward_units: int = opt(400, "hidden width of the reward head")
@@ -116,12 +120,26 @@ class WorldModelConfig:
                             f"{self.mask_action_steps}")
         check_choice("world_model.contingency_score", self.contingency_score,
                      CONTINGENCY_SCORES)
-        if self.contingency_mask_scale > 0 and self.contingency_scale <= 0:
-            raise SeexError("world_model.contingency_mask_scale needs the contingency head: "
-                            "set world_model.contingency_scale > 0")
+        self.check_contingency()
         if self.mask_action_temperature <= 0 or self.mask_action_gate < 0:
             raise SeexError("world_model.mask_action_temperature must be > 0 and "
                             "world_model.mask_action_gate >= 0")
+
+    def check_contingency(self) -> None:
+        """The contingency options' ranges (:mod:`seex.world_model.contingency`)."""
+        zero = {"contingency_scale": "0 = off", "contingency_mask_scale": "0 = off",
+                "contingency_change": "0 = every pixel that changed at all",
+                "contingency_gate": "0 = always on"}
+        for name, meaning in zero.items():
+            if getattr(self, name) < 0:
+                raise SeexError(f"world_model.{name} must be >= 0 ({meaning}), got "
+                                f"{getattr(self, name)}")
+        if self.contingency_width < 1:
+            raise SeexError("world_model.contingency_width (g's hidden channels) must be at "
+                            f"least 1, got {self.contingency_width}")
+        if self.contingency_mask_scale > 0 and self.contingency_scale <= 0:
+            raise SeexError("world_model.contingency_mask_scale needs the contingency head: "
+                            "set world_model.contingency_scale > 0")
 
     def exo_rec_alpha(self, domain: str) -> float:
         """α of Exo-Rec: ``exo_rec_scale`` or, if null, the domain's value."""

@@ -14,10 +14,20 @@ action that led to the frame, ``N(a_{t-1}; μ_p, σ_p)`` per action dimension:
   on the pixels that changed between the frames (``max_c |o_t - o_{t-1}| > δ``) and nowhere else:
   ``Σ_{changed p} Σ_c BCE(m_{p,c}, y_p)`` per frame, averaged over the transitions. Summed, not
   averaged, over the channels: the reconstruction's pull on one channel's mask logit is
-  ``(o - ô)(ô⁺ - ô⁻) m(1 - m) ≤ ¼`` for images in [-½, ½], the BCE's is ``scale · |m - y|``, so
-  at scale 1 the label wins on every pixel where the mask is on the wrong side of ½. On the
-  pixels that did not change the reconstruction alone decides (the decoders carry the label
-  over a disc's uniform interior).
+  ``(o - ô)(ô⁺ - ô⁻) m(1 - m)``, at most ``1 · 1 · ¼ = ¼`` while the images and both decoders'
+  outputs lie in [-½, ½] (the decoders are not bounded: an output outside that range can pull
+  harder), the BCE's is ``scale · |m - y|``, so at scale 1 the label wins on every pixel where
+  the mask is on the wrong side of ½ under that assumption. On the pixels that did not change
+  the reconstruction alone decides (the decoders carry the label over a disc's uniform
+  interior).
+
+  The term is gated (``wm/contingency_gate``, no gradient, as ``wm/mask_action`` is gated on the
+  actions' information): an untrained ``g`` scores below ``τ_c`` everywhere, so its label is 0
+  on every changed pixel and, from update 0, would drive the mask to 0 before ``g`` knows
+  anything. The gate reads ``g``'s information on the batch (``wm/contingency_information``):
+  the batch marginal's NLL ``Σ_d ½ ln(2πe σ̄²_d)`` minus ``g``'s NLL (``wm/contingency``), nats
+  per pixel; the term is off below half of ``world_model.contingency_gate``, fully on from it,
+  linear between (always on at 0).
 
 The score ``c_p`` (nats, summed over the action dimensions whose batch variance ``σ̄²_d`` exceeds
 :data:`MIN_VARIANCE`; 0 where none does) is one of:
@@ -44,7 +54,9 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from seex.errors import SeexError
 from seex.world_model.config import CONTINGENCY_SCORES as SCORES
+from seex.world_model.exclusive import gate
 
 #: Range of ``g``'s log standard deviation (a smooth squashing of its output into it).
 LOG_STD_RANGE = (-5.0, 1.0)
@@ -66,10 +78,10 @@ class ContingencyHead(nn.Module):
         self.net = nn.Sequential(nn.Conv2d(6, width, 3, padding=1), nn.ELU(),
                                  nn.Conv2d(width, width, 3, padding=1), nn.ELU(),
                                  nn.Conv2d(width, 2 * action_size, 3, padding=1))
-        with torch.no_grad():  # start at the spread of uniform actions, σ = ½ (not overconfident)
-            low, high = LOG_STD_RANGE
-            last = self.net[-1]
-            last.bias[action_size:] = math.log((math.log(0.5) - low) / (high - math.log(0.5)))
+        with torch.no_grad():  # start at σ = ½, near the spread of uniform actions on
+            low, high = LOG_STD_RANGE  # [-1, 1] (1/√3 ≈ 0.58): not overconfident
+            start = math.log(0.5)
+            self.net[-1].bias[action_size:] = math.log((start - low) / (high - start))
 
     def forward(self, image: Tensor, previous: Tensor) -> tuple[Tensor, Tensor]:
         """Frames ``o_t`` and ``o_{t-1}`` ``[..., 3, H, W]`` → ``(mean, log_std)``
@@ -121,8 +133,15 @@ def head_nll(mean: Tensor, log_std: Tensor, action: Tensor, inside: Tensor) -> T
     return (nll * inside).sum() / inside.sum().clamp(min=1.0)
 
 
+def marginal_nll(variance: Tensor) -> Tensor:
+    """``Σ_d ½ ln(2πe σ̄²_d)``: the NLL of the actions under the batch marginal ``N(ā, σ̄)``
+    (``variance [A]``, clamped at :data:`MIN_VARIANCE`), the NLL a ``g`` that reads nothing
+    from the pixels reaches at best."""
+    return 0.5 * torch.log(2 * math.pi * math.e * variance.clamp(min=MIN_VARIANCE)).sum()
+
+
 def score(mean: Tensor, log_std: Tensor, action: Tensor, inside: Tensor,
-          kind: str = "expected") -> Tensor:
+          kind: str = "expected", spread: tuple[Tensor, Tensor] | None = None) -> Tensor:
     """The per-pixel contingency score ``c`` (module docstring), in nats: ``[B, T', H, W]``.
 
     Args:
@@ -130,8 +149,11 @@ def score(mean: Tensor, log_std: Tensor, action: Tensor, inside: Tensor,
         action: the actions ``g`` was trained on ``[B, T', A]``.
         inside: ``[B, T']`` (the pairs that define the batch's spread).
         kind: ``"expected"`` or ``"pointwise"``.
+        spread: ``(ā, σ̄²)`` ``[A]`` each, to score against another set of actions' spread
+            (e.g. pooled over several episodes); default: :func:`action_spread` of
+            ``action``.
     """
-    average, variance = action_spread(action, inside)
+    average, variance = action_spread(action, inside) if spread is None else spread
     informative = (variance > MIN_VARIANCE).float()[:, None, None]  # [A, 1, 1]
     spread = 0.5 * torch.log(variance.clamp(min=MIN_VARIANCE))[:, None, None]
     if kind == "expected":
@@ -141,7 +163,7 @@ def score(mean: Tensor, log_std: Tensor, action: Tensor, inside: Tensor,
         nats = (log_normal(a, mean, log_std)
                 - log_normal(a, average[:, None, None], spread))
     else:
-        raise ValueError(f"contingency score must be one of {SCORES}, got {kind!r}")
+        raise SeexError(f"world_model.contingency_score must be one of {SCORES}, got {kind!r}")
     return (nats * informative).sum(-3)
 
 
@@ -178,27 +200,32 @@ class Contingency(nn.Module):
         threshold: ``τ_c`` in nats.
         change: ``δ``, the colour change that makes a pixel "changed" (images in [-½, ½]).
         kind: the score, ``"expected"`` or ``"pointwise"``.
+        gate_nats: ``g``'s information (nats per pixel over the batch marginal) from which
+            the mask term is fully on; off below half of it (0: always on).
     """
 
     def __init__(self, action_size: int, width: int, head_scale: float, mask_scale: float,
-                 threshold: float, change: float, kind: str):
+                 threshold: float, change: float, kind: str, gate_nats: float = 0.0):
         super().__init__()
         if kind not in SCORES:
-            raise ValueError(f"contingency score must be one of {SCORES}, got {kind!r}")
+            raise SeexError(f"world_model.contingency_score must be one of {SCORES}, got "
+                            f"{kind!r}")
         self.head = ContingencyHead(action_size, width)
         self.head_scale, self.mask_scale = head_scale, mask_scale
         self.threshold, self.change, self.kind = threshold, change, kind
+        self.gate_nats = gate_nats
 
-    def label(self, c: Tensor, action: Tensor, inside: Tensor) -> Tensor:
+    def label(self, c: Tensor, variance: Tensor) -> Tensor:
         """``y = 1[c > τ_c]`` ``[B, T', H, W]`` float, and 0 everywhere when no action
-        dimension varies in the batch (the zero-action control), whatever ``τ_c``."""
-        varies = (action_spread(action, inside)[1] > MIN_VARIANCE).any()
-        return ((c > self.threshold) & varies).float()
+        dimension varies (``variance [A]``, the spread ``c`` was scored against: the
+        zero-action control), whatever ``τ_c``."""
+        return ((c > self.threshold) & (variance > MIN_VARIANCE).any()).float()
 
     def target(self, image: Tensor, action: Tensor, is_first: Tensor
-               ) -> tuple[Tensor, Tensor, Tensor, Tensor]:
-        """``(nll, c, y, changed)`` of the pairs ``t = 1 … T - 1``: ``g``'s loss (with
-        gradient into ``g`` only), the score ``c`` and its :meth:`label` ``y`` (no gradient)
+               ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+        """``(nll, information, c, y, changed)`` of the pairs ``t = 1 … T - 1``: ``g``'s loss
+        (with gradient into ``g`` only), its information over the batch marginal (nats per
+        pixel, no gradient), the score ``c`` and its :meth:`label` ``y`` (no gradient)
         ``[B, T-1, H, W]`` and the changed pixels.
 
         Args:
@@ -210,22 +237,28 @@ class Contingency(nn.Module):
         mean, log_std = self.head(now.detach(), before.detach())
         nll = head_nll(mean, log_std, taken, inside)
         with torch.no_grad():
-            c = score(mean, log_std, taken, inside, self.kind)
-            y = self.label(c, taken, inside)
-        return nll, c, y, changed_pixels(now, before, self.change)
+            spread = action_spread(taken, inside)
+            information = marginal_nll(spread[1]) - nll
+            c = score(mean, log_std, taken, inside, self.kind, spread)
+            y = self.label(c, spread[1])
+        return nll, information, c, y, changed_pixels(now, before, self.change)
 
     def losses(self, image: Tensor, action: Tensor, is_first: Tensor, mask_logit: Tensor | None
                ) -> tuple[dict[str, Tensor], dict[str, float], dict[str, Tensor]]:
         """``(losses, scales, metrics)``: ``wm/contingency`` and, given the final mask's logits
-        of frames ``1 … T - 1`` ``[B, T-1, 3, H, W]``, ``wm/contingency_mask``; metrics: the
-        share of pixels that changed and the share of those labelled 1."""
-        nll, c, y, changed = self.target(image, action, is_first)
+        of frames ``1 … T - 1`` ``[B, T-1, 3, H, W]``, ``wm/contingency_mask`` at its gated
+        scale; metrics: ``g``'s information over the marginal, the gate, the share of pixels
+        that changed and the share of those labelled 1."""
+        nll, information, c, y, changed = self.target(image, action, is_first)
         inside = (~is_first[:, 1:]).float()
         moved = changed.float() * inside[..., None, None]
+        on = gate(float(information), self.gate_nats)
         metrics = {"wm/contingency_changed": moved.mean(),
-                   "wm/contingency_target": (y * moved).sum() / moved.sum().clamp(min=1.0)}
+                   "wm/contingency_target": (y * moved).sum() / moved.sum().clamp(min=1.0),
+                   "wm/contingency_information": information,
+                   "wm/contingency_gate": torch.tensor(on)}
         losses, scales = {"wm/contingency": nll}, {"wm/contingency": self.head_scale}
         if mask_logit is not None:
             losses["wm/contingency_mask"] = mask_loss(mask_logit, y, changed, inside)
-            scales["wm/contingency_mask"] = self.mask_scale
+            scales["wm/contingency_mask"] = self.mask_scale * on
         return losses, scales, metrics

@@ -118,10 +118,12 @@ def test_contingency_pretrains_finetunes_and_evaluates(tmp_path):
     common = ["task=toy_reach", "distractors=driving", "preset=debug", "logger.progress=false",
               "logger.tensorboard=false"]
     pt, ft = tmp_path / "pt", tmp_path / "ft"
+    # the gate open from the start, so the mask term runs end to end at this tiny size
     assert seex(["pretrain", "agent=seex", "ablation=contingency", "frames=400",
-                 f"run_dir={pt}", *common]) == 0
+                 "agent.world_model.contingency_gate=0", f"run_dir={pt}", *common]) == 0
     keys = set().union(*read_metrics(pt))
-    assert {"pretrain/wm/contingency", "pretrain/wm/contingency_mask"} <= keys
+    assert {"pretrain/wm/contingency", "pretrain/wm/contingency_mask",
+            "pretrain/wm/contingency_gate"} <= keys
     assert seex(["finetune", f"snapshot={pt / 'snapshots' / 'snapshot_400.pt'}", "frames=300",
                  "train.eval_every=300", "train.eval_episodes=1", f"run_dir={ft}",
                  *common]) == 0

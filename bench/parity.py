@@ -102,7 +102,8 @@ SIZES: dict[str, tuple[str, list[str]]] = {
 }
 #: Every size: fp32, the reference's actor, and Plan2Explore's reward normaliser off (its
 #: magnitude is compared on its own, see :data:`DELIBERATE`).
-COMMON = ["precision=fp32", "behavior.actor_dist=trunc_normal", "intrinsic.normalize=false"]
+COMMON = ["precision=fp32", "behavior.actor_dist=trunc_normal", "intrinsic.normalize=false",
+          "behavior.critic_init=random"]
 
 #: Rows that differ on purpose: ``{row: (seex's quantity, the reason)}`` (the reasons are also
 #: in the seex modules' docstrings).

@@ -253,8 +253,9 @@ def test_a_zero_initialised_critic_values_every_state_zero_and_learns():
     feat = torch.randn(64, behavior.critic.inputs)
     assert torch.equal(behavior.critic(feat), torch.zeros(64, 1))
     assert torch.equal(behavior.critic_target(feat), torch.zeros(64, 1))
-    random = agent("seex").behavior.critic(feat)
-    assert random.abs().min() > 0  # PyTorch's default initialisation otherwise
+    random = agent("seex", "behavior.critic_init=random").behavior.critic(feat)
+    assert random.abs().min() > 0  # PyTorch's default initialisation
+    assert torch.equal(agent("seex").behavior.critic(feat), torch.zeros(64, 1))  # the default
     _, output = starts(model, fake_batch())
     model.train_behavior(output, "intrinsic")
     assert behavior.critic(feat).abs().max() > 0  # its output layer still learns

@@ -1,4 +1,4 @@
-"""Same seed, same losses: no speed optimisation may change the mathematics (issue 7).
+"""Same seed, same losses: no speed optimisation may change the mathematics.
 
 Two kinds of checks:
 
@@ -75,32 +75,32 @@ def test_channels_last_updates_give_the_same_losses_and_weights(name, reward):
 
 # Recorded with `three_updates(debug_agent(name), reward)`; re-recorded when the behaviour learning,
 # the optimiser, the GRU, the disagreement heads and the default actor became URLB-pixels'
-# (docs/parity.md).
+# (docs/parity.md), and when the critic's output layer started at zero (behavior.critic_init).
 GOLDEN: dict[str, list[dict[str, float]]] = {
     "seex": [
         {"wm/loss": 2121.02, "wm/recon": 523.6924, "wm/exo_rec": 531.7758,
          "wm/endo/kl_value": 0.06204963, "wm/exo/kl_value": 0.102677, "wm/mask_mean": 0.5081367,
-         "intrinsic/loss": 2.071864, "actor/loss": -0.122988, "critic/loss": 0.01098919,
-         "behavior/return": 0.1300839},
+         "intrinsic/loss": 2.071864, "actor/loss": -0.06642167, "critic/loss": 0.00297088,
+         "behavior/return": 0.07323968},
         {"wm/loss": 2119.18, "wm/recon": 523.3452, "wm/exo_rec": 531.2784,
          "wm/endo/kl_value": 0.05691241, "wm/exo/kl_value": 0.1001317, "wm/mask_mean": 0.508581,
-         "intrinsic/loss": 2.03511, "actor/loss": -0.106352, "critic/loss": 0.01213184,
-         "behavior/return": 0.1131239},
+         "intrinsic/loss": 2.03511, "actor/loss": -0.06884582, "critic/loss": 0.003146045,
+         "behavior/return": 0.07577203},
         {"wm/loss": 2117.434, "wm/recon": 523.015, "wm/exo_rec": 530.8063,
          "wm/endo/kl_value": 0.05920691, "wm/exo/kl_value": 0.104933, "wm/mask_mean": 0.5090292,
-         "intrinsic/loss": 2.052052, "actor/loss": -0.115171, "critic/loss": 0.009503032,
-         "behavior/return": 0.1230795},
+         "intrinsic/loss": 2.052052, "actor/loss": -0.07265558, "critic/loss": 0.00353666,
+         "behavior/return": 0.08026536},
     ],
     "dreamer": [
         {"wm/loss": 526.3419, "wm/recon": 525.197, "wm/reward": 0.1449501,
-         "wm/endo/kl_value": 0.06204963, "actor/loss": 0.04088409, "critic/loss": 0.01887568,
-         "behavior/return": -0.0264948},
+         "wm/endo/kl_value": 0.06204963, "actor/loss": -0.09668002, "critic/loss": 0.01520127,
+         "behavior/return": 0.1111578},
         {"wm/loss": 525.9291, "wm/recon": 524.7947, "wm/reward": 0.134434,
-         "wm/endo/kl_value": 0.06234502, "actor/loss": 0.04063412, "critic/loss": 0.02314019,
-         "behavior/return": -0.02846792},
+         "wm/endo/kl_value": 0.06234502, "actor/loss": -0.05357121, "critic/loss": 0.01435278,
+         "behavior/return": 0.06738602},
         {"wm/loss": 525.5729, "wm/recon": 524.4222, "wm/reward": 0.1506963,
-         "wm/endo/kl_value": 0.0655662, "actor/loss": -0.03466121, "critic/loss": 0.03186764,
-         "behavior/return": 0.06121729},
+         "wm/endo/kl_value": 0.0655662, "actor/loss": -0.1169645, "critic/loss": 0.01794665,
+         "behavior/return": 0.1444882},
     ],
 }
 

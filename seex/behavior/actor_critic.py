@@ -20,6 +20,9 @@ Deliberate differences from the reference (``docs/parity.md``):
   (``objective = target[1:]; objective += ent_scale * ent``), so its critic learns
   ``R_h + η H(π(s_{h-1}))`` for ``h ≥ 1``; here the critic learns the λ-returns (the same at
   ``η = 0``, every explorer's weight but DIAYN's);
+* the critic's output layer starts at zero (``critic_init=zero``, DreamerV3's), so the first
+  updates' actor does not climb a random critic's values; ``critic_init=random`` is the
+  reference's PyTorch initialisation;
 * the reference's slow critic is initialised on its own and copied from the critic after the
   first update, so its first update bootstraps from an independent random critic; here the
   target starts as a copy of the critic;

@@ -29,7 +29,7 @@ class BehaviorConfig:
     actor_init_std: float = opt(0.0, "trunc_normal: the std of the actor's Normal at the start "
                                      "(0: URLB-pixels', 1 + actor_min_std; it lies in "
                                      "(actor_min_std, 2 + actor_min_std))")
-    critic_init: str = opt("random", "the critic's output layer at the start: random "
-                                     "(PyTorch's default, as URLB-pixels) | zero (DreamerV3: "
-                                     "v ≡ 0, so no actor climbs a random critic)")
+    critic_init: str = opt("zero", "the critic's output layer at the start: zero (DreamerV3: "
+                                   "v ≡ 0, so no actor climbs a random critic) | random "
+                                   "(PyTorch's default, as URLB-pixels)")
     target_every: int = opt(100, "updates between copies of the critic into its target")

@@ -25,8 +25,8 @@ The target is the paper's (§4.2, ``ĥ⁺_{t+1}``) and URLB-pixels' (``embed``) 
 ``s_{t+1}`` (``S × C``) instead, as DreamerV2's Plan2Explore offers (``disag_target: stoch``).
 
 ``intrinsic.action_input=false`` leaves the action out of the heads' input: they predict
-``h_{t+1}`` from ``s_t`` alone (a measured variant, ``docs/parity.md``: with the action in
-their input the heads disagree more the larger the action, wherever the state).
+``h_{t+1}`` from ``s_t`` alone (a variant measured at the CPU study's ``toy_reach`` sizes in
+``docs/parity.md``, where it did not change how the explorer covers the positions).
 
 In imagination the heads read the imagined feature with gradients (the actor learns through
 the dynamics) and the action with its gradient stopped, as URLB-pixels does

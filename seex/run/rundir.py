@@ -43,7 +43,7 @@ VOLATILE = ("debug", "device", "logger.progress")
 #: Options added with a default other than the behaviour seex had before them: a saved config
 #: without the key ran with the value given here.
 FORMER_DEFAULTS = {"agent.behavior.actor_dist": "tanh_normal", "agent.intrinsic.head_loss": "mse",
-                   "agent.intrinsic.head_activation": "elu"}
+                   "agent.intrinsic.head_activation": "elu", "agent.behavior.critic_init": "random"}
 #: A run whose metrics changed this recently (seconds) on another host counts as running.
 HEARTBEAT = 600
 

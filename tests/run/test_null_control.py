@@ -24,14 +24,14 @@ that grows by at most 0.015 (``tanh_normal``'s bonus pulls it in, by up to 0.10)
 windows of 5 steps, 400 components) must agree with the initial actor's within 0.08, about
 three binomial standard errors at p ≈ 0.4.
 
-It fails today, for both distributions, and is marked so (strict: once nothing drives the
-actor, the pass fails the suite until the mark goes). With the critic as built, seeds 0-2, the
-mean |μ| grows by 0.28, 0.54, 0.15 (``tanh_normal``) and 0.28, 0.41, 0.13 (``trunc_normal``),
-and ``trunc_normal``'s P(|a| > 0.99) by up to 0.053: as much as with the intrinsic reward at
-scale 1 (0.38, 0.54, 0.17 and 0.35, 0.41, 0.15). In its first updates the actor climbs the
-*randomly initialised* critic's values through the dynamics (the slow target is the initial
-critic for the first 100 updates), not the intrinsic reward. The same check at scale 1 fails
-the same way, so it also catches an actor driven by the reward.
+With the critic's output layer at PyTorch's random initialisation (``behavior.critic_init=
+random``, URLB-pixels'), it fails for both distributions: seeds 0-2, the mean |μ| grows by 0.28,
+0.54, 0.15 (``tanh_normal``) and 0.28, 0.41, 0.13 (``trunc_normal``), and ``trunc_normal``'s
+P(|a| > 0.99) by up to 0.053, as much as with the intrinsic reward at scale 1 (0.38, 0.54, 0.17
+and 0.35, 0.41, 0.15): in its first updates the actor climbs the *randomly initialised*
+critic's values through the dynamics (the slow target is the initial critic for the first 100
+updates), not the intrinsic reward. The default zero-initialised output layer (DreamerV3's)
+removes that drive; the test then checks that nothing else drives the actor.
 """
 
 from __future__ import annotations
@@ -50,8 +50,6 @@ GROWTH = 0.1
 COLLECTED_TOLERANCE = 0.08
 
 
-@pytest.mark.xfail(strict=True, reason="the randomly initialised critic drives the actor "
-                   "without any intrinsic reward (module docstring)")
 @pytest.mark.parametrize("dist", ["tanh_normal", "trunc_normal"])
 def test_without_intrinsic_reward_the_actor_keeps_its_initial_behaviour(dist, tmp_path):
     torch.manual_seed(0)

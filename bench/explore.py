@@ -44,11 +44,24 @@ from pathlib import Path
 from typing import Any
 
 HERE = Path(__file__).resolve().parent
-#: The study's toy_reach pre-training (seex/configs/grid/cpu_study_toy.yaml), one torch thread.
-STUDY = ["task=toy_reach", "preset=small", "frames=4000", "snapshots=[]",
-         "train.seed_frames=1000", "train.train_every=10", "train.log_every=250",
-         "train.checkpoint_every=0", "train.media_every=0", "logger.progress=false",
-         "logger.tensorboard=false"]
+#: The study's toy_reach part, whose pre-training every job runs (frames, seed frames, update
+#: period, preset, task), one torch thread, the behaviour logged every 25 updates.
+GRID = Path(__file__).resolve().parents[1] / "seex" / "configs" / "grid" / "cpu_study_toy.yaml"
+
+
+def study_options(grid: Path = GRID) -> list[str]:
+    """The ``seex pretrain`` options of the study's ``toy_reach`` runs (from ``grid``)."""
+    import yaml
+
+    spec = yaml.safe_load(grid.read_text())
+    extra = {o.partition("=")[0]: o for o in spec["extra"]}
+    return [f"task={spec['tasks'][0]}", f"preset={spec['preset']}",
+            f"frames={spec['pretrain_frames']}", "snapshots=[]", extra["train.seed_frames"],
+            extra["train.train_every"], "train.log_every=250", "train.checkpoint_every=0",
+            "train.media_every=0", "logger.progress=false", "logger.tensorboard=false"]
+
+
+STUDY = study_options()
 #: Largest share of saturated action components, and the least grid coverage / random's.
 MAX_SATURATED = 0.25
 BEHAVIOUR = ("pretrain/action/saturated", "pretrain/action/mean_abs", "pretrain/actor/std",

@@ -53,7 +53,6 @@ def demo(argv: list[str]) -> dict:
     """Run the demo; returns the summary (also written to ``<out>/summary.json``)."""
     from seex.analysis.commands import ReportConfig, SeparationConfig, separation
     from seex.analysis.report import write_report
-    from seex.envs import PRIMAL_TASKS, domain_of
     from seex.run.hydra_app import run_command
 
     if wants_help(argv):
@@ -62,13 +61,8 @@ def demo(argv: list[str]) -> dict:
     cfg = parse(DemoConfig, argv, "demo")
     out = Path(cfg.out)
     pretrain_dir, finetune_dir = out / "pretrain", out / f"finetune_{cfg.task}"
-    common = [f"distractors={cfg.distractors}", f"preset={cfg.preset}", f"seed={cfg.seed}",
-              f"render={cfg.render}"]
-    pretrain = ["agent=seex", f"ablation={cfg.ablation}",
-                f"task={PRIMAL_TASKS[domain_of(cfg.task)]}", f"frames={cfg.pretrain_frames}",
-                f"snapshots=[{cfg.pretrain_frames}]", f"train.train_every={cfg.train_every}",
-                f"train.media_every={max(cfg.pretrain_frames // 2, 1)}",
-                f"run_dir={pretrain_dir}", *common]
+    common = common_options(cfg)
+    pretrain = pretrain_options(cfg, pretrain_dir)
     snapshot = pretrain_dir / "snapshots" / f"snapshot_{cfg.pretrain_frames}.pt"
     finetune = [f"snapshot={snapshot}", f"task={cfg.task}", f"frames={cfg.finetune_frames}",
                 f"train.seed_frames={cfg.finetune_seed_frames}",
@@ -103,6 +97,23 @@ def demo(argv: list[str]) -> dict:
           f"{cfg.pretrain_frames} PT frames)")
     print(f"  report (strip o, ô, ô⁺, ô⁻, m, true mask; curves; numbers): {page}")
     return summary
+
+
+def common_options(cfg: DemoConfig) -> list[str]:
+    """The ``seex`` options both phases of the demo share."""
+    return [f"distractors={cfg.distractors}", f"preset={cfg.preset}", f"seed={cfg.seed}",
+            f"render={cfg.render}"]
+
+
+def pretrain_options(cfg: DemoConfig, run_dir: Path) -> list[str]:
+    """The demo's ``seex pretrain`` options (``bench/curves.py`` runs the same pre-training)."""
+    from seex.envs import PRIMAL_TASKS, domain_of
+
+    return ["agent=seex", f"ablation={cfg.ablation}",
+            f"task={PRIMAL_TASKS[domain_of(cfg.task)]}", f"frames={cfg.pretrain_frames}",
+            f"snapshots=[{cfg.pretrain_frames}]", f"train.train_every={cfg.train_every}",
+            f"train.media_every={max(cfg.pretrain_frames // 2, 1)}", f"run_dir={run_dir}",
+            *common_options(cfg)]
 
 
 def _say(text: str) -> None:

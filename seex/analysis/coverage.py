@@ -241,15 +241,18 @@ def episode_index(path: Path) -> int:
 
 
 def choose_episodes(files: list[Path], episodes: int, skip_before: int,
-                    action_repeat: int) -> list[Path]:
+                    action_repeat: int, until: int | None = None) -> list[Path]:
     """Up to ``episodes`` (0: all) evenly spaced files among those ending after frame
-    ``skip_before`` (the episodes' frames are counted from the file lengths)."""
+    ``skip_before`` (and, with ``until``, by frame ``until``; the episodes' frames are counted
+    from the file lengths)."""
     lengths = np.array([int(_EPISODE.match(p.name).group(2)) for p in files])
     ends = np.cumsum((lengths - 1) * action_repeat)
-    kept = [p for p, end in zip(files, ends, strict=True) if end > skip_before]
+    kept = [p for p, end in zip(files, ends, strict=True)
+            if end > skip_before and (until is None or end <= until)]
     if not kept:
-        raise SeexError(f"every stored episode ends within the first {skip_before} (seed) "
-                        "frames; pass skip_seed=false to measure them")
+        window = f"after frame {skip_before}" + (f" and by frame {until}" if until else "")
+        raise SeexError(f"no stored episode ends {window}; pass skip_seed=false to measure the "
+                        "seed frames' episodes, or a wider window")
     if episodes and len(kept) > episodes:
         kept = [kept[i] for i in np.linspace(0, len(kept) - 1, episodes).round().astype(int)]
     return kept
@@ -311,8 +314,8 @@ def random_episode(env: Any, seed: int, length: int) -> np.ndarray:
 # ------------------------------------------------------------------------------ the analysis
 def run_coverage(run_dir: Path, episodes: int = 50, skip_seed: bool = True,
                  baseline: bool = True, bins: int = 20, k: int = 12, max_states: int = 10000,
-                 seed: int = 0, progress: Callable[[str], None] = lambda text: None
-                 ) -> dict[str, Any]:
+                 seed: int = 0, progress: Callable[[str], None] = lambda text: None,
+                 window: tuple[int, int] | None = None) -> dict[str, Any]:
     """Replay a pre-training run's episodes and measure their coverage (module docstring).
 
     Args:
@@ -325,6 +328,8 @@ def run_coverage(run_dir: Path, episodes: int = 50, skip_seed: bool = True,
         max_states: subsample of the kNN estimates.
         seed: seed of the subsample and of the baseline episodes.
         progress: called with a line of text now and then.
+        window: ``(after, until)``: only the episodes ending after frame ``after`` and by
+            frame ``until`` (``skip_seed`` is then ignored).
     """
     from omegaconf import OmegaConf
 
@@ -336,7 +341,10 @@ def run_coverage(run_dir: Path, episodes: int = 50, skip_seed: bool = True,
     env = make_env(cfg.task, distractors=cfg.distractors, seed=int(cfg.seed), render=cfg.render)
     repeat = int(getattr(env.unwrapped, "action_repeat", 1))
     skip = int(cfg.train.seed_frames) if skip_seed else 0
-    chosen = choose_episodes(replay_files(run_dir), episodes, skip, repeat)
+    until = None
+    if window is not None:
+        skip, until = window
+    chosen = choose_episodes(replay_files(run_dir), episodes, skip, repeat, until)
     states, check = [], []
     for number, path in enumerate(chosen):
         progress(f"replaying {path.name} ({number + 1}/{len(chosen)})")
@@ -360,7 +368,8 @@ def run_coverage(run_dir: Path, episodes: int = 50, skip_seed: bool = True,
     verified = all(c["mean_abs_diff"] <= TOLERANCE for c in check)
     return {"analysis": "coverage", "run_dir": str(run_dir), "agent": cfg.agent.name,
             "task": cfg.task, "distractors": cfg.distractors, "frames": _frames(run_dir),
-            "episodes_replayed": len(chosen), "skip_seed_frames": skip, "verified": verified,
+            "episodes_replayed": len(chosen), "skip_seed_frames": skip, "until_frame": until,
+            "verified": verified,
             "replay_check": check,
             **compare_coverage(sets, bins, k, max_states, seed, grid_of(cfg.task))}
 

@@ -38,56 +38,44 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 
-def toy_options(updates: int) -> tuple[list[str], int, int]:
-    """The study's ``toy_reach`` pre-training run to ``updates``: (options, seed frames, frames
-    per update)."""
-    from explore import STUDY
+def setting_options(setting: str, run_dir: Path, seed: int) -> list[str]:
+    """The ``seex pretrain`` options of a setting: the CPU study's ``toy_reach`` pre-training
+    (its ``frames`` are set from ``--updates`` later) or ``seex demo``'s."""
+    if setting == "toy":
+        from explore import STUDY
 
-    options = {o.partition("=")[0]: o for o in STUDY}
-    seed_frames = int(options["train.seed_frames"].partition("=")[2])
-    every = int(options["train.train_every"].partition("=")[2])
-    options["frames"] = f"frames={seed_frames + updates * every}"
-    return list(options.values()), seed_frames, every
-
-
-def demo_options(run_dir: Path, seed: int) -> tuple[list[str], int, int]:
-    """``seex demo``'s pre-training: (options, seed frames, frames per update)."""
+        return list(STUDY)
     from seex.demo import DemoConfig, pretrain_options
     from seex.options import parse
 
-    cfg = parse(DemoConfig, [f"seed={seed}"], "demo")
-    options = {o.partition("=")[0]: o for o in pretrain_options(cfg, run_dir)}
-    seed_frames = _preset_seed_frames(cfg.preset)
-    return list(options.values()), seed_frames, cfg.train_every
-
-
-def _preset_seed_frames(preset: str) -> int:
-    import yaml
-
-    path = HERE.parent / "seex" / "configs" / "preset" / f"{preset}.yaml"
-    return int(yaml.safe_load(path.read_text())["train"]["seed_frames"])
+    return pretrain_options(parse(DemoConfig, [f"seed={seed}"], "demo"), run_dir)
 
 
 def plan(args: argparse.Namespace) -> dict[str, Any]:
     """The job: its ``seex pretrain`` options and the snapshots' frames and updates."""
+    from seex.demo import preset_train
+
+    if args.setting == "demo" and args.agent != "seex":
+        raise SystemExit("--setting demo pre-trains SeeX (the demo's agent); drop --agent")
     run_dir = args.root / f"{args.setting}_{args.agent}_s{args.seed}"
-    if args.setting == "toy":
-        options, seed_frames, every = toy_options(args.updates)
-        options += [f"agent={args.agent}", f"distractors={args.distractors}"]
-    else:
-        if args.agent != "seex":
-            raise SystemExit("--setting demo pre-trains SeeX (the demo's agent); drop --agent")
-        options, seed_frames, every = demo_options(run_dir, args.seed)
-    frames = int({o.partition("=")[0]: o for o in options}["frames"].partition("=")[2])
-    updates = (frames - seed_frames) // every
-    points = sorted({round(updates * (i + 1) / args.points) for i in range(args.points)})
-    snapshots = [seed_frames + u * every for u in points]
-    options = {o.partition("=")[0]: o for o in [
-        *options, f"seed={args.seed}", f"snapshots=[{','.join(map(str, snapshots))}]",
+    extra = [f"agent={args.agent}", f"distractors={args.distractors}"] \
+        if args.setting == "toy" else []
+    options = {o.partition("=")[0]: o.partition("=")[2] for o in [
+        *setting_options(args.setting, run_dir, args.seed), *extra, f"seed={args.seed}",
         "train.checkpoint_every=0", "logger.progress=false", "logger.tensorboard=false",
         f"run_dir={run_dir}", *args.override]}
+    preset = preset_train(options.get("preset", "small"))
+    seed_frames = int(options.get("train.seed_frames", preset["seed_frames"]))
+    every = int(options.get("train.train_every", preset["train_every"]))
+    if args.setting == "toy":
+        options["frames"] = str(seed_frames + args.updates * every)
+    updates = (int(options["frames"]) - seed_frames) // every
+    points = sorted({round(updates * (i + 1) / args.points) for i in range(args.points)})
+    snapshots = [seed_frames + u * every for u in points]
+    snapshots[-1] = int(options["frames"])  # the run's last frame (the demo's snapshot)
+    options["snapshots"] = f"[{','.join(map(str, snapshots))}]"
     return {"setting": args.setting, "agent": args.agent, "seed": args.seed,
-            "run_dir": str(run_dir), "options": list(options.values()),
+            "run_dir": str(run_dir), "options": [f"{k}={v}" for k, v in options.items()],
             "seed_frames": seed_frames, "train_every": every, "updates": points,
             "snapshots": snapshots}
 

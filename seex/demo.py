@@ -21,6 +21,7 @@ walker barely moves.
 
 from __future__ import annotations
 
+import functools
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -53,6 +54,8 @@ def demo(argv: list[str]) -> dict:
     """Run the demo; returns the summary (also written to ``<out>/summary.json``)."""
     from seex.analysis.commands import ReportConfig, SeparationConfig, separation
     from seex.analysis.report import write_report
+    from seex.machine import describe, summary
+    from seex.run import estimate
     from seex.run.hydra_app import run_command
 
     if wants_help(argv):
@@ -73,8 +76,13 @@ def demo(argv: list[str]) -> dict:
     analyze = [f"snapshot={snapshot}", f"episodes={cfg.separation_episodes}",
                f"out={masks_file}", f"strip={strip}"]
     report = [f"runs={out}/**/result.json", f"out={out / 'report'}"]
+    finetune_updates = _finetune_updates(cfg)
+    print(f"seex demo on {summary(describe('cpu'))}: {_pretrain_updates(cfg)} pre-training "
+          f"updates, {finetune_updates} fine-tuning updates; the expected time follows the "
+          "first measured updates", flush=True)
     _say("seex pretrain " + " ".join(pretrain))
-    run_command("pretrain", pretrain)
+    with estimate.listen(functools.partial(_expect_all, cfg, finetune_updates)):
+        run_command("pretrain", pretrain)
     _say("seex finetune " + " ".join(finetune))
     run_command("finetune", finetune)
     _say("seex analyze separation " + " ".join(analyze))
@@ -114,6 +122,41 @@ def pretrain_options(cfg: DemoConfig, run_dir: Path) -> list[str]:
             f"snapshots=[{cfg.pretrain_frames}]", f"train.train_every={cfg.train_every}",
             f"train.media_every={max(cfg.pretrain_frames // 2, 1)}", f"run_dir={run_dir}",
             *common_options(cfg)]
+
+
+def preset_train(preset: str) -> dict:
+    """The ``train`` options of ``preset`` (``seex/configs/preset/<preset>.yaml``)."""
+    import yaml
+
+    path = Path(__file__).parent / "configs" / "preset" / f"{preset}.yaml"
+    return yaml.safe_load(path.read_text())["train"]
+
+
+def _pretrain_updates(cfg: DemoConfig) -> int:
+    seed_frames = int(preset_train(cfg.preset)["seed_frames"])
+    return max(cfg.pretrain_frames - seed_frames, 0) // cfg.train_every
+
+
+def _finetune_updates(cfg: DemoConfig) -> int:
+    every = int(preset_train(cfg.preset)["train_every"])
+    return max(cfg.finetune_frames - cfg.finetune_seed_frames, 0) // every
+
+
+def _expect_all(cfg: DemoConfig, finetune_updates: int, expected) -> None:
+    """Print the whole demo's expected time from the pre-training's first measured updates:
+    fine-tuning's updates are counted at pre-training's speed (they cost a little less: no
+    heads), the analysis as the separation episodes' frames at the measured frame speed."""
+    from seex.run.estimate import minutes
+
+    if expected.phase != "pretrain":
+        return
+    finetune = (finetune_updates * expected.update_seconds
+                + cfg.finetune_frames * expected.frame_seconds)
+    analysis = 1000 * (cfg.eval_episodes + cfg.separation_episodes) * expected.frame_seconds
+    total = expected.seconds_left + finetune + analysis
+    print(f"seex demo: expect about {minutes(total)} more in all (pre-training "
+          f"{minutes(expected.seconds_left)}, fine-tuning about {minutes(finetune)}, evaluation "
+          f"and the mask's score about {minutes(analysis)})", flush=True)
 
 
 def _say(text: str) -> None:

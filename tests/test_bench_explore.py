@@ -1,5 +1,6 @@
-"""bench/explore.py at a tiny size: one real pre-training per variant, its behaviour, coverage
-and disagreement probe in the JSON, and the exploration criteria."""
+"""bench/explore.py and bench/curves.py at a tiny size: one real pre-training per variant, its
+behaviour, coverage and disagreement probe in the JSON, the exploration criteria; the curve's
+mask and coverage at each snapshot."""
 
 import json
 from pathlib import Path
@@ -35,3 +36,22 @@ def test_the_exploration_criteria():
     assert explore.passes(row)
     assert not explore.passes({**row, "saturated": 0.26})
     assert not explore.passes({**row, "grid": 0.29})
+
+
+def test_curves_score_the_mask_and_the_coverage_at_each_snapshot(tmp_path):
+    data = run_bench("curves.py", tmp_path / "curve.json", "--updates", "20", "--points", "2",
+                     "--episodes", "1", "--root", str(tmp_path / "runs"), "--override",
+                     "preset=debug", "train.seed_frames=200", "train.train_every=20",
+                     "distractors=none")
+    job, rows = data["job"], data["rows"]
+    assert job["updates"] == [10, 20] and job["snapshots"] == [400, 600]
+    assert [row["updates"] for row in rows] == [10, 20]
+    for row in rows:
+        assert 0.0 <= row["mask_iou"] <= 1.0 and 0.0 < row["agent_area"] < 1.0
+        assert row["updates_per_second"] > 0
+        if row["episodes"]:  # a window in which an episode ended: its coverage
+            assert 0.0 < row["grid"] <= 1.0 and 0.0 < row["grid_random"] <= 1.0
+    assert sum(row["episodes"] for row in rows) >= 1
+    curves = bench_module("curves")
+    table = curves.markdown(data)
+    assert table.count("\n") == 3 and f"| 20 | {rows[1]['updates_per_second']:.2f} |" in table

@@ -18,6 +18,7 @@ from seex.world_model.contingency import (
     marginal_nll,
     mask_loss,
     score,
+    subsample,
     transitions,
 )
 from tests.test_exclusive import data, model
@@ -235,7 +236,7 @@ def test_contingency_preset_and_bad_settings():
     with pytest.raises(SeexError, match="contingency_score"):
         load_agent_config("debug", "seex", "toy", ["world_model.contingency_score=mean"])
     for bad in ("contingency_width=0", "contingency_change=-0.1", "contingency_scale=-1",
-                "contingency_mask_scale=-1", "contingency_gate=-1"):
+                "contingency_mask_scale=-1", "contingency_gate=-1", "contingency_pairs=-1"):
         with pytest.raises(SeexError, match=bad.split("=")[0]):
             load_agent_config("debug", "seex", "toy", [f"world_model.{bad}"])
     with pytest.raises(SeexError, match="contingency_score"):
@@ -337,3 +338,23 @@ def test_contingency_scores_and_targets_of_a_hand_labelled_case():
                 "target_agent": 1.0, "target_lookalike": 0.0, "target_rest": rest}
     for key, value in expected.items():
         assert scores[f"contingency_{key}"] == pytest.approx(value, abs=1e-5), key
+
+
+def test_a_subsample_takes_the_same_pairs_of_every_tensor():
+    torch.manual_seed(0)
+    ids = torch.arange(24.0).reshape(4, 6)
+    first, second = subsample((ids, ids[..., None, None].expand(4, 6, 2, 3) * 2), 5)
+    assert first.shape == (5, 1) and second.shape == (5, 1, 2, 3)
+    assert len(set(first.flatten().tolist())) == 5  # without replacement
+    torch.testing.assert_close(second, first[..., None, None].expand(5, 1, 2, 3) * 2)
+
+
+def test_the_mask_term_on_a_subsample_of_pairs_reaches_only_their_frames():
+    wm = model(*CONTINGENCY, "world_model.contingency_pairs=3")
+    batch = data()
+    logit = _parts(wm, batch).detach().requires_grad_(True)
+    losses, _, metrics = wm.contingency.losses(batch.image, batch.action, batch.is_first, logit)
+    losses["wm/contingency_mask"].backward()
+    reached = logit.grad.flatten(2).abs().sum(-1) > 0  # [B, T-1]: the frames the term saw
+    assert 1 <= int(reached.sum()) <= 3 < reached.numel()
+    assert torch.isfinite(losses["wm/contingency"])

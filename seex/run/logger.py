@@ -111,21 +111,28 @@ def read_metrics(run_dir: str | Path) -> list[dict[str, Any]]:
 
 @contextmanager
 def progress_bar(enabled: bool, phase, counters) -> Iterator[Callable[[Any, dict], None]]:
-    """A tqdm bar over the frames of ``phase`` (from ``counters.frame``) showing fps, ETA and
-    the last episode return; yields the loop's ``progress(counters, info)`` callback (which
-    does nothing when the bar is disabled)."""
+    """A tqdm bar over the frames of ``phase`` (from ``counters.frame``) showing fps, the last
+    episode return, the updates and the time left from the run's measured updates (``eta``,
+    :mod:`seex.run.estimate`; tqdm's own counts the fast seed frames); yields the loop's
+    ``progress(counters, info)`` callback (which does nothing when the bar is disabled)."""
     if not enabled:
         yield lambda counters, info: None
         return
     from tqdm import tqdm
 
     bar = tqdm(total=phase.frames, initial=counters.frame, unit="frame", desc=phase.name,
-               dynamic_ncols=True, mininterval=1.0, file=sys.stderr)
+               dynamic_ncols=True, mininterval=1.0, file=sys.stderr,
+               bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}, {rate_fmt}{postfix}]")
+    shown: dict[str, str] = {}
 
     def update(counters, info: dict) -> None:
-        bar.update(counters.frame - bar.n)
         if "return" in info:
-            bar.set_postfix(ret=f"{info['return']:.1f}", upd=counters.updates)
+            shown["ret"] = f"{info['return']:.1f}"
+        if info.get("eta"):
+            shown["eta"] = info["eta"]
+        shown["upd"] = str(counters.updates)
+        bar.set_postfix(shown, refresh=False)
+        bar.update(counters.frame - bar.n)
 
     try:
         yield update

@@ -44,6 +44,7 @@ from seex.errors import SeexError
 from seex.jsonio import append_jsonl
 from seex.replay import pins, to_device
 from seex.run import checkpoint
+from seex.run.estimate import Estimator
 from seex.run.media import write_strip
 from seex.run.stop import StopSignals, stop_signals
 
@@ -210,6 +211,7 @@ def _loop(run: Run, phase: Phase, signals: StopSignals) -> None:
     nonfinite = NonFinite(cfg.get("max_nonfinite", 10))
     episodes = [_Episode(run, worker, phase.name) for worker in range(run.env.size)]
     state, clock, step = None, _Clock(c.frame, c.updates), run.env.size * run.action_repeat
+    estimator, updates0 = Estimator(phase.name, phase.frames, cfg.train_every), c.updates
     while until(c.frame):
         seeding = c.frame < cfg.seed_frames
         with clock.timing("act"):
@@ -238,11 +240,13 @@ def _loop(run: Run, phase: Phase, signals: StopSignals) -> None:
             _media(run, phase)
         _maybe_snapshot(run, phase, c.frame, step)
         pending_checkpoint |= checkpoint_due(c.frame)
+        estimator.observe(c.frame, c.updates - updates0, clock.update_seconds)
+        eta = estimator.postfix()
         for episode in ended:
             run.replay.end_episode(episode.worker, seed=episode.seed)
             run.logger.write(c.frame, {"episode/return": episode.ret,
                                        "episode/length": episode.length})
-            run.progress(c, {"return": episode.ret})
+            run.progress(c, {"return": episode.ret, "eta": eta})
         stopping = signals.received and until(c.frame)
         if until(c.frame) and (stopping or (ended and pending_checkpoint)):
             save_checkpoint(run)  # episodes still in flight are collected again on resume
@@ -253,7 +257,7 @@ def _loop(run: Run, phase: Phase, signals: StopSignals) -> None:
             if until(c.frame):
                 episode.start()
         if not ended:
-            run.progress(c, {})
+            run.progress(c, {"eta": eta})
 
 
 class NonFinite:
@@ -385,12 +389,16 @@ class _Clock:
     def __init__(self, frame: int, updates: int):
         self.time, self.frame, self.updates = time.perf_counter(), frame, updates
         self.spent = dict.fromkeys(self.PARTS, 0.0)
+        self.update_seconds = 0.0  # all updates' seconds since the loop began (not reset)
 
     @contextmanager
     def timing(self, part: str):
         start = time.perf_counter()
         yield
-        self.spent[part] += time.perf_counter() - start
+        spent = time.perf_counter() - start
+        self.spent[part] += spent
+        if part == "update":
+            self.update_seconds += spent
 
     def perf(self, frame: int, updates: int) -> dict[str, float]:
         now = time.perf_counter()

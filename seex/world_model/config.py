@@ -109,6 +109,9 @@ class WorldModelConfig:
         0.05, "nats per pixel by which g's NLL must beat the batch marginal's, Σ_d ½ ln(2πe "
         "σ̄²_d), for wm/contingency_mask to be fully on; it is off below half this value (an "
         "untrained g labels every changed pixel 0); 0 = always on")
+    contingency_pairs: int = opt(
+        64, "frame pairs per update, drawn at random from the batch, that g and "
+        "wm/contingency_mask see (g's full-resolution convs cost in proportion); 0 = all")
     reward_scale: float = opt(1.0, "weight of the reward loss (when a reward is learned)")
     reward_layers: int = opt(4, "hidden layers of the reward head")
     reward_units: int = opt(400, "hidden width of the reward head")
@@ -129,7 +132,7 @@ class WorldModelConfig:
         """The contingency options' ranges (:mod:`seex.world_model.contingency`)."""
         zero = {"contingency_scale": "0 = off", "contingency_mask_scale": "0 = off",
                 "contingency_change": "0 = every pixel that changed at all",
-                "contingency_gate": "0 = always on"}
+                "contingency_gate": "0 = always on", "contingency_pairs": "0 = all"}
         for name, meaning in zero.items():
             if getattr(self, name) < 0:
                 raise SeexError(f"world_model.{name} must be >= 0 ({meaning}), got "

@@ -189,6 +189,15 @@ def mask_loss(mask_logit: Tensor, target: Tensor, changed: Tensor, inside: Tenso
     return (per_frame * inside).sum() / inside.sum().clamp(min=1.0)
 
 
+def subsample(tensors: tuple[Tensor, ...], pairs: int) -> tuple[Tensor, ...]:
+    """The same ``pairs`` random pairs of each ``[B, T', ...]`` tensor, as ``[pairs, 1, ...]``
+    (a batch of one-pair sequences: the spread, the losses and the metrics average over them
+    as over the whole batch's)."""
+    lead = tensors[0].shape[:2]
+    index = torch.randperm(lead[0] * lead[1], device=tensors[0].device)[:pairs]
+    return tuple(t.flatten(0, 1)[index].unsqueeze(1) for t in tensors)
+
+
 class Contingency(nn.Module):
     """The contingency term: ``g`` and its two losses (module docstring).
 
@@ -202,10 +211,14 @@ class Contingency(nn.Module):
         kind: the score, ``"expected"`` or ``"pointwise"``.
         gate_nats: ``g``'s information (nats per pixel over the batch marginal) from which
             the mask term is fully on; off below half of it (0: always on).
+        pairs: frame pairs of the batch, drawn at random each update, that ``g`` and the mask
+            term see (0: all ``B · (T - 1)``); ``g``'s convolutions at full resolution cost
+            almost all of the term's time, in proportion to the pairs.
     """
 
     def __init__(self, action_size: int, width: int, head_scale: float, mask_scale: float,
-                 threshold: float, change: float, kind: str, gate_nats: float = 0.0):
+                 threshold: float, change: float, kind: str, gate_nats: float = 0.0,
+                 pairs: int = 0):
         super().__init__()
         if kind not in SCORES:
             raise SeexError(f"world_model.contingency_score must be one of {SCORES}, got "
@@ -213,7 +226,7 @@ class Contingency(nn.Module):
         self.head = ContingencyHead(action_size, width)
         self.head_scale, self.mask_scale = head_scale, mask_scale
         self.threshold, self.change, self.kind = threshold, change, kind
-        self.gate_nats = gate_nats
+        self.gate_nats, self.pairs = gate_nats, pairs
 
     def label(self, c: Tensor, variance: Tensor) -> Tensor:
         """``y = 1[c > τ_c]`` ``[B, T', H, W]`` float, and 0 everywhere when no action
@@ -233,7 +246,12 @@ class Contingency(nn.Module):
             action: ``[B, T, A]``, the actions the world model sees.
             is_first: ``[B, T]``.
         """
-        now, before, taken, inside = transitions(image, action, is_first)
+        return self.pair_target(*transitions(image, action, is_first))
+
+    def pair_target(self, now: Tensor, before: Tensor, taken: Tensor, inside: Tensor
+                    ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+        """:meth:`target` of the pairs ``(o_t, o_{t-1}, a_{t-1}, inside)`` of
+        :func:`transitions`."""
         mean, log_std = self.head(now.detach(), before.detach())
         nll = head_nll(mean, log_std, taken, inside)
         with torch.no_grad():
@@ -249,8 +267,12 @@ class Contingency(nn.Module):
         of frames ``1 … T - 1`` ``[B, T-1, 3, H, W]``, ``wm/contingency_mask`` at its gated
         scale; metrics: ``g``'s information over the marginal, the gate, the share of pixels
         that changed and the share of those labelled 1."""
-        nll, information, c, y, changed = self.target(image, action, is_first)
-        inside = (~is_first[:, 1:]).float()
+        now, before, taken, inside = transitions(image, action, is_first)
+        logits = () if mask_logit is None else (mask_logit,)
+        if 0 < self.pairs < inside.numel():
+            now, before, taken, inside, *logits = subsample(
+                (now, before, taken, inside, *logits), self.pairs)
+        nll, information, c, y, changed = self.pair_target(now, before, taken, inside)
         moved = changed.float() * inside[..., None, None]
         on = gate(float(information), self.gate_nats)
         metrics = {"wm/contingency_changed": moved.mean(),
@@ -258,7 +280,7 @@ class Contingency(nn.Module):
                    "wm/contingency_information": information,
                    "wm/contingency_gate": torch.tensor(on)}
         losses, scales = {"wm/contingency": nll}, {"wm/contingency": self.head_scale}
-        if mask_logit is not None:
-            losses["wm/contingency_mask"] = mask_loss(mask_logit, y, changed, inside)
+        if logits:
+            losses["wm/contingency_mask"] = mask_loss(logits[0], y, changed, inside)
             scales["wm/contingency_mask"] = self.mask_scale * on
         return losses, scales, metrics

@@ -183,7 +183,8 @@ class SeparatedWorldModel(WorldModel):
             self.contingency = Contingency(
                 action_size, config.contingency_width, config.contingency_scale,
                 config.contingency_mask_scale, config.contingency_threshold,
-                config.contingency_change, config.contingency_score, config.contingency_gate)
+                config.contingency_change, config.contingency_score, config.contingency_gate,
+                config.contingency_pairs)
 
     def decode_parts(self, observed: dict[str, Observed]) -> dict[str, Tensor]:
         """Both decoders and the mixer on the posteriors: ``endo``, ``exo``, ``mask``,

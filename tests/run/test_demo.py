@@ -14,7 +14,12 @@ def test_demo_runs_every_phase_and_points_to_its_report(tmp_path, capsys):
                  "train_every=20", "finetune_frames=400", "finetune_seed_frames=200",
                  "eval_episodes=1",
                  "separation_episodes=1"]) == 0
-    printed = capsys.readouterr().out
+    captured = capsys.readouterr()
+    printed = captured.out
+    # it says what it will run, then, from the first measured updates, how long it expects
+    assert "20 pre-training updates, 10 fine-tuning updates" in printed
+    assert printed.index("seex demo: expect about") < printed.index("seex finetune")
+    assert "s per update on this machine (measured)" in captured.err
     for command in ("seex pretrain", "train.train_every=20", "seex finetune",
                     "train.seed_frames=200",
                     "seex analyze separation", "seex report"):

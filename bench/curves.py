@@ -13,12 +13,13 @@ every snapshot:
 
 Settings: ``toy`` is the CPU study's ``toy_reach`` pre-training (``seex/configs/grid/
 cpu_study_toy.yaml``: 1000 random seed frames, one update per 10 frames, ``small``) run to
-``--updates``; ``demo`` is ``seex demo``'s pre-training (distracted walker, its own sizes;
-``--updates`` is ignored).
+``--updates``; ``demo`` is ``seex demo``'s pre-training (distracted walker, its own sizes or
+those of ``--demo`` options such as ``pretrain_frames=10600``; ``--updates`` is ignored).
 
     python bench/curves.py --setting toy --agent seex --updates 2000 --points 8 \\
         --out bench/results/curve_toy_seex.json
-    python bench/curves.py --setting demo --points 6 --out bench/results/curve_demo_seex.json
+    python bench/curves.py --setting demo --points 6 --demo pretrain_frames=10600 \\
+        --out bench/results/curve_demo_seex.json
     python bench/curves.py --table bench/results/curve_toy_seex.json
 
 The run directory (``--root``) is kept; a finished run whose ``bench_job.json`` matches is
@@ -38,9 +39,10 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 
-def setting_options(setting: str, run_dir: Path, seed: int) -> list[str]:
+def setting_options(setting: str, run_dir: Path, seed: int, demo: list[str]) -> list[str]:
     """The ``seex pretrain`` options of a setting: the CPU study's ``toy_reach`` pre-training
-    (its ``frames`` are set from ``--updates`` later) or ``seex demo``'s."""
+    (its ``frames`` are set from ``--updates`` later) or ``seex demo``'s (with the ``seex demo``
+    options ``demo``, e.g. ``pretrain_frames=10600``)."""
     if setting == "toy":
         from explore import STUDY
 
@@ -48,7 +50,7 @@ def setting_options(setting: str, run_dir: Path, seed: int) -> list[str]:
     from seex.demo import DemoConfig, pretrain_options
     from seex.options import parse
 
-    return pretrain_options(parse(DemoConfig, [f"seed={seed}"], "demo"), run_dir)
+    return pretrain_options(parse(DemoConfig, [*demo, f"seed={seed}"], "demo"), run_dir)
 
 
 def plan(args: argparse.Namespace) -> dict[str, Any]:
@@ -61,7 +63,7 @@ def plan(args: argparse.Namespace) -> dict[str, Any]:
     extra = [f"agent={args.agent}", f"distractors={args.distractors}"] \
         if args.setting == "toy" else []
     options = {o.partition("=")[0]: o.partition("=")[2] for o in [
-        *setting_options(args.setting, run_dir, args.seed), *extra, f"seed={args.seed}",
+        *setting_options(args.setting, run_dir, args.seed, args.demo), *extra, f"seed={args.seed}",
         "train.checkpoint_every=0", "logger.progress=false", "logger.tensorboard=false",
         f"run_dir={run_dir}", *args.override]}
     preset = preset_train(options.get("preset", "small"))
@@ -166,6 +168,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--distractors", default="driving", help="distractors (toy)")
     parser.add_argument("--episodes", type=int, default=2, help="episodes the mask is scored on")
     parser.add_argument("--override", nargs="*", default=[], help="more seex pretrain options")
+    parser.add_argument("--demo", nargs="*", default=[],
+                        help="seex demo options of --setting demo, e.g. pretrain_frames=10600")
     parser.add_argument("--root", type=Path, default=Path("/tmp/curves"))
     parser.add_argument("--out", type=Path, default=HERE / "results" / "curve.json")
     parser.add_argument("--table", type=Path, help="print the markdown table of a result file")

@@ -4,19 +4,17 @@ SeeX pre-training on distracted walker → fine-tuning on walker_walk → evalua
 mask scored against the true walker mask → ``seex report`` over the two runs, with the same
 commands a user types (printed before each step), then a short summary.
 
-The sizes are meant for a 2-core CPU and chosen so that the learned mask finds the walker:
-``bench/separation.py`` finds it (IoU 0.43 to 0.50 with the paper's values) after 900 to 1200
-world-model updates (``docs/separation.md``), so pre-training makes one update per 6 frames
-instead of the ``small`` preset's 20 (1433 updates). Fine-tuning is short (100 updates): the
-demo shows the separation and the pipeline, not the paper's scores (those need
-``preset=paper`` and 2M frames on a GPU).
+The sizes are meant for a 2-core CPU: pre-training makes one update per 6 frames instead of the
+``small`` preset's 20 (1000 updates), where the demo's pre-training curve found the walker
+(``bench/curves.py --setting demo``, ``docs/results.md``: mask IoU 0.39 to 0.69 from update 239
+to 1433 on seed 0). Fine-tuning is short (100 updates): the demo shows the separation and the
+pipeline, not the paper's scores (those need ``preset=paper`` and 2M frames on a GPU).
 
-Measured with ``make demo`` from fresh clones on a 2-core machine (seed 0): 1333 pre-training
-updates and 200 fine-tuning updates took 22 minutes and scored IoU 0.414; 1200 updates with
-Exo-Rec ramped in from update 100 took 16 minutes and scored 0.016; these sizes took 18.5
-minutes and scored 0.122. The mask the training loop reaches at these sizes depends on the
-run: the exploring actor collapses to saturated actions (``docs/results.md``), and then the
-walker barely moves.
+Measured with ``seex demo seed=N`` at these sizes on a 2-core AMD EPYC without native bf16
+(fp32, torch 2.13.0+cpu), each alone on the machine: seed 1 took 28.5 minutes and scored mask
+IoU 0.010 (an all-ones mask: 0.101), seed 2 took 25.5 minutes and scored 0.497 (all-ones:
+0.109). On seed 1 the exo image draws the walker, lying still on the floor, and the mask stays
+off it: the mask the training loop reaches depends on the run.
 """
 
 from __future__ import annotations
@@ -39,7 +37,7 @@ class DemoConfig:
     distractors: str = opt("driving", "distractor set of both phases")
     preset: str = opt("small", "preset of both phases")
     ablation: str = opt("none", "ablation preset of the pre-training (e.g. exclusive)")
-    pretrain_frames: int = opt(10600, "pre-training frames")
+    pretrain_frames: int = opt(8000, "pre-training frames")
     train_every: int = opt(6, "pre-training frames per update (the small preset: 20)")
     finetune_frames: int = opt(3000, "fine-tuning frames")
     finetune_seed_frames: int = opt(1000, "fine-tuning frames collected by the pre-trained actor "

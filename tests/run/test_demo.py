@@ -17,7 +17,7 @@ def test_demo_runs_every_phase_and_points_to_its_report(tmp_path, capsys):
     captured = capsys.readouterr()
     printed = captured.out
     # it says what it will run, then, from the first measured updates, how long it expects
-    assert "20 pre-training updates, 10 fine-tuning updates" in printed
+    assert "20 pre-training updates, 20 fine-tuning updates" in printed
     assert printed.index("seex demo: expect about") < printed.index("seex finetune")
     assert "s per update on this machine (measured)" in captured.err
     for command in ("seex pretrain", "train.train_every=20", "seex finetune",

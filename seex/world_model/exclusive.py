@@ -33,6 +33,8 @@ so nothing keeps it out of ``s⁺`` (``docs/separation.md``). Every term here is
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
@@ -49,6 +51,48 @@ def windows(x: Tensor, steps: int) -> Tensor:
     ``t + 1 … t + k`` (with replay's convention, the actions that lead to ``o_{t+1} … o_{t+k}``)."""
     length = x.shape[1] - steps
     return torch.stack([x[:, j + 1:length + j + 1] for j in range(steps)], 2)
+
+
+def open_loop_starts(post: State, action: Tensor | None, is_first: Tensor, steps: int,
+                     term: str) -> tuple[State, Tensor | None, Tensor]:
+    """The starts of a ``k``-step open-loop imagination: every posterior with ``k`` steps
+    after it.
+
+    Args:
+        post: posteriors ``[B, T]``.
+        action: ``[B, T, A]`` (``action[:, t] = a_{t-1}``), or ``None`` (action-free).
+        is_first: ``[B, T]``.
+        steps: ``k``.
+        term: the loss term that imagines, for the error message.
+
+    Returns:
+        ``(start [N], plans [N, k, A] or None, valid [B, T - k])`` with ``N = B · (T - k)``
+        (start-major: start ``t`` of row ``b`` is entry ``b · (T - k) + t``); ``plans`` holds
+        the actions ``a_t … a_{t+k-1}`` that lead to ``o_{t+1} … o_{t+k}``; ``valid`` is false
+        for the windows that cross an episode start.
+
+    Raises:
+        ValueError: the sequences are not longer than ``k``.
+    """
+    length = post.batch_shape[1]
+    if length <= steps:
+        raise ValueError(f"{term} needs sequences longer than its {steps} open-loop "
+                         f"steps, got batch_length {length}")
+    start = post.map(lambda x: x[:, :length - steps]).flatten()
+    plans = None if action is None else windows(action, steps).flatten(0, 1)
+    return start, plans, ~windows(is_first, steps).any(-1)
+
+
+def open_loop(rssm: RSSM, start: State, plans: Tensor | None, steps: int,
+              noise: Callable[[], Tensor] | None = None) -> State:
+    """The prior rolled ``k`` steps from ``start [N]`` with the actions ``plans [N, k, A]``
+    (``None`` for an action-free RSSM): the state after the last step ``[N]``. ``noise``
+    draws each step's sampling noise (default: fresh)."""
+    state = start
+    for j in range(steps):
+        state = rssm.img_step(state, None if plans is None else plans[:, j],
+                              None if noise is None else noise())
+    return state
 
 
 @torch.no_grad()
@@ -68,24 +112,20 @@ def action_dependence(rssm: RSSM, decode, post: State, action: Tensor, is_first:
     Returns:
         ``(y [B, T - k, 64, 64], valid [B, T - k] bool)``, for frames ``k … T - 1``.
     """
-    batch, length = post.batch_shape
-    if length <= steps:
-        raise ValueError(f"wm/mask_action needs sequences longer than its {steps} open-loop "
-                         f"steps, got batch_length {length}")
-    start = post.map(lambda x: x[:, :length - steps]).flatten()
-    own = windows(action, steps).flatten(0, 1)  # [N, k, A]
+    start, own, valid = open_loop_starts(post, action, is_first, steps, "wm/mask_action")
     other = own[torch.randperm(len(own), device=own.device)]
     state = State.stack([start, start], 0).flatten()  # [2N]: own actions, then other ones
-    plans = torch.cat([own, other], 0)
-    for j in range(steps):  # the same sampling noise for both: only the actions differ
-        noise = torch.rand(len(own), rssm.stoch, rssm.classes, device=own.device)
-        state = rssm.img_step(state, plans[:, j], torch.cat([noise, noise], 0))
+
+    def noise() -> Tensor:  # the same sampling noise for both: only the actions differ
+        half = torch.rand(len(own), rssm.stoch, rssm.classes, device=own.device)
+        return torch.cat([half, half], 0)
+
+    state = open_loop(rssm, state, torch.cat([own, other], 0), steps, noise)
     image = decode(state.feat())[0].float()
     real, counter = image.chunk(2)
     distance = (real - counter).square().sum(-3)
     target = 1.0 - torch.exp(-distance / temperature)
-    valid = ~windows(is_first, steps).any(-1)
-    return target.view(batch, length - steps, *target.shape[-2:]), valid
+    return target.view(*valid.shape, *target.shape[-2:]), valid
 
 
 @torch.no_grad()

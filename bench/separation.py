@@ -62,7 +62,8 @@ EXTRA_METRICS = ("wm/inverse", "wm/action_nats", "wm/mask_action_gate", "wm/mask
                  "wm/mask_action_unweighted", "wm/mask_action_target", "wm/endo_rec",
                  "wm/exo_adversary_r2", "wm/contingency", "wm/contingency_mask",
                  "wm/contingency_target", "wm/contingency_changed",
-                 "wm/contingency_information", "wm/contingency_gate")
+                 "wm/contingency_information", "wm/contingency_gate", "wm/openloop_recon",
+                 "wm/openloop_mask", "wm/openloop_mask_unweighted", "wm/openloop_mask_mean")
 # the contingency head's score on the agent / look-alike (printed when the model has one)
 CONTINGENCY_COLUMNS = {"contingency_expected_agent": "cE_ag",
                        "contingency_expected_lookalike": "cE_la",

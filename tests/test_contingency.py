@@ -246,7 +246,7 @@ def test_contingency_preset_and_bad_settings():
               torch.ones(1, 1), "mean")
 
 
-@pytest.mark.parametrize("ablation", ["contingency", "exclusive"])
+@pytest.mark.parametrize("ablation", ["contingency", "exclusive", "openloop"])
 @pytest.mark.parametrize("agent", ["dreamer", "plan2explore"])
 def test_separation_ablations_need_the_separated_world_model(agent, ablation):
     with pytest.raises(SeexError, match="separated world model.*agent=seex"):

@@ -116,9 +116,10 @@ class WorldModel(nn.Module, abc.ABC):
         return (error * inside).sum() / inside.sum().clamp(min=1.0)
 
     def seen_actions(self, data: Batch) -> Tensor:
-        """The actions ``[B, T, A]`` the world model's own heads read: ``data.action``, or
-        zeros under ``zero_actions`` (the control: the world model never sees an action; the
-        RSSM zeroes its own input)."""
+        """The actions ``[B, T, A]`` the world model's own heads and its open-loop rollout
+        (:mod:`seex.world_model.openloop`) read: ``data.action``, or zeros under
+        ``zero_actions`` (the control: the world model never sees an action; the RSSM zeroes
+        its own input)."""
         if self.config.zero_actions:
             return torch.zeros_like(data.action)
         return data.action

@@ -112,6 +112,17 @@ class WorldModelConfig:
     contingency_pairs: int = opt(
         64, "frame pairs per update, drawn at random from the batch, that g and "
         "wm/contingency_mask see (g's full-resolution convs cost in proportion); 0 = all")
+    openloop_scale: float = opt(
+        0.0, "beyond the paper: weight of the open-loop reconstruction (wm/openloop_recon): "
+        "from the posteriors at t-k both priors are rolled k = openloop_steps steps (endo with "
+        "the batch's actions, exo without) and o_t is reconstructed from their images mixed by "
+        "the mask of the prior features; on the separation schedule; 0 = off")
+    openloop_steps: int = opt(
+        3, "k: open-loop steps of wm/openloop_recon (at least 1, less than batch_length)")
+    openloop_mask_scale: float = opt(
+        0.0, "λ: weight of wm/openloop_mask, the open-loop mask summed over pixels and channels "
+        "per frame, so that the exo prediction is the default wherever the endo one does not "
+        "beat it; on the separation schedule; needs openloop_scale > 0; 0 = off")
     reward_scale: float = opt(1.0, "weight of the reward loss (when a reward is learned)")
     reward_layers: int = opt(4, "hidden layers of the reward head")
     reward_units: int = opt(400, "hidden width of the reward head")
@@ -124,25 +135,41 @@ class WorldModelConfig:
         check_choice("world_model.contingency_score", self.contingency_score,
                      CONTINGENCY_SCORES)
         self.check_contingency()
+        self.check_openloop()
         if self.mask_action_temperature <= 0 or self.mask_action_gate < 0:
             raise SeexError("world_model.mask_action_temperature must be > 0 and "
                             "world_model.mask_action_gate >= 0")
 
+    def check_minimums(self, minimums: dict[str, tuple[float, str]]) -> None:
+        """Each option at least its minimum: ``{name: (minimum, what the minimum means)}``."""
+        for name, (minimum, meaning) in minimums.items():
+            value = getattr(self, name)
+            if value < minimum:
+                raise SeexError(f"world_model.{name} must be >= {minimum} ({meaning}), got "
+                                f"{value}")
+
+    def check_needs(self, name: str, needed: str, what: str) -> None:
+        """Option ``name`` > 0 only with option ``needed`` > 0 (``what`` that one turns on)."""
+        if getattr(self, name) > 0 and getattr(self, needed) <= 0:
+            raise SeexError(f"world_model.{name} needs {what}: set world_model.{needed} > 0")
+
     def check_contingency(self) -> None:
         """The contingency options' ranges (:mod:`seex.world_model.contingency`)."""
-        zero = {"contingency_scale": "0 = off", "contingency_mask_scale": "0 = off",
-                "contingency_change": "0 = every pixel that changed at all",
-                "contingency_gate": "0 = always on", "contingency_pairs": "0 = all"}
-        for name, meaning in zero.items():
-            if getattr(self, name) < 0:
-                raise SeexError(f"world_model.{name} must be >= 0 ({meaning}), got "
-                                f"{getattr(self, name)}")
-        if self.contingency_width < 1:
-            raise SeexError("world_model.contingency_width (g's hidden channels) must be at "
-                            f"least 1, got {self.contingency_width}")
-        if self.contingency_mask_scale > 0 and self.contingency_scale <= 0:
-            raise SeexError("world_model.contingency_mask_scale needs the contingency head: "
-                            "set world_model.contingency_scale > 0")
+        self.check_minimums({
+            "contingency_scale": (0, "0 = off"), "contingency_mask_scale": (0, "0 = off"),
+            "contingency_change": (0, "0 = every pixel that changed at all"),
+            "contingency_gate": (0, "0 = always on"), "contingency_pairs": (0, "0 = all"),
+            "contingency_width": (1, "g's hidden channels")})
+        self.check_needs("contingency_mask_scale", "contingency_scale", "the contingency head")
+
+    def check_openloop(self) -> None:
+        """The open-loop options' ranges (:mod:`seex.world_model.openloop`); that
+        ``openloop_steps`` is less than the batch length is checked with the agent's
+        ``batch_length``."""
+        self.check_minimums({"openloop_scale": (0, "0 = off"),
+                             "openloop_mask_scale": (0, "0 = off"),
+                             "openloop_steps": (1, "k, the open-loop steps")})
+        self.check_needs("openloop_mask_scale", "openloop_scale", "the open-loop reconstruction")
 
     def exo_rec_alpha(self, domain: str) -> float:
         """α of Exo-Rec: ``exo_rec_scale`` or, if null, the domain's value."""

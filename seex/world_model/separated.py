@@ -54,6 +54,7 @@ from seex.world_model.exclusive import (
     gate,
     mask_action_loss,
 )
+from seex.world_model.openloop import openloop_terms
 
 if TYPE_CHECKING:
     from seex.world_model.config import WorldModelConfig
@@ -217,6 +218,10 @@ class SeparatedWorldModel(WorldModel):
             for part, found in zip((losses, scales, metrics), self.contingency.losses(
                     data.image, self.seen_actions(data), data.is_first, logit), strict=True):
                 part |= found
+        if config.openloop_scale > 0:
+            for part, found in zip((losses, scales, metrics), self.openloop(data, observed, update),
+                                   strict=True):
+                part |= found
         if config.mask_action_scale > 0:
             found, scale, gated = self.mask_action(data, observed["endo"], endo_logits,
                                                    exo_logits)
@@ -244,6 +249,23 @@ class SeparatedWorldModel(WorldModel):
         metrics["wm/mask_action_target"] = target.mean()
         return (mask_action_loss(logit, target, valid), config.mask_action_scale * on,
                 metrics)
+
+    def openloop(self, data: Batch, observed: dict[str, Observed], update: int
+                 ) -> tuple[dict[str, Tensor], dict[str, float], dict[str, Tensor]]:
+        """``wm/openloop_recon`` and ``wm/openloop_mask`` with their scales (on the separation
+        schedule) and the open-loop mask's mean (:mod:`seex.world_model.openloop`); the endo
+        prior is given :meth:`seen_actions`. Nothing is imagined while the schedule is at 0."""
+        config = self.config
+        progress = self.progress(update)
+        if progress == 0:
+            return {}, {}, {}
+        recon, area, mean = openloop_terms(
+            self.endo, self.exo, self.mixer, observed["endo"].post, observed["exo"].post,
+            data.image, self.seen_actions(data), data.is_first, config.openloop_steps)
+        return ({"wm/openloop_recon": recon, "wm/openloop_mask": area},
+                {"wm/openloop_recon": config.openloop_scale * progress,
+                 "wm/openloop_mask": config.openloop_mask_scale * progress},
+                {"wm/openloop_mask_mean": mean})
 
     def latent_losses(self, data: Batch, observed: dict[str, Observed]
                       ) -> tuple[dict[str, Tensor], dict[str, float], dict[str, Tensor]]:

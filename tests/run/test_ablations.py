@@ -34,6 +34,9 @@ CLAIMS = {
     "contingency": {"agent.world_model.contingency_scale": 1.0,
                     "agent.world_model.contingency_mask_scale": 1.0,
                     "agent.world_model.endo_rec_scale": 0.1},
+    "openloop": {"agent.world_model.openloop_scale": 1.0,
+                 "agent.world_model.openloop_mask_scale": 0.01,
+                 "agent.world_model.endo_rec_scale": 0.1},
     "exclusive": {"agent.world_model.mask_action_scale": 0.1,
                   "agent.world_model.endo_rec_scale": 0.1,
                   "agent.world_model.exo_adversary_scale": 1.0,
@@ -114,20 +117,32 @@ def test_every_ablation_runs_debug_updates(name):
     assert action.shape == (1, 2)
 
 
-def test_contingency_pretrains_finetunes_and_evaluates(tmp_path):
+#: separation ablation → (extra pre-training overrides, its pre-training metrics, one of its
+#: fine-tuning metrics)
+SEPARATION_RUNS = {
+    # the gate open from the start, so the mask term runs end to end at this tiny size
+    "contingency": (["agent.world_model.contingency_gate=0"],
+                    {"wm/contingency", "wm/contingency_mask", "wm/contingency_gate"},
+                    "wm/contingency"),
+    "openloop": ([], {"wm/openloop_recon", "wm/openloop_mask", "wm/openloop_mask_mean"},
+                 "wm/openloop_recon"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(SEPARATION_RUNS))
+def test_separation_ablation_pretrains_finetunes_and_evaluates(tmp_path, name):
+    extra, pretrain_keys, finetune_key = SEPARATION_RUNS[name]
     common = ["task=toy_reach", "distractors=driving", "preset=debug", "logger.progress=false",
               "logger.tensorboard=false"]
     pt, ft = tmp_path / "pt", tmp_path / "ft"
-    # the gate open from the start, so the mask term runs end to end at this tiny size
-    assert seex(["pretrain", "agent=seex", "ablation=contingency", "frames=400",
-                 "agent.world_model.contingency_gate=0", f"run_dir={pt}", *common]) == 0
+    assert seex(["pretrain", "agent=seex", f"ablation={name}", "frames=400", *extra,
+                 f"run_dir={pt}", *common]) == 0
     keys = set().union(*read_metrics(pt))
-    assert {"pretrain/wm/contingency", "pretrain/wm/contingency_mask",
-            "pretrain/wm/contingency_gate"} <= keys
+    assert {f"pretrain/{key}" for key in pretrain_keys} <= keys
     assert seex(["finetune", f"snapshot={pt / 'snapshots' / 'snapshot_400.pt'}", "frames=300",
                  "train.eval_every=300", "train.eval_episodes=1", f"run_dir={ft}",
                  *common]) == 0
-    assert "finetune/wm/contingency" in set().union(*read_metrics(ft))
+    assert f"finetune/{finetune_key}" in set().union(*read_metrics(ft))
     out = tmp_path / "eval.json"
     assert seex(["eval", f"snapshot={ft / 'snapshots' / 'snapshot_300.pt'}", "episodes=1",
                  f"out={out}"]) == 0

@@ -124,10 +124,10 @@ def pretrain_options(cfg: DemoConfig, run_dir: Path) -> list[str]:
 
 def preset_train(preset: str) -> dict:
     """The ``train`` options of ``preset`` (``seex/configs/preset/<preset>.yaml``)."""
-    import yaml
+    from omegaconf import OmegaConf
 
     path = Path(__file__).parent / "configs" / "preset" / f"{preset}.yaml"
-    return yaml.safe_load(path.read_text())["train"]
+    return OmegaConf.to_container(OmegaConf.load(path).train)
 
 
 def _pretrain_updates(cfg: DemoConfig) -> int:

@@ -31,10 +31,11 @@ TOY = ["task=toy_reach", "distractors=driving", "preset=debug", "logger.progress
 
 
 def _error(capsys) -> str:
-    """The one line a failed command printed on stderr (warnings and the run's first line, its
-    precision, aside)."""
+    """The one line a failed command printed on stderr (warnings, the run's first line, its
+    precision, and its estimate of the time left, aside)."""
+    aside = r"seex \w+: (precision |[\d.]+ s per update)"
     lines = [x for x in capsys.readouterr().err.splitlines()
-             if "warning" not in x and not re.match(r"seex \w+: precision ", x)]
+             if "warning" not in x and not re.match(aside, x)]
     assert len(lines) == 1, lines
     return lines[0]
 

@@ -52,6 +52,7 @@ Under ``world_model.zero_actions`` the endo rollout is given :meth:`WorldModel.s
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import torch
@@ -64,9 +65,10 @@ from seex.world_model.exclusive import open_loop, open_loop_starts
 
 if TYPE_CHECKING:
     from seex.world_model.branch import Branch
-    from seex.world_model.separated import MaskMixer
 
 TERM = "wm/openloop_recon"
+#: The mask from the two decoders' mask logits (the separated model's ``MaskMixer``).
+Mixer = Callable[[Tensor, Tensor], Tensor]
 
 
 def open_loop_priors(endo: Branch, exo: Branch, endo_post: State, exo_post: State,
@@ -102,7 +104,7 @@ def decode_prediction(branch: Branch, feat: Tensor) -> tuple[Tensor, Tensor]:
 
 
 def openloop_losses(target: Tensor, endo: Tensor, exo: Tensor, endo_logits: Tensor,
-                    exo_logits: Tensor, mixer: MaskMixer,
+                    exo_logits: Tensor, mixer: Mixer,
                     valid: Tensor) -> tuple[Tensor, Tensor, Tensor]:
     """``(wm/openloop_recon, wm/openloop_mask, mean of m̃)`` over the valid frames.
 
@@ -110,7 +112,8 @@ def openloop_losses(target: Tensor, endo: Tensor, exo: Tensor, endo_logits: Tens
         target: the real frames ``o_t`` ``[B, T', 3, 64, 64]``.
         endo, exo: the predicted images ``ô⁺ₖ``, ``ô⁻ₖ``; endo_logits, exo_logits: the
             decoders' mask logits of the predictions; all ``[B, T', 3, 64, 64]``.
-        mixer: the mask-mixing model.
+        mixer: the mask from the two decoders' mask logits (the separated model's
+            ``MaskMixer``).
         valid: ``[B, T']`` bool.
     """
     mask = mixer(endo_logits, exo_logits)
@@ -122,7 +125,7 @@ def openloop_losses(target: Tensor, endo: Tensor, exo: Tensor, endo_logits: Tens
             (area.mean(-1) * weight).sum().detach() / count)
 
 
-def openloop_terms(endo: Branch, exo: Branch, mixer: MaskMixer, endo_post: State,
+def openloop_terms(endo: Branch, exo: Branch, mixer: Mixer, endo_post: State,
                    exo_post: State, image: Tensor, action: Tensor, is_first: Tensor,
                    steps: int) -> tuple[Tensor, Tensor, Tensor]:
     """:func:`openloop_losses` of the batch's frames ``image [B, T, 3, 64, 64]`` predicted

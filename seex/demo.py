@@ -143,7 +143,8 @@ def _finetune_updates(cfg: DemoConfig) -> int:
 def _expect_all(cfg: DemoConfig, finetune_updates: int, expected) -> None:
     """Print the whole demo's expected time from the pre-training's first measured updates:
     fine-tuning's updates are counted at pre-training's speed (they cost a little less: no
-    heads), the analysis as the separation episodes' frames at the measured frame speed."""
+    heads), the evaluation and separation episodes as 1000 frames each (a URLB episode) at the
+    measured frame speed."""
     from seex.run.estimate import minutes
 
     if expected.phase != "pretrain":

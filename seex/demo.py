@@ -11,10 +11,10 @@ to 1433 on seed 0). Fine-tuning is short (100 updates): the demo shows the separ
 pipeline, not the paper's scores (those need ``preset=paper`` and 2M frames on a GPU).
 
 Measured with ``seex demo seed=N`` at these sizes on a 2-core AMD EPYC without native bf16
-(fp32, torch 2.13.0+cpu), each alone on the machine: seed 1 took 28.5 minutes and scored mask
-IoU 0.010 (an all-ones mask: 0.101), seed 2 took 25.5 minutes and scored 0.497 (all-ones:
-0.109). On seed 1 the exo image draws the walker, lying still on the floor, and the mask stays
-off it: the mask the training loop reaches depends on the run.
+(fp32, 2 torch threads, torch 2.13.0+cpu), each alone on the machine: seed 1 took 28.5
+minutes and scored mask IoU 0.010 (an all-ones mask: 0.101), seed 2 took 25.5 minutes and
+scored 0.497 (all-ones: 0.109). On seed 1 the exo image draws the walker, lying still on the
+floor, and the mask stays off it: the mask the training loop reaches depends on the run.
 """
 
 from __future__ import annotations
@@ -74,8 +74,8 @@ def demo(argv: list[str]) -> dict:
     analyze = [f"snapshot={snapshot}", f"episodes={cfg.separation_episodes}",
                f"out={masks_file}", f"strip={strip}"]
     report = [f"runs={out}/**/result.json", f"out={out / 'report'}"]
-    finetune_updates = _finetune_updates(cfg)
-    print(f"seex demo on {summary(describe('cpu'))}: {_pretrain_updates(cfg)} pre-training "
+    pretrain_updates, finetune_updates = _updates(cfg)
+    print(f"seex demo on {summary(describe('cpu'))}: {pretrain_updates} pre-training "
           f"updates, {finetune_updates} fine-tuning updates; the expected time follows the "
           "first measured updates", flush=True)
     _say("seex pretrain " + " ".join(pretrain))
@@ -123,21 +123,22 @@ def pretrain_options(cfg: DemoConfig, run_dir: Path) -> list[str]:
 
 
 def preset_train(preset: str) -> dict:
-    """The ``train`` options of ``preset`` (``seex/configs/preset/<preset>.yaml``)."""
+    """The resolved ``train`` options of ``seex pretrain preset=<preset>`` (the defaults with
+    the preset's values on top)."""
     from omegaconf import OmegaConf
 
-    path = Path(__file__).parent / "configs" / "preset" / f"{preset}.yaml"
-    return OmegaConf.to_container(OmegaConf.load(path).train)
+    from seex.run.hydra_app import compose
+
+    return OmegaConf.to_container(compose("pretrain", [f"preset={preset}"]).train)
 
 
-def _pretrain_updates(cfg: DemoConfig) -> int:
-    seed_frames = int(preset_train(cfg.preset)["seed_frames"])
-    return max(cfg.pretrain_frames - seed_frames, 0) // cfg.train_every
-
-
-def _finetune_updates(cfg: DemoConfig) -> int:
-    every = int(preset_train(cfg.preset)["train_every"])
-    return max(cfg.finetune_frames - cfg.finetune_seed_frames, 0) // every
+def _updates(cfg: DemoConfig) -> tuple[int, int]:
+    """The pre-training's and the fine-tuning's updates."""
+    train = preset_train(cfg.preset)
+    pretrain = max(cfg.pretrain_frames - int(train["seed_frames"]), 0) // cfg.train_every
+    finetune = (max(cfg.finetune_frames - cfg.finetune_seed_frames, 0)
+                // int(train["train_every"]))
+    return pretrain, finetune
 
 
 def _expect_all(cfg: DemoConfig, finetune_updates: int, expected) -> None:

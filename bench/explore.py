@@ -44,19 +44,25 @@ from pathlib import Path
 from typing import Any
 
 HERE = Path(__file__).resolve().parent
-#: The study's toy_reach part, whose pre-training every job runs (frames, seed frames, update
-#: period, preset, task), one torch thread, the behaviour logged every 25 updates.
+#: The study's toy_reach part, whose pre-training every job runs (seed frames, update period,
+#: preset, task), one torch thread, the behaviour logged every 25 updates.
 GRID = Path(__file__).resolve().parents[1] / "seex" / "configs" / "grid" / "cpu_study_toy.yaml"
+#: Updates of every job: 300, the size docs/parity.md's behaviour tables were measured at (the
+#: study itself now pre-trains for longer: the grid's ``pretrain_frames``).
+UPDATES = 300
 
 
-def study_options(grid: Path = GRID) -> list[str]:
-    """The ``seex pretrain`` options of the study's ``toy_reach`` runs (from ``grid``)."""
+def study_options(grid: Path = GRID, updates: int = UPDATES) -> list[str]:
+    """The ``seex pretrain`` options of the study's ``toy_reach`` runs (from ``grid``), run to
+    ``updates`` updates."""
     import yaml
 
     spec = yaml.safe_load(grid.read_text())
     extra = {o.partition("=")[0]: o for o in spec["extra"]}
+    seed_frames = int(extra["train.seed_frames"].partition("=")[2])
+    every = int(extra["train.train_every"].partition("=")[2])
     return [f"task={spec['tasks'][0]}", f"preset={spec['preset']}",
-            f"frames={spec['pretrain_frames']}", "snapshots=[]", extra["train.seed_frames"],
+            f"frames={seed_frames + updates * every}", "snapshots=[]", extra["train.seed_frames"],
             extra["train.train_every"], "train.log_every=250", "train.checkpoint_every=0",
             "train.media_every=0", "logger.progress=false", "logger.tensorboard=false"]
 

@@ -28,7 +28,7 @@ OVERRIDES = ["pretrain_frames=400", "snapshots=[400]", "finetune_from=[400]",
 
 def test_the_cpu_study_names_existing_grids_and_every_analysis():
     spec = load_study("cpu_study")
-    assert [p.name for p in spec.parts] == ["toy_none", "toy_driving", "walker"]
+    assert [p.name for p in spec.parts] == ["toy_none", "toy_driving"]
     for part in spec.parts:
         grid = part_grid(part, [])
         assert grid.preset == "small" and len(grid.finetune_from) == 1

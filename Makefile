@@ -38,8 +38,10 @@ test: setup
 test-fast: setup
 	$(PYTEST) -m "not slow"
 
+# DEMO_ARGS: seex demo options, e.g. make demo DEMO_ARGS="seed=1" (seex demo --help).
+DEMO_ARGS ?=
 demo: setup
-	$(BIN)/seex demo
+	$(BIN)/seex demo $(DEMO_ARGS)
 
 # The paper's claims in miniature (docs/results.md): runs, analyses and report into
 # results/cpu_study/; resumable (run it again to continue). 78 minutes on 2 cores with native bf16

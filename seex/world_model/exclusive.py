@@ -53,6 +53,14 @@ def windows(x: Tensor, steps: int) -> Tensor:
     return torch.stack([x[:, j + 1:length + j + 1] for j in range(steps)], 2)
 
 
+def check_length(length: int, steps: int, term: str, what: str) -> None:
+    """Raise a ``ValueError`` naming the loss ``term`` unless the sequences (``length``) are
+    longer than its ``steps`` (``what`` they are)."""
+    if length <= steps:
+        raise ValueError(f"{term} needs sequences longer than its {steps} {what}, got "
+                         f"batch_length {length}")
+
+
 def open_loop_starts(post: State, action: Tensor | None, is_first: Tensor, steps: int,
                      term: str) -> tuple[State, Tensor | None, Tensor]:
     """The starts of a ``k``-step open-loop imagination: every posterior with ``k`` steps
@@ -75,9 +83,7 @@ def open_loop_starts(post: State, action: Tensor | None, is_first: Tensor, steps
         ValueError: the sequences are not longer than ``k``.
     """
     length = post.batch_shape[1]
-    if length <= steps:
-        raise ValueError(f"{term} needs sequences longer than its {steps} open-loop "
-                         f"steps, got batch_length {length}")
+    check_length(length, steps, term, "open-loop steps")
     start = post.map(lambda x: x[:, :length - steps]).flatten()
     plans = None if action is None else windows(action, steps).flatten(0, 1)
     return start, plans, ~windows(is_first, steps).any(-1)
@@ -171,6 +177,30 @@ def mask_action_loss(mask_logit: Tensor, target: Tensor, valid: Tensor) -> Tenso
     return (per_frame * weight).sum() / weight.sum().clamp(min=1.0)
 
 
+def weighted_average(x: Tensor, weight: Tensor) -> Tensor:
+    """Mean of ``x [..., A]`` over the entries ``[...]``, weighted by ``weight [...]``: ``[A]``."""
+    return (x * weight[..., None]).sum(tuple(range(weight.dim()))) / weight.sum().clamp(min=1.0)
+
+
+def explained_variance(loss: Tensor, target: Tensor, average: Tensor, weight: Tensor) -> Tensor:
+    """How much of the actions a head reads off its input (detached): ``1 - loss / spread``.
+
+    Args:
+        loss: the head's weighted mean of ``½ ‖â - a‖²`` (a scalar).
+        target: the actions ``a`` ``[..., A]``.
+        average: their weighted mean ``ā`` ``[A]`` (:func:`weighted_average`).
+        weight: ``[...]``, the entries that count.
+
+    Returns:
+        1 = the head predicts the actions exactly; ≤ 0 = no better than ``ā``; 0 when the
+        actions do not vary (the zero-action control: nothing to explain).
+    """
+    count = weight.sum().clamp(min=1.0)
+    spread = ((0.5 * (target - average).square().sum(-1) * weight).sum() / count).detach()
+    return torch.where(spread > 1e-6, 1.0 - loss.detach() / spread.clamp(min=1e-6),
+                       torch.zeros_like(spread))
+
+
 class ExoAdversary(nn.Module):
     """A head predicting ``a_{t-1}`` from ``[s⁻_{t-1}, s⁻_t]`` (module docstring).
 
@@ -201,11 +231,8 @@ class ExoAdversary(nn.Module):
         error = 0.5 * (self.head(pairs.detach()).float() - target).square().sum(-1)
         frozen = {name: p.detach() for name, p in self.head.named_parameters()}
         fooled = functional_call(self.head, frozen, (pairs,)).float()
-        average = (target * inside[..., None]).sum((0, 1)) / count
+        average = weighted_average(target, inside)
         confusion = 0.5 * (fooled - average).square().sum(-1)
-        spread = mean(0.5 * (target - average).square().sum(-1)).detach()
         head_loss = mean(error)
-        # 0 when the actions do not vary (the zero-action control): nothing to explain
-        r2 = torch.where(spread > 1e-6, 1.0 - head_loss.detach() / spread.clamp(min=1e-6),
-                         torch.zeros_like(spread))
-        return head_loss, mean(confusion), r2
+        return (head_loss, mean(confusion),
+                explained_variance(head_loss, target, average, inside))

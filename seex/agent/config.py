@@ -78,11 +78,18 @@ class AgentConfig:
             if self.policy_input == "both":
                 raise SeexError("policy_input=both needs the separated world model (name=seex)")
             check_one_branch(self.name, self.world_model)
-        steps = self.world_model.openloop_steps
-        if self.world_model.openloop_scale > 0 and steps >= self.batch_length:
-            raise SeexError(f"world_model.openloop_steps ({steps}) must be less than "
-                            f"batch_length ({self.batch_length}): the open-loop terms imagine "
-                            "from the posteriors that have k steps after them")
+        self.check_steps("openloop_scale", "openloop_steps", "the open-loop terms imagine "
+                         "from the posteriors that have k steps after them")
+        self.check_steps("inverse_steps_scale", "inverse_steps", "wm/inverse_steps reads "
+                         "windows of up to K steps inside a sequence")
+
+    def check_steps(self, scale: str, steps: str, why: str) -> None:
+        """A world-model term that is on (option ``scale`` > 0) and looks ``steps`` steps ahead
+        needs sequences longer than that."""
+        value = getattr(self.world_model, steps)
+        if getattr(self.world_model, scale) > 0 and value >= self.batch_length:
+            raise SeexError(f"world_model.{steps} ({value}) must be less than batch_length "
+                            f"({self.batch_length}): {why}")
 
     def exo_rec_alpha(self) -> float:
         """α of Exo-Rec: ``world_model.exo_rec_scale`` or, if null, the domain's value."""
@@ -91,19 +98,19 @@ class AgentConfig:
 
 #: World-model terms only the separated world model has (the one-branch one would ignore them).
 SEPARATED_TERMS = ("mask_action_scale", "exo_adversary_scale", "endo_rec_scale",
-                   "contingency_scale", "openloop_scale")
+                   "contingency_scale", "openloop_scale", "inverse_steps_scale")
 
 
 def check_one_branch(name: str, world_model: WorldModelConfig) -> None:
     """Refuse the separated model's terms (``ablation=exclusive`` / ``contingency`` /
-    ``openloop``) for a method with the one-branch world model, where they would silently do
-    nothing."""
+    ``openloop``, ``world_model.inverse_steps_scale``) for a method with the one-branch world
+    model, where they would silently do nothing."""
     found = [key for key in SEPARATED_TERMS if getattr(world_model, key) > 0]
     if found:
         terms = ", ".join(f"world_model.{key}" for key in found)
         raise SeexError(f"{terms} > 0 needs the separated world model, and agent {name!r} uses "
-                        "the one-branch one: use agent=seex, or drop the ablation that sets "
-                        "them (exclusive, contingency, openloop)")
+                        "the one-branch one: use agent=seex, or drop the ablation "
+                        "(exclusive, contingency, openloop) or the overrides that set them")
 
 
 #: The config groups that set agent options, as the commands' defaults lists name them.

@@ -98,8 +98,9 @@ class WorldModel(nn.Module, abc.ABC):
 
     def latent_losses(self, data: Batch, observed: dict[str, Observed]
                       ) -> tuple[dict[str, Tensor], dict[str, float], dict[str, Tensor]]:
-        """Terms on the latent states beyond the KLs: ``(losses, scales, metrics)`` (none
-        here; the separated model's exogeneity adversary)."""
+        """Terms on the latent states and embeddings beyond the KLs: ``(losses, scales,
+        metrics)`` (none here; the separated model's exogeneity adversary and multi-step
+        inverse term)."""
         return {}, {}, {}
 
     def inverse_loss(self, data: Batch, feat: Tensor) -> Tensor:

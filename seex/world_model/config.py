@@ -57,8 +57,15 @@ class WorldModelConfig:
         0.0, "beyond the paper: weight of an inverse-dynamics head that predicts a_{t-1} from "
         "[s+_{t-1}, s+_t] (wm/inverse; it pulls what the actions move into s+); 0 = off, as in "
         "the paper")
+    inverse_steps_scale: float = opt(
+        0.0, "beyond the paper, SeeX only: weight of a multi-step inverse head g(e+_t+k - "
+        "e+_t, onehot(k)) -> a_t on the endo encoder's embedding, k = 1..inverse_steps "
+        "(wm/inverse_steps; trains the endo encoder and g only, a supplement that speeds up "
+        "action grounding); 0 = off (no head), as in the paper")
+    inverse_steps: int = opt(
+        3, "K: the largest step k of wm/inverse_steps (at least 1, less than batch_length)")
     zero_actions: bool = opt(
-        False, "control experiment: the world model (both RSSMs, the inverse head) is trained, "
+        False, "control experiment: the world model (both RSSMs, the inverse heads) is trained, "
         "filtered and imagined with all-zero actions while the agent acts normally; a "
         "separation the actions decide must fail under it")
     endo_kl_free: float | None = opt(
@@ -136,6 +143,8 @@ class WorldModelConfig:
                      CONTINGENCY_SCORES)
         self.check_contingency()
         self.check_openloop()
+        self.check_minimums({"inverse_steps_scale": (0, "0 = off"),
+                             "inverse_steps": (1, "K, the largest step of wm/inverse_steps")})
         if self.mask_action_temperature <= 0 or self.mask_action_gate < 0:
             raise SeexError("world_model.mask_action_temperature must be > 0 and "
                             "world_model.mask_action_gate >= 0")

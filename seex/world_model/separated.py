@@ -54,6 +54,8 @@ from seex.world_model.exclusive import (
     gate,
     mask_action_loss,
 )
+from seex.world_model.inverse_steps import TERM as INVERSE_STEPS
+from seex.world_model.inverse_steps import InverseSteps
 from seex.world_model.openloop import openloop_terms
 
 if TYPE_CHECKING:
@@ -186,6 +188,10 @@ class SeparatedWorldModel(WorldModel):
                 config.contingency_mask_scale, config.contingency_threshold,
                 config.contingency_change, config.contingency_score, config.contingency_gate,
                 config.contingency_pairs)
+        if config.inverse_steps_scale > 0:  # seex.world_model.inverse_steps
+            self.inverse_steps = InverseSteps(self.endo.encoder.outputs, action_size,
+                                              config.inverse_steps, config.reward_layers,
+                                              config.reward_units)
 
     def decode_parts(self, observed: dict[str, Observed]) -> dict[str, Tensor]:
         """Both decoders and the mixer on the posteriors: ``endo``, ``exo``, ``mask``,
@@ -269,15 +275,22 @@ class SeparatedWorldModel(WorldModel):
 
     def latent_losses(self, data: Batch, observed: dict[str, Observed]
                       ) -> tuple[dict[str, Tensor], dict[str, float], dict[str, Tensor]]:
-        """The exogeneity adversary's two terms, when it is on."""
-        if not hasattr(self, "adversary"):
-            return {}, {}, {}
-        head, confusion, r2 = self.adversary.losses(observed["exo"].post.feat(),
-                                                    self.seen_actions(data), data.is_first)
-        scale = self.config.exo_adversary_scale
-        return ({"wm/exo_adversary": head, "wm/exo_confusion": confusion},
-                {"wm/exo_adversary": scale, "wm/exo_confusion": scale},
-                {"wm/exo_adversary_r2": r2})
+        """The exogeneity adversary's two terms and the multi-step inverse term
+        (:mod:`seex.world_model.inverse_steps`, on the endo embedding), those that are on."""
+        losses, scales, metrics = {}, {}, {}
+        action = self.seen_actions(data)
+        if hasattr(self, "adversary"):
+            head, confusion, r2 = self.adversary.losses(observed["exo"].post.feat(), action,
+                                                        data.is_first)
+            scale = self.config.exo_adversary_scale
+            losses |= {"wm/exo_adversary": head, "wm/exo_confusion": confusion}
+            scales |= {"wm/exo_adversary": scale, "wm/exo_confusion": scale}
+            metrics["wm/exo_adversary_r2"] = r2
+        if hasattr(self, "inverse_steps"):
+            losses[INVERSE_STEPS], metrics[f"{INVERSE_STEPS}_r2"] = self.inverse_steps.losses(
+                observed["endo"].embed, action, data.is_first)
+            scales[INVERSE_STEPS] = self.config.inverse_steps_scale
+        return losses, scales, metrics
 
     def progress(self, update: int) -> float:
         """How far the separation schedule is at an update (0 … 1)."""

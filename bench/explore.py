@@ -66,6 +66,11 @@ STUDY = study_options()
 MAX_SATURATED = 0.25
 BEHAVIOUR = ("pretrain/action/saturated", "pretrain/action/mean_abs", "pretrain/actor/std",
              "pretrain/actor/mean_abs", "pretrain/actor/saturated")
+#: Which branch holds the content (SeeX): each branch's KL (nats; the free nats, 1, bound the
+#: gradient below) and the mask's mean, logged beside the behaviour.
+BRANCHES = ("pretrain/wm/endo/kl_value", "pretrain/wm/exo/kl_value", "pretrain/wm/mask_mean")
+#: An endo KL below this (the free nats) at the end: the endo branch has collapsed.
+COLLAPSED_KL = 1.0
 
 
 # ------------------------------------------------------------------------ the reference
@@ -179,13 +184,13 @@ def summarise(run_dir: Path) -> dict[str, Any]:
 
     lines = [line for line in read_jsonl(run_dir / "metrics.jsonl") if "frame" in line]
     curves = {key: [[line["frame"], line[key]] for line in lines if line.get(key) is not None]
-              for key in BEHAVIOUR}
+              for key in (*BEHAVIOUR, *BRANCHES)}
     collected = [v for _, v in curves["pretrain/action/saturated"]]
     magnitude = [v for _, v in curves["pretrain/action/mean_abs"]]
     coverage = run_coverage(run_dir, episodes=0)
     run, base = coverage["run"], coverage["baseline"]
     last = {key.removeprefix("pretrain/"): values[-1][1] for key, values in curves.items()
-            if values and key.startswith("pretrain/actor/")}
+            if values and key.startswith(("pretrain/actor/", "pretrain/wm/"))}
     return {"saturated": sum(collected) / max(len(collected), 1),
             "mean_abs": sum(magnitude) / max(len(magnitude), 1),
             "final": last, "grid": run.get("grid_coverage"),
@@ -261,6 +266,8 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--check", action="store_true")
     parser.add_argument("--table", nargs="+", type=Path, metavar="JSON",
                         help="print the markdown table of finished results and exit")
+    parser.add_argument("--branches", action="store_true",
+                        help="with --table: each SeeX run's branch KLs and mask mean instead")
     parser.add_argument("--job", help=argparse.SUPPRESS)
     return parser.parse_args(argv)
 
@@ -336,13 +343,31 @@ def markdown(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def branch_markdown(rows: list[dict]) -> str:
+    """One line per SeeX run: which branch holds the content at the end (``--branches``). The
+    endo branch has collapsed when its KL is below the free nats (1): its posterior then says
+    almost nothing beyond its prior, and the exo branch draws the agent."""
+    lines = ["| run | seed | endo KL | exo KL | mask mean | endo collapsed |",
+             "|---|---|---|---|---|---|"]
+    for row in sorted(rows, key=lambda r: (r["variant"], r["label"], r["seed"])):
+        final = row["final"]
+        if "wm/endo/kl_value" not in final or "wm/exo/kl_value" not in final:
+            continue
+        endo = final["wm/endo/kl_value"]
+        lines.append(f"| {row['label']} {row['variant']} | {row['seed']} | {endo:.2f} | "
+                     f"{final['wm/exo/kl_value']:.2f} | "
+                     f"{final.get('wm/mask_mean', float('nan')):.3f} | "
+                     f"{'yes' if endo < COLLAPSED_KL else 'no'} |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse(argv)
     if args.job:
         run_job(json.loads(args.job))
     if args.table:
-        print(markdown([row for path in args.table
-                        for row in json.loads(path.read_text())["runs"]]))
+        rows = [row for path in args.table for row in json.loads(path.read_text())["runs"]]
+        print(branch_markdown(rows) if args.branches else markdown(rows))
         return 0
     sys.path.insert(0, str(HERE))
     from timing import machine

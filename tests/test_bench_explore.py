@@ -38,6 +38,19 @@ def test_the_exploration_criteria():
     assert not explore.passes({**row, "grid": 0.29})
 
 
+def test_the_branch_table_marks_a_collapsed_endo_branch():
+    explore = bench_module("explore")
+    rows = [{"label": "seex", "variant": "default", "seed": 0,
+             "final": {"wm/endo/kl_value": 0.19, "wm/exo/kl_value": 11.6, "wm/mask_mean": 0.77}},
+            {"label": "seex", "variant": "default", "seed": 1,
+             "final": {"wm/endo/kl_value": 5.47, "wm/exo/kl_value": 7.53, "wm/mask_mean": 0.11}},
+            {"label": "plan2explore", "variant": "default", "seed": 0,
+             "final": {"actor/std": 0.5}}]  # one branch: no line
+    lines = explore.branch_markdown(rows).splitlines()
+    assert lines[2:] == ["| seex default | 0 | 0.19 | 11.60 | 0.770 | yes |",
+                         "| seex default | 1 | 5.47 | 7.53 | 0.110 | no |"]
+
+
 def test_curves_score_the_mask_and_the_coverage_at_each_snapshot(tmp_path):
     data = run_bench("curves.py", tmp_path / "curve.json", "--updates", "20", "--points", "2",
                      "--episodes", "1", "--root", str(tmp_path / "runs"), "--override",

@@ -11,6 +11,10 @@ positions against as many episodes of uniform random actions (``seex analyze cov
 exploration criteria: at most 25 % of the actions saturated and a grid coverage at least the
 random actions'.
 
+For SeeX runs it also records each branch's KL and the mask's mean along the run;
+``--table FILE --branches`` prints, per run, the final values and whether the endo branch has
+collapsed (its KL below the free nats: the exo branch then holds what moves).
+
 ``--variant NAME:OVERRIDE,OVERRIDE`` adds a variant of every agent (any ``seex pretrain``
 override); the defaults are variant ``default``. ``--reference DIR`` adds URLB-pixels'
 Plan2Explore (a checkout of mazpie/mastering-urlb; ``bench/parity.py`` prepares a scratch copy
@@ -346,7 +350,7 @@ def markdown(rows: list[dict]) -> str:
 def branch_markdown(rows: list[dict]) -> str:
     """One line per SeeX run: which branch holds the content at the end (``--branches``). The
     endo branch has collapsed when its KL is below the free nats (1): its posterior then says
-    almost nothing beyond its prior, and the exo branch draws the agent."""
+    almost nothing beyond its prior."""
     lines = ["| run | seed | endo KL | exo KL | mask mean | endo collapsed |",
              "|---|---|---|---|---|---|"]
     for row in sorted(rows, key=lambda r: (r["variant"], r["label"], r["seed"])):

@@ -22,3 +22,8 @@ class Stopped(BaseException):
     def __init__(self, message: str, status: int):
         super().__init__(message)
         self.status = status
+
+    def __reduce__(self):
+        """Pickled with its status: a joblib sweep's worker sends it to its parent, and an
+        exception that cannot be rebuilt there breaks the whole pool."""
+        return type(self), (str(self), self.status)

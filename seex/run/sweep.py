@@ -119,7 +119,12 @@ def run_grid(grid: GridConfig, cfg: SweepRunConfig) -> None:
     _, finetune = stage_commands(grid, cfg, root)
     if finetune:
         _stage(finetune)
-    print(format_status(status(root)))
+    rows = status(root)
+    print(format_status(rows))
+    unfinished = sum(state != "done" for _, state, _ in rows)
+    if unfinished:  # stopped, failed or not started: what follows (an analysis) must not run
+        raise SeexError(f"{unfinished} of {len(rows)} runs of the grid are not done (listed "
+                        "above); rerun the same command to resume them")
 
 
 def _stage(args: list[str]) -> int:

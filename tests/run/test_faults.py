@@ -209,3 +209,14 @@ def test_finetuning_records_a_run_dir_as_relative_as_its_snapshot():
                                "seed": 0, "task": "toy_reach"})
     assert finetune_config(cfg, source).run_dir == \
         "sweep/pretrain/seex/none/s0/finetune/toy_reach-f400-s0"
+
+
+def test_a_stopped_run_survives_pickling_with_its_status():
+    """A joblib sweep's worker sends the exception to its parent: it must rebuild there."""
+    import pickle
+
+    from seex.errors import Stopped
+
+    again = pickle.loads(pickle.dumps(Stopped("stopped by SIGTERM at frame 7", status=143)))
+    assert isinstance(again, Stopped) and again.status == 143
+    assert str(again) == "stopped by SIGTERM at frame 7"

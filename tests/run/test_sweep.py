@@ -25,7 +25,8 @@ def sweep(tmp_path_factory):
     bad = root / "pretrain" / "seex" / "none" / "s2"
     bad.mkdir(parents=True)
     (bad / "config.yaml").write_text("frames: 1\n")  # another config: the run is refused
-    main(["sweep", "run", *GRID, "seeds=[1,2]", f"root={root}", "launcher=joblib"])
+    # a run is not done: the command says so (a study must not analyse it)
+    assert main(["sweep", "run", *GRID, "seeds=[1,2]", f"root={root}", "launcher=joblib"]) == 2
     return root, bad
 
 

@@ -44,8 +44,8 @@ demo: setup
 	$(BIN)/seex demo $(DEMO_ARGS)
 
 # The paper's claims in miniature (docs/results.md): runs, analyses and report into
-# results/cpu_study/; resumable (run it again to continue). 78 minutes on 2 cores with native bf16
-# (measured; docs/results.md).
+# results/cpu_study/; resumable (run it again to continue). Its measured time on 2 cores without
+# native bf16 is in docs/results.md.
 study: setup
 	$(BIN)/seex study
 

@@ -22,7 +22,7 @@ def regenerated(tmp_path_factory) -> str:
 
 def test_the_study_is_complete_and_holds_no_machinery_state():
     results = sorted(STUDY.glob("*/pretrain/*/*/s*/finetune/*/result.json"))
-    assert len(results) == 22  # toy_reach: 3 methods x 3 seeds x 2 sets; walker: 2 x 2
+    assert len(results) == 18  # toy_reach: 3 methods x 3 seeds x 2 distractor sets
     for name in ("*.pt", "replay", "checkpoints", "tb", "media"):
         assert not list(STUDY.rglob(name)), name
     assert sum(p.stat().st_size for p in STUDY.rglob("*") if p.is_file()) < 10 * 2**20

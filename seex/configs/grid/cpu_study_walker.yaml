@@ -1,6 +1,7 @@
-# The CPU study's walker part: SeeX and Plan2Explore on distracted walker (driving), 2 seeds,
-# 800 pre-training updates (2000 seed frames, then one update per 5 frames) and fine-tuning on
-# walker_walk, fast rendering, each run on one torch thread.
+# SeeX and Plan2Explore on distracted walker (driving) at the CPU study's scale, 2 seeds, 800
+# pre-training updates (2000 seed frames, then one update per 5 frames) and fine-tuning on
+# walker_walk, fast rendering, each run on one torch thread. Not a part of seex study (it does
+# not fit the study's time: docs/results.md); run it with seex sweep run grid=cpu_study_walker.
 domain: walker
 agents: [seex, plan2explore]
 seeds: [0, 1]

@@ -13,8 +13,9 @@ train:
   eval_every: 2500
   eval_episodes: 5
   eval_top_k: 0
-  media_every: 4000
+  media_every: 11000
   max_episode_frames: 0
+  max_nonfinite: 10
 augment:
   pretrain: false
   finetune: false
@@ -26,15 +27,16 @@ logger:
   progress: false
 task: toy_reach
 distractors: none
-frames: 4000
+frames: 11000
 snapshots:
-- 4000
+- 11000
 reward: intrinsic
 run_dir: results/cpu_study/toy_none/pretrain/seex/none/s2
 agent:
   name: seex
   domain: toy
-  precision: bf16
+  precision: fp32
+  precision_auto: true
   channels_last: false
   batch_size: 8
   batch_length: 32
@@ -68,6 +70,17 @@ agent:
     mask_action_temperature: 0.02
     mask_action_gate: 0.5
     exo_adversary_scale: 0.0
+    contingency_scale: 0.0
+    contingency_width: 32
+    contingency_mask_scale: 0.0
+    contingency_threshold: 0.5
+    contingency_change: 0.05
+    contingency_score: expected
+    contingency_gate: 0.05
+    contingency_pairs: 64
+    openloop_scale: 0.0
+    openloop_steps: 3
+    openloop_mask_scale: 0.0
     reward_scale: 1.0
     reward_layers: 2
     reward_units: 128
@@ -79,12 +92,18 @@ agent:
     actor_units: 128
     critic_layers: 2
     critic_units: 128
-    actor_entropy: 0.0001
+    actor_entropy: 0.0
+    actor_dist: trunc_normal
     actor_min_std: 0.1
+    actor_init_std: 0.0
+    critic_init: zero
     target_every: 100
   intrinsic:
     heads: 5
     target: embedding
+    head_loss: norm
+    action_input: true
+    head_activation: relu
     layers: 1
     units: 256
     scale: 1.0
@@ -105,3 +124,5 @@ agent:
     eps: 1.0e-05
     clip: 100.0
     weight_decay: 1.0e-06
+    nan_loss: []
+    nan_loss_from: 1

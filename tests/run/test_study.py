@@ -76,8 +76,8 @@ def test_analysis_commands_of_a_part(tmp_path):
     assert all(o.startswith(f"out={tmp_path}/analysis/") for o in outs)
     assert len(set(outs)) == len(outs)
     ood = next(c for c in commands if c[0] == "ood")
-    assert ood[1].endswith(f"finetune/toy_reach-f4000-s0/snapshots/snapshot_"
-                           f"{grid.finetune_frames}.pt")
+    assert ood[1].endswith(f"finetune/toy_reach-f{grid.finetune_from[0]}-s0/snapshots/"
+                           f"snapshot_{grid.finetune_frames}.pt")
     none = spec.parts[0]
     assert "uncertainty" not in {c[0] for c in analysis_commands(
         none, spec, part_grid(none, []), tmp_path, snapshots)}

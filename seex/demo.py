@@ -15,6 +15,9 @@ Measured with ``seex demo seed=N`` at these sizes on a 2-core AMD EPYC without n
 minutes and scored mask IoU 0.010 (an all-ones mask: 0.101), seed 2 took 25.5 minutes and
 scored 0.497 (all-ones: 0.109). On seed 1 the exo image draws the walker, lying still on the
 floor, and the mask stays off it: the mask the training loop reaches depends on the run.
+``seed=1 seed_frames=4000 pretrain_frames=10000`` (the same 1000 updates after twice the
+random-action frames) took 17.7 minutes on the same kind of machine and scored 0.019
+(all-ones: 0.105), failing the same way.
 """
 
 from __future__ import annotations
@@ -38,6 +41,8 @@ class DemoConfig:
     preset: str = opt("small", "preset of both phases")
     ablation: str = opt("none", "ablation preset of the pre-training (e.g. exclusive)")
     pretrain_frames: int = opt(8000, "pre-training frames")
+    seed_frames: int = opt(0, "random-action frames before pre-training's updates start "
+                              "(URLB-pixels' num_seed_frames); 0 = the preset's (small: 2000)")
     train_every: int = opt(6, "pre-training frames per update (the small preset: 20)")
     finetune_frames: int = opt(3000, "fine-tuning frames")
     finetune_seed_frames: int = opt(1000, "fine-tuning frames collected by the pre-trained actor "
@@ -118,6 +123,7 @@ def pretrain_options(cfg: DemoConfig, run_dir: Path) -> list[str]:
     return ["agent=seex", f"ablation={cfg.ablation}",
             f"task={PRIMAL_TASKS[domain_of(cfg.task)]}", f"frames={cfg.pretrain_frames}",
             f"snapshots=[{cfg.pretrain_frames}]", f"train.train_every={cfg.train_every}",
+            *([f"train.seed_frames={cfg.seed_frames}"] if cfg.seed_frames else []),
             f"train.media_every={max(cfg.pretrain_frames // 2, 1)}", f"run_dir={run_dir}",
             *common_options(cfg)]
 
@@ -135,7 +141,8 @@ def preset_train(preset: str) -> dict:
 def _updates(cfg: DemoConfig) -> tuple[int, int]:
     """The pre-training's and the fine-tuning's updates."""
     train = preset_train(cfg.preset)
-    pretrain = max(cfg.pretrain_frames - int(train["seed_frames"]), 0) // cfg.train_every
+    seed_frames = cfg.seed_frames or int(train["seed_frames"])
+    pretrain = max(cfg.pretrain_frames - seed_frames, 0) // cfg.train_every
     finetune = (max(cfg.finetune_frames - cfg.finetune_seed_frames, 0)
                 // int(train["train_every"]))
     return pretrain, finetune

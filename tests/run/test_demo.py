@@ -35,3 +35,14 @@ def test_demo_runs_every_phase_and_points_to_its_report(tmp_path, capsys):
     assert "true agent mask" in page and 'src="strips/separation_0.png"' in page
     assert (out / "report" / "strips" / "separation_0.png").is_file()
     assert summary["finetune"]["task"] == "toy_reach"
+
+
+def test_demo_seed_frames_default_to_the_presets_and_count_in_the_updates(tmp_path):
+    from seex.demo import DemoConfig, _updates, pretrain_options
+
+    default = DemoConfig()  # the small preset's 2000 seed frames: (8000 - 2000) / 6 updates
+    assert _updates(default)[0] == 1000
+    assert not any(o.startswith("train.seed_frames=") for o in pretrain_options(default, tmp_path))
+    more = DemoConfig(pretrain_frames=10000, seed_frames=4000)
+    assert _updates(more)[0] == 1000
+    assert "train.seed_frames=4000" in pretrain_options(more, tmp_path)

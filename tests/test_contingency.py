@@ -230,7 +230,7 @@ def test_contingency_loss_keys_and_scales():
 def test_contingency_preset_and_bad_settings():
     preset = load_agent_config("debug", "seex", "toy", ablation="contingency").world_model
     assert preset.contingency_scale > 0 and preset.contingency_mask_scale > 0
-    assert preset.contingency_score == "expected" and not preset.zero_actions
+    assert preset.contingency_score == "pointwise" and not preset.zero_actions
     with pytest.raises(SeexError, match="contingency_scale"):
         load_agent_config("debug", "seex", "toy", ["world_model.contingency_mask_scale=1"])
     with pytest.raises(SeexError, match="contingency_score"):

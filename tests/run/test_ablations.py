@@ -33,6 +33,7 @@ CLAIMS = {
     "zero_actions": {"agent.world_model.zero_actions": True},
     "contingency": {"agent.world_model.contingency_scale": 1.0,
                     "agent.world_model.contingency_mask_scale": 1.0,
+                    "agent.world_model.contingency_score": "pointwise",
                     "agent.world_model.endo_rec_scale": 0.1},
     "openloop": {"agent.world_model.openloop_scale": 1.0,
                  "agent.world_model.openloop_mask_scale": 0.01,

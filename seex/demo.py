@@ -27,6 +27,7 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+from seex.errors import SeexError
 from seex.jsonio import write_json
 from seex.options import help_text, opt, parse, wants_help
 
@@ -65,6 +66,8 @@ def demo(argv: list[str]) -> dict:
         print(help_text("demo", DemoConfig))
         return {}
     cfg = parse(DemoConfig, argv, "demo")
+    if cfg.seed_frames < 0:
+        raise SeexError(f"seed_frames={cfg.seed_frames} must be >= 0 (0 = the preset's)")
     out = Path(cfg.out)
     pretrain_dir, finetune_dir = out / "pretrain", out / f"finetune_{cfg.task}"
     common = common_options(cfg)

@@ -3,6 +3,7 @@ the strip (six rows) and the report page that shows it are written, and the IoU 
 
 import json
 
+import pytest
 from PIL import Image
 
 from seex.cli import main
@@ -38,7 +39,8 @@ def test_demo_runs_every_phase_and_points_to_its_report(tmp_path, capsys):
 
 
 def test_demo_seed_frames_default_to_the_presets_and_count_in_the_updates(tmp_path):
-    from seex.demo import DemoConfig, _updates, pretrain_options
+    from seex.demo import DemoConfig, _updates, demo, pretrain_options
+    from seex.errors import SeexError
 
     default = DemoConfig()  # the small preset's 2000 seed frames: (8000 - 2000) / 6 updates
     assert _updates(default)[0] == 1000
@@ -46,3 +48,6 @@ def test_demo_seed_frames_default_to_the_presets_and_count_in_the_updates(tmp_pa
     more = DemoConfig(pretrain_frames=10000, seed_frames=4000)
     assert _updates(more)[0] == 1000
     assert "train.seed_frames=4000" in pretrain_options(more, tmp_path)
+    with pytest.raises(SeexError, match="seed_frames=-1 must be >= 0"):
+        demo([f"out={tmp_path / 'bad'}", "seed_frames=-1"])
+    assert not (tmp_path / "bad").exists()

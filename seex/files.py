@@ -69,11 +69,11 @@ def disk_full(path: Path, size: int) -> DiskFullError:
     folder = path.parent
     free = shutil.disk_usage(folder).free if folder.is_dir() else 0
     return DiskFullError(f"no space left on the device of {folder}: writing {path.name} needs "
-                         f"{_size(size)}, {_size(free)} are free; free some space and rerun the "
-                         "same command (a run resumes from its last checkpoint)")
+                         f"{byte_size(size)}, {byte_size(free)} are free; free some space and "
+                         "rerun the same command (a run resumes from its last checkpoint)")
 
 
-def _size(count: int) -> str:
+def byte_size(count: int) -> str:
     """A byte count for people: ``812 B``, ``3.4 kB``, ``2.1 MB``, ``1.2 GB``."""
     for unit, scale in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
         if count >= scale:

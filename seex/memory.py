@@ -1,4 +1,6 @@
-"""Keep freed memory in the process between updates (CPU training with glibc).
+"""Memory: what the machine has available (:func:`available_memory`, which a run's replay is
+checked against before the first frame), and keeping freed memory in the process between
+updates (CPU training with glibc, :func:`retain_freed_memory`).
 
 Every update of a world model allocates and frees the same activations, hundreds of MiB each
 at the ``paper`` preset. By default glibc serves blocks above its mmap threshold (at most
@@ -43,3 +45,58 @@ def retain_freed_memory() -> bool:
     trim = libc.mallopt(M_TRIM_THRESHOLD, -1)  # -1: never trim (mallopt(3))
     mmap = libc.mallopt(M_MMAP_MAX, 0)  # 0: never mmap
     return bool(trim and mmap)
+
+
+#: Where :func:`available_memory` reads, in order (a cgroup's limit counts where it is lower).
+MEMINFO = "/proc/meminfo"
+CGROUP_FILES = (("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),  # cgroup v2
+                ("/sys/fs/cgroup/memory/memory.limit_in_bytes",  # cgroup v1
+                 "/sys/fs/cgroup/memory/memory.usage_in_bytes"))
+
+
+def available_memory() -> tuple[int | None, str]:
+    """The bytes of memory a new allocation can get now without swapping, and where the number
+    comes from.
+
+    Linux: ``MemAvailable`` of ``/proc/meminfo`` (free memory plus the page cache and buffers
+    the kernel can drop), or what is left under the process's cgroup limit (a SLURM job, a
+    container) where that is lower. Elsewhere: the free physical pages (``os.sysconf``), which
+    leave the file cache out. ``(None, reason)`` where neither can be read.
+    """
+    found = _meminfo_available()
+    for limit_file, usage_file in CGROUP_FILES:
+        left = _cgroup_left(limit_file, usage_file)
+        if left is not None and (found is None or left < found[0]):
+            found = (left, f"left under the cgroup limit in {limit_file}")
+    if found is not None:
+        return found
+    try:
+        pages, size = os.sysconf("SC_AVPHYS_PAGES"), os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None, "neither /proc/meminfo nor os.sysconf('SC_AVPHYS_PAGES') can be read here"
+    return pages * size, "free physical pages, os.sysconf"
+
+
+def _meminfo_available() -> tuple[int, str] | None:
+    try:
+        with open(MEMINFO) as handle:
+            for line in handle:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024, f"MemAvailable in {MEMINFO}"
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def _cgroup_left(limit_file: str, usage_file: str) -> int | None:
+    """A cgroup's limit less its usage, or None (no such cgroup file, or no limit: ``max``,
+    or v1's "unlimited", a number near 2**63)."""
+    try:
+        with open(limit_file) as limit, open(usage_file) as usage:
+            text, used = limit.read().strip(), int(usage.read().strip())
+    except (OSError, ValueError):
+        return None
+    if not text.isdigit() or int(text) >= 2**60:
+        return None
+    return max(int(text) - used, 0)
+

@@ -7,11 +7,19 @@ resumed run gets its data back; a file that cannot be read (damaged by something
 a failing disk, a copy cut short) is set aside as ``<name>.damaged`` with a warning, and the
 others are loaded. Episode indices are never reused, so a set-aside episode leaves a gap.
 
-In memory, all steps of all episodes live in one contiguous array per key (grown by doubling),
-so sampling ``B`` chunks of length ``T`` is a single fancy-indexing gather, not a loop over the
-batch. Images stay ``uint8``. For a CUDA agent the gather writes straight into pinned (page-locked)
-host memory (``sample(..., pin_memory=True)``) and :func:`to_device` copies it with
-``non_blocking=True``; on a CPU the batch is the plain gather, as before.
+In memory, the steps of the episodes live in one array per key, so sampling ``B`` chunks of
+length ``T`` is a single fancy-indexing gather, not a loop over the batch. With a ``capacity``
+(what a run passes: the steps it will store, :func:`seex.run.estimate.replay_memory`, or
+``replay.capacity``) the arrays are allocated once, at the first episode, for that many steps
+and used as a ring: when a new episode would not fit, the oldest whole episodes leave memory
+first (FIFO, as URLB-pixels' and DreamerV3's replays); a chunk is drawn from the episodes in
+memory only, so it never holds a step of an evicted one. Their files stay on disk, and
+re-opening the directory loads the newest episodes that fit, the very ones an uninterrupted run
+holds. Without a capacity (a replay built by hand, an analysis reading a folder) the arrays are
+sized for the episodes found on disk and grow by doubling after that. Images stay ``uint8``.
+For a CUDA agent the gather writes straight into pinned (page-locked) host memory
+(``sample(..., pin_memory=True)``) and :func:`to_device` copies it with ``non_blocking=True``;
+on a CPU the batch is the plain gather.
 
 Step convention (DreamerV2, see docs/interfaces.md): step ``t`` holds ``o_t``, the action that
 led to it (``a_{t-1}``, zeros at the first step), the reward received with it and flags.
@@ -28,10 +36,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from seex.envs.spaces import IMAGE_SHAPE
+from seex.errors import SeexError
 from seex.files import write_atomic
 
-#: Keys every stored step has; extra keys (e.g. a skill) are stored if present in every step.
-CORE_KEYS = ("image", "action", "reward", "is_first", "is_terminal")
+#: The keys every stored step has and their dtypes (the image is ``IMAGE_SHAPE``, the action
+#: ``[A]``, the rest scalars); extra keys (e.g. a skill) are stored if present in every step.
+STEP_DTYPES = {"image": np.uint8, "action": np.float32, "reward": np.float32,
+               "is_first": np.bool_, "is_terminal": np.bool_}
+CORE_KEYS = tuple(STEP_DTYPES)
 SEED_KEY = "episode_seed"  # stored beside an episode's steps, never part of a batch
 _FILE = re.compile(r"^(\d{6})-(\d+)\.npz$")
 
@@ -44,21 +57,38 @@ class Replay:
             episodes in memory only.
         length: chunk length ``T`` of sampled sequences.
         seed: seed of the sampling generator.
+        capacity: steps kept in memory, allocated once; the oldest whole episodes leave memory
+            first (their files stay). ``None``: no limit, the arrays grow by doubling.
+        episodes: a resumed run's checkpoint count: the files of episode ``episodes`` and
+            later are deleted before loading (:meth:`truncate` before the load). ``None``:
+            every file is the replay's.
+
+    Raises:
+        SeexError: ``capacity`` is smaller than a chunk, or than an episode added.
     """
 
-    def __init__(self, directory: str | Path | None, length: int, seed: int = 0):
+    def __init__(self, directory: str | Path | None, length: int, seed: int = 0,
+                 capacity: int | None = None, episodes: int | None = None):
         self.directory = Path(directory) if directory is not None else None
         self.length = int(length)
         self.rng = np.random.default_rng(seed)
+        self.capacity = None if capacity is None else int(capacity)
+        if self.capacity is not None and self.capacity < self.length:
+            raise SeexError(f"replay.capacity={self.capacity} steps is shorter than one "
+                            f"sampled chunk (agent.batch_length={self.length}); give more steps")
         self._store: dict[str, np.ndarray] = {}
-        self._size = 0  # steps stored
-        self._starts: list[int] = []  # first step index of each episode
+        self._size = 0  # steps of the episodes in memory
+        self._end = 0  # position after the last step written (positions grow; store: modulo)
+        self._starts: list[int] = []  # position of the first step of each episode in memory
         self._lengths: list[int] = []
         self._indices: list[int] = []  # file index of each episode (increasing)
+        self.evicted = 0  # episodes that left memory (or were not loaded) for the capacity
         self.next_index = 0  # the index of the next episode written (and the files' watermark)
         self._current: dict[int, dict[str, list]] = {}  # episodes in flight, per worker
         if self.directory is not None:
             self.directory.mkdir(parents=True, exist_ok=True)
+            if episodes is not None:
+                self._delete_files(episodes)
             self._load_directory()
 
     # ----------------------------------------------------------------------------- writing
@@ -89,6 +119,9 @@ class Replay:
         n = lengths["image"]
         if len(set(lengths.values())) != 1:
             raise ValueError(f"episode arrays differ in length: {lengths}")
+        if self.capacity is not None and n > self.capacity:
+            raise SeexError(f"an episode of {n} steps does not fit in replay.capacity="
+                            f"{self.capacity} steps; give replay.capacity of at least {n}")
         if write and self.directory is not None:
             self._write(episode, self.next_index, n, seed)
         self._append(episode, self.next_index)
@@ -100,81 +133,133 @@ class Replay:
         np.savez(buffer, **episode, **extra)
         write_atomic(self.directory / f"{index:06d}-{n}.npz", buffer.getbuffer())
 
-    def _append(self, episode: dict[str, np.ndarray], index: int) -> None:
+    def _append(self, episode: dict[str, np.ndarray], index: int, reserve: int = 0) -> None:
         n = len(episode["image"])
         if not self._store:
-            self._store = {k: np.empty((max(1024, n),) + v.shape[1:], v.dtype)
-                           for k, v in episode.items()}
+            size = self.capacity if self.capacity is not None else max(1024, n, reserve)
+            self._store = {k: np.empty((size,) + v.shape[1:], v.dtype) for k, v in episode.items()}
         missing = set(self._store) ^ set(episode)
         if missing:
             raise ValueError(f"episode keys {sorted(episode)} differ from stored keys "
                              f"{sorted(self._store)}")
-        self._reserve(self._size + n)
+        if self.capacity is None:
+            self._reserve(self._end + n)
+        while self._size + n > self._room:
+            self._evict()
+        place = self._place(self._end, n)
         for key, value in episode.items():
-            self._store[key][self._size:self._size + n] = value
-        self._starts.append(self._size)
+            self._store[key][place] = value
+        self._starts.append(self._end)
         self._lengths.append(n)
         self._indices.append(index)
         self.next_index = index + 1
+        self._end += n
         self._size += n
 
+    @property
+    def _room(self) -> int:
+        """Steps the store holds."""
+        return len(next(iter(self._store.values())))
+
+    def _place(self, start: int, n: int) -> np.ndarray | slice:
+        """Where ``n`` steps from position ``start`` lie in the store: a slice, or the rows of
+        a stretch that wraps around the store's end."""
+        first = start % self._room
+        if first + n <= self._room:
+            return slice(first, first + n)
+        return (first + np.arange(n)) % self._room
+
+    def _evict(self) -> None:
+        """The oldest episode leaves memory (its file stays)."""
+        self._size -= self._lengths[0]
+        del self._starts[0], self._lengths[0], self._indices[0]
+        self.evicted += 1
+
     def _reserve(self, size: int) -> None:
-        capacity = len(next(iter(self._store.values())))
+        capacity = self._room
         if size <= capacity:
             return
         while capacity < size:
             capacity *= 2
         for key, array in self._store.items():
             grown = np.empty((capacity,) + array.shape[1:], array.dtype)
-            grown[:self._size] = array[:self._size]
+            grown[:self._end] = array[:self._end]
             self._store[key] = grown
 
+    def _files(self) -> list[tuple[int, int, Path]]:
+        """``(index, steps, path)`` of the episode files, in index order."""
+        found = [(int(m.group(1)), int(m.group(2)), path)
+                 for path in self.directory.glob("*.npz") if (m := _FILE.match(path.name))]
+        return sorted(found)
+
+    def _delete_files(self, episodes: int) -> None:
+        for index, _, path in self._files():
+            if index >= episodes:
+                path.unlink()
+
     def _load_directory(self) -> None:
-        for path in sorted(self.directory.glob("*.npz")):
-            match = _FILE.match(path.name)
-            if match is None:
-                continue
-            index = int(match.group(1))
+        """Load the episode files: all of them, or with a capacity the newest that fit."""
+        files = self._files()
+        kept = 0  # the first file loaded
+        if self.capacity is not None:
+            kept, total = len(files), 0
+            while kept and total + files[kept - 1][1] <= self.capacity:
+                kept -= 1
+                total += files[kept][1]
+            self.evicted += kept
+        reserve = sum(n for _, n, _ in files[kept:])
+        for index, _, path in files[kept:]:
             try:
                 with np.load(path) as data:
                     episode = {key: data[key] for key in data.files if key != SEED_KEY}
             except Exception as error:  # noqa: BLE001 - any unreadable file is set aside
                 _set_aside(path, error)
-                self.next_index = index + 1
                 continue
-            self._append(episode, index)
+            self._append(episode, index, reserve)
+        if files:  # the watermark: an index is never reused, a set-aside one's neither
+            self.next_index = max(self.next_index, files[-1][0] + 1)
 
     # ---------------------------------------------------------------------------- reading
     @property
     def episodes(self) -> int:
-        """Number of finished episodes stored."""
+        """Number of finished episodes in memory."""
         return len(self._lengths)
 
     @property
     def steps(self) -> int:
-        """Number of steps in finished episodes."""
+        """Number of steps of the finished episodes in memory."""
         return self._size
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes the in-memory store takes (allocated; 0 before the first episode)."""
+        return sum(array.nbytes for array in self._store.values())
 
     def truncate(self, episodes: int) -> None:
         """Drop every episode of index ``episodes`` or later (memory and disk), for resuming
-        from a checkpoint taken when :attr:`next_index` was ``episodes``."""
+        from a checkpoint taken when :attr:`next_index` was ``episodes``. With a capacity,
+        episodes that had left memory come back from disk as far as they fit."""
         if self.directory is not None:
-            for path in self.directory.glob("*.npz"):
-                match = _FILE.match(path.name)
-                if match and int(match.group(1)) >= episodes:
-                    path.unlink()
+            self._delete_files(episodes)
         keep = bisect_left(self._indices, episodes)
-        if keep < len(self._starts):
-            self._size = self._starts[keep]
+        dropped = keep < len(self._starts)
+        if dropped:
+            self._end = self._starts[keep]
+            self._size -= sum(self._lengths[keep:])
         del self._starts[keep:], self._lengths[keep:], self._indices[keep:]
         self.next_index = min(self.next_index, episodes)
+        if dropped and self.evicted and self.directory is not None:
+            self._store, self._size, self._end, self.evicted = {}, 0, 0, 0
+            del self._starts[:], self._lengths[:], self._indices[:]
+            self._load_directory()
 
     def can_sample(self) -> bool:
         """True once at least one finished episode is as long as a chunk."""
         return any(n >= self.length for n in self._lengths)
 
     def sample(self, batch: int, pin_memory: bool = False) -> dict[str, torch.Tensor]:
-        """Draw ``batch`` chunks of ``length`` consecutive steps, uniformly over all chunks.
+        """Draw ``batch`` chunks of ``length`` consecutive steps, uniformly over all chunks of
+        the episodes in memory.
 
         Args:
             batch: ``B``.
@@ -192,7 +277,7 @@ class Replay:
         episode = self.rng.choice(len(lengths), size=batch, p=chunks / chunks.sum())
         offset = (self.rng.random(batch) * chunks[episode]).astype(np.int64)
         first = np.asarray(self._starts)[episode] + offset
-        index = first[:, None] + np.arange(self.length)[None]
+        index = (first[:, None] + np.arange(self.length)[None]) % self._room
         pin = pin_memory and pins("cuda")
         out = {key: _gather(array, index, pin) for key, array in self._store.items()}
         out["is_first"][:, 0] = True  # every chunk starts from a fresh latent state
@@ -200,9 +285,25 @@ class Replay:
         return out
 
     def episode(self, index: int) -> dict[str, np.ndarray]:
-        """One stored episode as arrays ``[L, ...]`` (a view into the store)."""
-        start, n = self._starts[index], self._lengths[index]
-        return {key: array[start:start + n] for key, array in self._store.items()}
+        """The ``index``-th episode in memory as arrays ``[L, ...]`` (a view into the store,
+        a copy where it wraps around the store's end)."""
+        place = self._place(self._starts[index], self._lengths[index])
+        return {key: array[place] for key, array in self._store.items()}
+
+
+def step_layout(action_dim: int, extras: dict | None = None) -> dict[str, tuple[tuple, type]]:
+    """``{key: (shape, dtype)}`` of one stored step: :data:`STEP_DTYPES` with the image's and
+    the ``action_dim``-dimensional action's shapes, and ``extras`` (what an agent stores beside,
+    e.g. ``{"skill": ((Z,), np.float32)}``)."""
+    shapes = {"image": IMAGE_SHAPE, "action": (int(action_dim),)}
+    core = {key: (shapes.get(key, ()), dtype) for key, dtype in STEP_DTYPES.items()}
+    return core | dict(extras or {})
+
+
+def step_bytes(layout: dict[str, tuple[tuple, type]]) -> int:
+    """Bytes one step of ``layout`` (:func:`step_layout`) takes in memory."""
+    return sum(int(np.prod(shape, dtype=np.int64)) * np.dtype(dtype).itemsize
+               for shape, dtype in layout.values())
 
 
 def _set_aside(path: Path, error: Exception) -> None:

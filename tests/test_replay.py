@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import torch
 
+from seex.errors import SeexError
 from seex.replay import Replay, pins, to_device
 
 
@@ -132,3 +133,53 @@ def test_pinned_batches_reach_the_gpu_unchanged():
     for key, value in expected.items():
         assert moved[key].device.type == "cuda"
         torch.testing.assert_close(moved[key].cpu(), value, rtol=0, atol=0)
+
+
+# ------------------------------------------------------------------------------ capacity
+def _markers(replay: Replay) -> list[int]:
+    return [int(replay.episode(i)["image"][0, 1, 1, 0]) for i in range(replay.episodes)]
+
+
+def test_a_capacity_evicts_the_oldest_whole_episodes_first(tmp_path):
+    replay = Replay(tmp_path, length=3, capacity=25)
+    stores = []
+    for marker, length in [(0, 7), (1, 12), (2, 5), (3, 9)]:
+        _fill(replay, _episode(length, marker))
+        stores.append({key: id(array) for key, array in replay._store.items()})
+    # 7 + 12 + 5 = 24 fit; the fourth (9) needs the first (7) and second (12) gone
+    assert _markers(replay) == [2, 3] and replay.steps == 14 and replay.evicted == 2
+    assert replay.episode(1)["image"][:, 0, 0, 0].tolist() == list(range(9))  # wrapped, whole
+    assert all(store == stores[0] for store in stores)  # allocated once
+    assert replay.nbytes == 25 * (4 * 4 * 3 + 2 * 4 + 4 + 1 + 1)
+    assert len(list(tmp_path.glob("*.npz"))) == 4  # every episode stays on disk
+    batch = replay.sample(2000)
+    markers = batch["image"][:, :, 1, 1, 0].numpy()
+    assert set(markers.ravel()) == {2, 3} and (markers == markers[:, :1]).all()
+    steps = batch["image"][:, :, 0, 0, 0].numpy().astype(int)
+    assert (np.diff(steps, axis=1) == 1).all()  # consecutive across the store's end too
+
+
+def test_an_episode_longer_than_the_capacity_is_refused():
+    with pytest.raises(SeexError, match=r"episode of 30 steps does not fit in replay.capacity="
+                                        r"20 steps; give replay.capacity of at least 30"):
+        _fill(Replay(None, length=3, capacity=20), _episode(30, 1))
+    with pytest.raises(SeexError, match="shorter than one sampled chunk"):
+        Replay(None, length=8, capacity=5)
+
+
+def test_reopening_with_a_capacity_loads_what_the_run_held(tmp_path):
+    replay = Replay(tmp_path, length=3, capacity=25, seed=4)
+    for marker, length in [(0, 7), (1, 12), (2, 5), (3, 9), (4, 6)]:
+        _fill(replay, _episode(length, marker))
+    again = Replay(tmp_path, length=3, capacity=25, seed=4)
+    assert _markers(again) == _markers(replay) == [2, 3, 4] and again.next_index == 5
+    assert again.evicted == 2 and again.nbytes == replay.nbytes
+    drawn = again.sample(64)
+    for key, value in replay.sample(64).items():  # the same draws from the same episodes
+        np.testing.assert_array_equal(value.numpy(), drawn[key].numpy())
+    # a resume from a checkpoint taken after episode 3: the episodes it held come back
+    resumed = Replay(tmp_path, length=3, capacity=25, episodes=4)
+    assert _markers(resumed) == [2, 3] and resumed.next_index == 4  # as the run held then
+    assert not (tmp_path / "000004-6.npz").exists()
+    replay.truncate(3)  # the same from a replay in memory: the evicted episode 1 reloaded
+    assert _markers(replay) == [0, 1, 2] and replay.steps == 24 and replay.next_index == 3

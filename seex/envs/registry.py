@@ -1,4 +1,7 @@
-"""The task table: names, domains and expert scores. Imports nothing heavy."""
+"""The task table: names, domains, expert scores and how each domain steps. Imports nothing
+heavy."""
+
+from typing import NamedTuple
 
 from seex.envs.errors import UnknownTaskError
 
@@ -40,6 +43,32 @@ PRIMAL_TASKS = {
     "quadruped": "quadruped_walk",
     "jaco": "jaco_reach_top_left",
     "toy": "toy_reach",
+}
+
+
+class Stepping(NamedTuple):
+    """How a domain's episodes go, known without building an environment (a run sizes its
+    replay from it before the first frame; ``tests/envs`` checks it against the built ones).
+
+    Attributes:
+        action_dim: ``A``.
+        action_repeat: frames (control steps) per agent step.
+        episode_steps: agent steps per episode: the time limit (no task ends an episode
+            earlier).
+    """
+
+    action_dim: int
+    action_repeat: int
+    episode_steps: int
+
+
+#: Per domain: URLB's 1000 control steps (walker, quadruped) and 10 s = 250 control steps
+#: (jaco) at action repeat 2; ``toy_reach``'s 100 steps without repeat.
+STEPPING = {
+    "walker": Stepping(action_dim=6, action_repeat=2, episode_steps=500),
+    "quadruped": Stepping(action_dim=12, action_repeat=2, episode_steps=500),
+    "jaco": Stepping(action_dim=9, action_repeat=2, episode_steps=125),
+    "toy": Stepping(action_dim=2, action_repeat=1, episode_steps=100),
 }
 
 

@@ -19,6 +19,7 @@ fine-tuning's seed frames) it is used everywhere: acting, imagination, checkpoin
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 from torch import Tensor, nn
 
@@ -33,6 +34,14 @@ def sample_skills(kind: str, size: int, count: int, device: torch.device | str) 
     if kind == "sphere":
         return nn.functional.normalize(torch.randn(count, size, device=device), dim=-1)
     raise ValueError(f"skill kind {kind!r} is not one of {list(SKILL_KINDS)}")
+
+
+def replay_extras(plugin: type | None, size: int) -> dict[str, tuple[tuple[int, ...], type]]:
+    """What an agent stores in replay beside each step (:func:`seex.replay.step_layout`'s
+    ``extras``): a skill method's skill, ``float32 [Z]``; nothing for the others."""
+    if getattr(plugin, "skill_kind", None) is None:
+        return {}
+    return {"skill": ((int(size),), np.float32)}
 
 
 def valid_skills(skill: Tensor) -> Tensor:

@@ -100,18 +100,27 @@ def execute(cfg, phase, kind: str, source: Snapshot | None = None) -> dict[str, 
     ``seex sweep status`` reads up to date; returns the result file's contents."""
     from omegaconf import OmegaConf
 
+    from seex.envs.videos import make_source
+    from seex.run.estimate import check_memory, replay_memory
+
     run_dir = Path(cfg.run_dir)
     reason = resolve_precision(cfg)
     resolved = OmegaConf.to_container(cfg, resolve=True)
+    memory = replay_memory(cfg)
+    if not rundir.final_file(run_dir, kind).exists():  # (a finished run needs no memory)
+        make_source(cfg.distractors)  # a bad video input is named first (cached for the envs)
+        check_memory(memory)  # before anything is written or built
     with rundir.tracked(run_dir):
         if rundir.prepare(run_dir, resolved, kind) == "done":
             print(f"seex {kind}: {run_dir} already holds a finished run; nothing to do")
             return json.loads(rundir.final_file(run_dir, kind).read_text())
-        run = make_run(cfg, run_dir, resolved, kind, source)
+        run = make_run(cfg, run_dir, resolved, kind, source, capacity=memory.steps)
+        print(memory.line(kind), file=sys.stderr)
         print(f"seex {kind}: precision {cfg.agent.precision} ({reason})", file=sys.stderr)
         run.logger.header(run.counters.frame, {"machine": describe(device(cfg.device)),
                                                "precision": cfg.agent.precision,
-                                               "precision_reason": reason})
+                                               "precision_reason": reason,
+                                               "replay": memory.as_dict()})
         return _train(cfg, run, phase, kind)
 
 
@@ -126,16 +135,19 @@ def resolve_precision(cfg) -> str:
     return reason
 
 
-def make_run(cfg, run_dir: Path, resolved: dict, kind: str, source: Snapshot | None = None):
+def make_run(cfg, run_dir: Path, resolved: dict, kind: str, source: Snapshot | None = None,
+             capacity: int | None = None):
     """The :class:`~seex.run.loop.Run` of a command: agent (with the snapshot's weights when
-    fine-tuning), environments, replay and RNGs, restored from the newest checkpoint if there
-    is one (the logger comes last, at the restored position)."""
+    fine-tuning), environments, replay (``capacity`` steps in memory,
+    :func:`seex.run.estimate.replay_memory`; ``None``: grown as needed) and RNGs, restored from
+    the newest checkpoint if there is one (the logger comes last, at the restored position)."""
     import numpy as np
     import torch
     from omegaconf import OmegaConf
 
     from seex.envs import make_env
     from seex.replay import Replay
+    from seex.run import checkpoint
     from seex.run.loop import Run
     from seex.run.workers import EnvPool, EnvSpec
 
@@ -154,34 +166,34 @@ def make_run(cfg, run_dir: Path, resolved: dict, kind: str, source: Snapshot | N
              for i in range(int(cfg.envs))]
     env = EnvPool(specs)
     try:
+        data = checkpoint.latest_checkpoint(run_dir / "checkpoints")
+        episodes = int(data["replay"]["episodes"]) if data is not None else 0
         run = Run(cfg=cfg, run_dir=run_dir, agent=agent, env=env, eval_env=eval_env,
                   replay=Replay(run_dir / "replay", length=cfg.agent.batch_length,
-                                seed=cfg.seed),
+                                seed=cfg.seed, capacity=capacity or None, episodes=episodes),
                   logger=None, action_repeat=env.action_repeat,
                   rng=np.random.default_rng(int(cfg.seed)),
                   shift_generator=torch.Generator().manual_seed(int(cfg.seed)),
                   snapshot_data=lambda: {"config": OmegaConf.to_yaml(resolved), "kind": kind})
-        _restore_or_start(run, kind, resolved)
+        _restore_or_start(run, kind, resolved, data)
     except BaseException:
         env.close()
         raise
     return run
 
 
-def _restore_or_start(run, kind: str, resolved: dict) -> None:
-    """Restore ``run`` from its newest checkpoint, or clear what an unfinished first attempt
-    left (replay episodes, evaluations); then open its logger at the restored position."""
-    from seex.run import checkpoint
+def _restore_or_start(run, kind: str, resolved: dict, data: dict | None) -> None:
+    """Restore ``run`` from its newest checkpoint ``data``, or clear what an unfinished first
+    attempt left (evaluations; its replay episodes were left out when the replay was opened);
+    then open its logger at the restored position."""
     from seex.run.loop import restore
 
     run_dir = run.run_dir
-    data = checkpoint.latest_checkpoint(run_dir / "checkpoints")
     if data is not None:
         restore(run, data)
         rundir.truncate_jsonl(run_dir / "eval.jsonl", run.counters.frame)
         print(f"seex {kind}: resuming {run_dir} at frame {run.counters.frame}", file=sys.stderr)
     else:
-        run.replay.truncate(0)
         (run_dir / "eval.jsonl").unlink(missing_ok=True)
     run.logger = _logger(run.cfg, run_dir, data, resolved)
 
@@ -212,7 +224,8 @@ def _result(cfg, run, kind: str) -> dict[str, Any]:
               "seed": int(cfg.seed)}
     if kind == "pretrain":
         return {**common, "frames": c.frame, "updates": c.updates,
-                "episodes": run.replay.episodes,
+                "episodes": run.replay.episodes + run.replay.evicted,
+                "replay": {"steps": run.replay.steps, "bytes": run.replay.nbytes},
                 "snapshots": sorted(p.name for p in (run.run_dir / "snapshots").glob("*.pt"))}
     last = read_jsonl(run.run_dir / "eval.jsonl")[-1]
     return {**common, "pretrain_frames": int(cfg.pretrain_frames), "finetune_frames": c.frame,

@@ -61,6 +61,15 @@ class AugmentConfig:
 
 
 @dataclass
+class ReplayConfig:
+    """What the replay keeps in memory (every finished episode is also on disk in replay/)."""
+
+    capacity: int = opt(0, "steps kept in memory (steps = frames / action repeat, plus one a "
+                           "episode); the oldest whole episodes leave memory first (FIFO), "
+                           "their files stay; 0 = every step of the run")
+
+
+@dataclass
 class CommonConfig:
     """Options every training command has."""
 
@@ -74,6 +83,7 @@ class CommonConfig:
     debug: bool = opt(False, "show full tracebacks instead of one-line errors")
     train: TrainConfig = opt(TrainConfig(), "training schedule")
     augment: AugmentConfig = opt(AugmentConfig(), "random-shift data augmentation")
+    replay: ReplayConfig = opt(ReplayConfig(), "the replay's memory")
     logger: LoggerConfig = opt(LoggerConfig(), "logging outputs")
 
 

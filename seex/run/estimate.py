@@ -1,6 +1,15 @@
-"""How long a run still takes, from its own first updates (the training loop's estimate).
+"""What a run costs: the memory its replay takes, known from its config before the first frame,
+and the time it still takes, from its own first updates (the training loop's estimate).
 
-Updates cost almost all of a run's time on a CPU, and their cost depends on the machine (a CPU
+Memory. A run stores every step of its finished episodes in memory (images ``uint8``), so its
+replay's size follows from the config alone: the frames, the domain's action repeat, action
+size and episode length (:data:`seex.envs.registry.STEPPING`), the image size and every key
+stored (:func:`seex.replay.step_layout`). :func:`replay_memory` computes it, the replay is
+allocated once for that many steps, and :func:`check_memory` refuses a run whose replay does
+not fit in the memory available (:func:`seex.memory.available_memory`) before anything is
+written. ``replay.capacity=N`` keeps only the newest ``N`` steps in memory.
+
+Time. Updates cost almost all of a run's time on a CPU, and their cost depends on the machine (a CPU
 without native bf16, the threads, the preset), so the loop measures it: after
 :data:`MEASURED_UPDATES` updates (the first one, which warms up, left out) it knows the seconds
 per update and per frame of everything else since updates began, prints one line with the time
@@ -15,6 +24,15 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import Any
+
+from seex.envs.registry import STEPPING, Stepping, domain_of
+from seex.errors import SeexError
+from seex.files import byte_size
+from seex.memory import available_memory
+
+#: The share of the memory available that the replay.capacity a refusal suggests would fill.
+SUGGESTED_SHARE = 0.5
 
 #: Updates timed before the estimate is first told (after the warm-up update).
 MEASURED_UPDATES = 5
@@ -102,3 +120,106 @@ def tell(expected: Expected) -> None:
           file=sys.stderr, flush=True)
     for listener in list(_LISTENERS):
         listener(expected)
+
+
+# ------------------------------------------------------------------------------- memory
+@dataclass(frozen=True)
+class ReplayMemory:
+    """A run's replay in memory, from its config.
+
+    Attributes:
+        run_steps: the steps of every episode the run finishes (each episode stores its
+            agent steps and its first observation).
+        steps: the steps kept in memory: ``run_steps``, or ``replay.capacity`` where lower.
+        step_bytes: the bytes of one step, every key stored (:func:`seex.replay.step_bytes`).
+        keys: the keys stored.
+        capacity: ``replay.capacity`` (0: none given).
+        available: the bytes of memory available now (``None``: unknown here).
+        source: where ``available`` comes from.
+    """
+
+    run_steps: int
+    steps: int
+    step_bytes: int
+    keys: tuple[str, ...]
+    capacity: int
+    available: int | None
+    source: str
+
+    @property
+    def bytes(self) -> int:
+        """The bytes the replay allocates."""
+        return self.steps * self.step_bytes
+
+    def line(self, kind: str) -> str:
+        """The run's first line about it."""
+        kept = (f"replay.capacity={self.capacity} of the run's {self.run_steps} steps, the "
+                "oldest episodes leave memory first" if self.steps < self.run_steps
+                else f"{self.steps} steps")
+        have = ("available memory unknown here, not checked" if self.available is None else
+                f"{byte_size(self.available)} available ({self.source})")
+        return (f"seex {kind}: replay {byte_size(self.bytes)} in memory, allocated once ({kept} "
+                f"x {self.step_bytes} bytes: {', '.join(self.keys)}); {have}")
+
+    def as_dict(self) -> dict[str, Any]:
+        """For the metrics header."""
+        return {"steps": self.steps, "run_steps": self.run_steps, "bytes": self.bytes,
+                "available": self.available, "available_source": self.source}
+
+
+def run_steps(frames: int, stepping: Stepping, envs: int = 1, max_episode_frames: int = 0) -> int:
+    """The steps a run of ``frames`` frames stores: each of ``envs`` workers steps once per
+    loop step (``envs`` x action repeat frames), and every episode it finishes stores its
+    agent steps plus its first observation (the last, unfinished episodes store nothing)."""
+    repeat = stepping.action_repeat
+    length = stepping.episode_steps
+    if max_episode_frames > 0:  # the loop cuts an episode once it has that many frames
+        length = min(length, -(-max_episode_frames // repeat))
+    per_worker = -(-int(frames) // (envs * repeat))
+    return envs * (per_worker // length) * (length + 1)
+
+
+def replay_memory(cfg) -> ReplayMemory:
+    """The replay memory of a pre-training or fine-tuning config (imports no environment).
+
+    Raises:
+        SeexError: ``replay.capacity`` is negative or holds no whole episode of the task.
+    """
+    from seex.intrinsic import registry
+    from seex.intrinsic.skills import replay_extras
+    from seex.replay import step_bytes, step_layout
+
+    stepping = STEPPING[domain_of(cfg.task)]
+    steps = run_steps(int(cfg.frames), stepping, int(cfg.envs), int(cfg.train.max_episode_frames))
+    extras = replay_extras(registry.plugin_class(cfg.agent.name), cfg.agent.intrinsic.skills)
+    layout = step_layout(stepping.action_dim, extras)
+    capacity = int(cfg.replay.capacity)
+    episode = stepping.episode_steps + 1
+    if capacity < 0:
+        raise SeexError(f"replay.capacity={capacity} must be >= 0 (0: every step of the run)")
+    least = max(episode, int(cfg.agent.batch_length))
+    if 0 < capacity < least:
+        raise SeexError(f"replay.capacity={capacity} holds no whole episode of {cfg.task} "
+                        f"({episode} steps); give replay.capacity={least} or more")
+    available, source = available_memory()
+    return ReplayMemory(run_steps=steps, steps=min(steps, capacity) if capacity else steps,
+                        step_bytes=step_bytes(layout), keys=tuple(layout), capacity=capacity,
+                        available=available, source=source)
+
+
+def check_memory(memory: ReplayMemory) -> None:
+    """Refuse a run whose replay does not fit in the memory available.
+
+    Raises:
+        SeexError: one line naming the replay's size, the memory available and the fixes.
+    """
+    if memory.available is None or memory.bytes <= memory.available:
+        return
+    fits = int(memory.available * SUGGESTED_SHARE) // memory.step_bytes
+    fits -= fits % 1000 if fits > 10_000 else 0
+    raise SeexError(
+        f"the replay of this run needs {byte_size(memory.bytes)} in memory ({memory.steps} "
+        f"steps x {memory.step_bytes} bytes) and this machine has {byte_size(memory.available)} "
+        f"available ({memory.source}); give fewer frames, or keep fewer steps in memory with "
+        f"replay.capacity=N (e.g. replay.capacity={fits}: {byte_size(fits * memory.step_bytes)}; "
+        "the oldest episodes leave memory first, every episode stays on disk)")

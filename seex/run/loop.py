@@ -42,7 +42,7 @@ from seex.behavior.actor_critic import SATURATED
 from seex.envs import EXPERT_SCORES
 from seex.errors import SeexError
 from seex.jsonio import append_jsonl
-from seex.replay import pins, to_device
+from seex.replay import STEP_DTYPES, pins, to_device
 from seex.run import checkpoint
 from seex.run.estimate import Estimator
 from seex.run.media import write_strip
@@ -335,9 +335,9 @@ class _Episode:
 
 
 def _replay_step(image, action, reward, first, terminal) -> dict[str, np.ndarray]:
-    return {"image": image, "action": np.asarray(action, np.float32),
-            "reward": np.float32(reward), "is_first": np.bool_(first),
-            "is_terminal": np.bool_(terminal)}
+    values = {"image": image, "action": action, "reward": reward, "is_first": first,
+              "is_terminal": terminal}
+    return {key: np.asarray(values[key], dtype) for key, dtype in STEP_DTYPES.items()}
 
 
 def _act(run: Run, phase: Phase, episodes: list[_Episode], state, seeding: bool):

@@ -7,11 +7,11 @@ from dm_control.utils import rewards
 
 from seex.envs import TASKS, ActionError, make_env
 from seex.envs.jaco import TARGETS
+from seex.envs.registry import STEPPING
 from seex.envs.render import AGENT, BACKGROUND, SKY, STATIC, dilate
 from seex.envs.videos import VideoSource
 
 URLB = [task for task in TASKS if task != "toy_reach"]
-ACTION_DIMS = {"walker": 6, "quadruped": 12, "jaco": 9}
 
 
 def actions(env, count, seed):
@@ -41,7 +41,8 @@ def quadruped_driving():
 def test_task_builds_resets_and_steps(task):
     env = make_env(task, distractors="none", seed=0, render="fast")
     domain = task.split("_")[0]
-    assert env.action_space.shape == (ACTION_DIMS[domain],)
+    assert env.action_space.shape == (STEPPING[domain].action_dim,)
+    assert env.unwrapped.action_repeat == STEPPING[domain].action_repeat
     assert env.action_space.dtype == np.float32
     assert np.all(env.action_space.low == -1) and np.all(env.action_space.high == 1)
     obs, info = env.reset(seed=0)
@@ -60,14 +61,16 @@ def test_task_builds_resets_and_steps(task):
     env.close()
 
 
-@pytest.mark.parametrize("task, agent_steps", [("walker_stand", 500), ("jaco_reach_top_left", 125)])
-def test_time_limit_truncates(task, agent_steps):
-    """1000 frames (DMC) or 10 s = 250 frames (jaco) at action repeat 2."""
+@pytest.mark.parametrize("task", ["walker_stand", "quadruped_walk", "jaco_reach_top_left"])
+def test_time_limit_truncates(task):
+    """1000 frames (DMC) or 10 s = 250 frames (jaco) at action repeat 2: the episode length
+    a run sizes its replay with (``STEPPING``)."""
     env = make_env(task, distractors="none", seed=0, render="fast")
     env.reset(seed=0)
     zero = np.zeros(env.action_space.shape, np.float32)
-    flags = [env.step(zero)[3] for _ in range(agent_steps)]
-    assert flags[-1] and not any(flags[:-1])
+    steps = STEPPING[task.split("_")[0]].episode_steps
+    flags = [env.step(zero)[2:4] for _ in range(steps)]
+    assert flags[-1] == (False, True) and not any(any(f) for f in flags[:-1])
     env.close()
 
 

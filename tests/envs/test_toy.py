@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from seex.envs import EXPERT_SCORES, ActionError, make_env
+from seex.envs.registry import STEPPING
 from seex.envs.toy import EPISODE_STEPS, ToyReach, scripted_action
 
 
@@ -63,8 +64,12 @@ def test_lookalike_looks_like_the_agent():
 def test_episode_truncates_at_limit():
     env = make_env("toy_reach", distractors="none", seed=0)
     env.reset(seed=0)
-    flags = [env.step(np.zeros(2))[3] for _ in range(EPISODE_STEPS)]
-    assert flags[-1] and not any(flags[:-1])
+    flags = [env.step(np.zeros(2))[2:4] for _ in range(EPISODE_STEPS)]
+    assert flags[-1] == (False, True) and not any(any(f) for f in flags[:-1])
+    # what a run sizes its replay with: 2 action dimensions, no repeat, EPISODE_STEPS steps
+    assert STEPPING["toy"] == (env.action_space.shape[0], getattr(env.unwrapped,
+                                                                  "action_repeat", 1),
+                               EPISODE_STEPS)
 
 
 def test_actions_move_the_agent_and_are_clipped_to_canvas():

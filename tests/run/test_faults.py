@@ -33,7 +33,7 @@ TOY = ["task=toy_reach", "distractors=driving", "preset=debug", "logger.progress
 def _error(capsys) -> str:
     """The one line a failed command printed on stderr (warnings, the run's first line, its
     precision, and its estimate of the time left, aside)."""
-    aside = r"seex \w+: (precision |[\d.]+ s per update)"
+    aside = r"seex \w+: (precision |replay |[\d.]+ s per update)"
     lines = [x for x in capsys.readouterr().err.splitlines()
              if "warning" not in x and not re.match(aside, x)]
     assert len(lines) == 1, lines
@@ -127,6 +127,44 @@ def test_a_real_full_disk_stops_the_run_and_the_rerun_resumes(tmp_path, capsys):
         assert "resuming" in capsys.readouterr().err
         done = json.loads((disk / "run" / "done.json").read_text())
         assert done["frames"] == 300 and done["episodes"] == 3
+
+
+# ----------------------------------------------------------------------------- memory
+def test_a_run_whose_replay_cannot_fit_is_refused_before_anything(tmp_path, capsys, monkeypatch):
+    """The issue's case: 100M frames of walker keep 50.1M steps of 12 318 bytes in memory."""
+    from seex.memory import available_memory
+    from seex.run import commands
+
+    available = available_memory()[0]
+    if available is not None and available > 50_100_000 * 12_318:
+        pytest.skip("this machine has more than 617 GB of memory available")
+
+    def never(*args, **kwargs):
+        raise AssertionError("an environment or an agent was built before the refusal")
+
+    monkeypatch.setattr("seex.envs.make_env", never)
+    monkeypatch.setattr(commands, "build_agent", never)
+    monkeypatch.chdir(tmp_path)  # the default run_dir, relative
+    assert main(["pretrain", "agent=seex", "task=walker_stand", "preset=paper",
+                 "frames=100000000"]) == 2
+    error = _error(capsys)
+    assert re.fullmatch(
+        r"seex pretrain: error: the replay of this run needs 617\.1 GB in memory \(50100000 "
+        r"steps x 12318 bytes\) and this machine has [\d.]+ [kMG]?B available \(.+\); give "
+        r"fewer frames, or keep fewer steps in memory with replay\.capacity=N \(e\.g\. "
+        r"replay\.capacity=\d+: [\d.]+ [kMG]?B; the oldest episodes leave memory first, every "
+        r"episode stays on disk\)", error), error
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(("capacity", "named"), [
+    ("-1", "replay.capacity=-1 must be >= 0"),
+    ("100", "replay.capacity=100 holds no whole episode of toy_reach (101 steps); give "
+            "replay.capacity=101 or more")])
+def test_a_capacity_without_room_for_an_episode_is_refused(capacity, named, tmp_path, capsys):
+    assert main(["pretrain", *TOY, "frames=400", f"replay.capacity={capacity}",
+                 f"run_dir={tmp_path / 'run'}"]) == 2
+    assert named in _error(capsys) and not list(tmp_path.iterdir())
 
 
 # ------------------------------------------------------------------------ bad inputs

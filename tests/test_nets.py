@@ -4,6 +4,7 @@ import math
 
 import pytest
 import torch
+from torch import nn
 
 from seex.nets import MLP, ConvDecoder, ConvEncoder, EnsembleLinear, EnsembleMLP
 from seex.nets.distributions import (
@@ -333,3 +334,33 @@ def test_trunc_normal_clips_with_a_straight_through_gradient_and_the_normal_s_en
     assert dist.entropy().detach()[0].item() == pytest.approx(
         math.log(2 * math.pi * math.e) + math.log(0.5) + math.log(0.1))
     torch.testing.assert_close(dist.mode(), mean)
+
+
+def test_the_weight_check_finds_nan_and_infinity_and_not_huge_finite_values():
+    from seex.nets.finite import all_finite, floating_tensors, weights_finite
+
+    model = nn.Sequential(nn.Linear(3, 4), nn.LayerNorm(4))
+    model.register_buffer("steps", torch.zeros((), dtype=torch.long))  # not floating: ignored
+    assert len(floating_tensors(model)) == 4 and weights_finite(model)
+    with torch.no_grad():
+        model[0].weight.fill_(3e38)  # its L2 norm or its sum would overflow; its values do not
+    assert weights_finite(model)
+    for bad in (float("nan"), float("inf"), -float("inf")):
+        with torch.no_grad():
+            model[1].bias[2] = bad
+        assert not weights_finite(model)
+    assert all_finite([]) and not all_finite([torch.ones(2, dtype=torch.float64),
+                                              torch.tensor([1.0, float("nan")])])
+
+
+def test_the_first_module_with_a_nonfinite_output_is_named():
+    from seex.nets.finite import first_nonfinite_output
+
+    model = nn.Sequential(nn.Linear(3, 4), nn.LayerNorm(4), nn.Linear(4, 2))
+    x = torch.ones(1, 3)
+    assert first_nonfinite_output(model, lambda: model(x)) is None
+    with torch.no_grad():
+        model[0].weight.fill_(1e30)  # finite, but the layer norm's variance overflows
+    assert first_nonfinite_output(model, lambda: model(x)) == ("1", True)
+    assert first_nonfinite_output(model, lambda: model(x * float("nan"))) == ("0", False)
+    assert not model[0]._forward_hooks  # the watch is removed

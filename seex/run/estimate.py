@@ -153,13 +153,13 @@ class ReplayMemory:
 
     def line(self, kind: str) -> str:
         """The run's first line about it."""
-        kept = (f"replay.capacity={self.capacity} of the run's {self.run_steps} steps, the "
-                "oldest episodes leave memory first" if self.steps < self.run_steps
-                else f"{self.steps} steps")
+        kept = (f"; replay.capacity={self.capacity} of the run's {self.run_steps} steps, the "
+                "oldest episodes leave memory first" if self.steps < self.run_steps else "")
         have = ("available memory unknown here, not checked" if self.available is None else
                 f"{byte_size(self.available)} available ({self.source})")
-        return (f"seex {kind}: replay {byte_size(self.bytes)} in memory, allocated once ({kept} "
-                f"x {self.step_bytes} bytes: {', '.join(self.keys)}); {have}")
+        return (f"seex {kind}: replay {byte_size(self.bytes)} in memory, allocated once "
+                f"({self.steps} steps x {self.step_bytes} bytes: {', '.join(self.keys)}){kept}; "
+                f"{have}")
 
     def as_dict(self) -> dict[str, Any]:
         """For the metrics header."""

@@ -14,7 +14,13 @@ frames, whether snapshots or evaluations are due); :func:`train` reads like the 
 
 An update whose loss or gradient is not finite is not applied (each optimiser checks its own);
 the loop counts them (``*/nonfinite``: updates skipped since the previous metrics line) and stops
-the run after ``train.max_nonfinite`` in a row, before anything else is written.
+the run after ``train.max_nonfinite`` in a row, before anything else is written. An update that
+was applied but left a weight non-finite (a learning rate far too high: finite losses and
+gradients, a step that overflows), or an action that is not finite although the weights are
+(activations that overflow), stops the run at once, before the action reaches an environment,
+with one line naming the module, the losses of the last update and the frame
+(:class:`NonFinite`); checkpoints and snapshots never hold a non-finite tensor
+(:func:`seex.run.checkpoint.save`), so the last ones written stay the run's.
 
 Frames are environment frames (agent steps × action repeat), as in URLB.
 
@@ -27,6 +33,7 @@ resumed run's first window starts at the checkpoint.
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 from contextlib import contextmanager
@@ -36,12 +43,14 @@ from typing import Any
 
 import numpy as np
 import torch
+from torch import nn
 
 from seex.augment import augment_batch
 from seex.behavior.actor_critic import SATURATED
 from seex.envs import EXPERT_SCORES
 from seex.errors import SeexError
 from seex.jsonio import append_jsonl
+from seex.nets.finite import all_finite, first_nonfinite_output, floating_tensors
 from seex.replay import STEP_DTYPES, pins, to_device
 from seex.run import checkpoint
 from seex.run.estimate import Estimator
@@ -190,7 +199,8 @@ def train(run: Run, phase: Phase) -> None:
         Stopped: a stop signal came (a checkpoint of the frame it came at is written first;
             one that comes during the last frame, the final snapshot or evaluation lets the
             run finish instead).
-        SeexError: ``train.max_nonfinite`` updates in a row were not finite.
+        SeexError: ``train.max_nonfinite`` updates in a row were not finite, or the model
+            diverged (:class:`NonFinite`).
     """
     with stop_signals() as signals:
         _loop(run, phase, signals)
@@ -215,7 +225,7 @@ def _loop(run: Run, phase: Phase, signals: StopSignals) -> None:
     while until(c.frame):
         seeding = c.frame < cfg.seed_frames
         with clock.timing("act"):
-            actions, state, extras = _act(run, phase, episodes, state, seeding)
+            actions, state, extras = _act(run, phase, episodes, state, seeding, nonfinite)
         run.env.step_async(actions)
         if not seeding:
             window.add(action_metrics(actions, phase.name), weight=actions.size)
@@ -225,7 +235,7 @@ def _loop(run: Run, phase: Phase, signals: StopSignals) -> None:
                 with clock.timing("update"):
                     metrics = _update(run, phase)
                 window.add(metrics)
-                nonfinite.check(metrics, c.frame)
+                nonfinite.check(run, metrics, c.frame, _probe(run, episodes))
         with clock.timing("env"):
             results = run.env.step_wait()
         ended = [e for i, (e, result) in enumerate(zip(episodes, results, strict=True))
@@ -261,24 +271,37 @@ def _loop(run: Run, phase: Phase, signals: StopSignals) -> None:
 
 
 class NonFinite:
-    """Updates whose loss or gradient was not finite, from the ``*/nonfinite`` metrics (1 when
-    an optimiser skipped its step): counted since the last metrics line and in a row.
+    """Non-finite values in training, caught before they are written or acted on.
+
+    Updates whose loss or gradient was not finite (skipped by their optimiser, the
+    ``*/nonfinite`` metrics: 1 when skipped) are counted since the last metrics line and in a
+    row; ``limit`` in a row stop the run. Weights that are not finite after an update (one
+    fused check over every parameter and buffer) and actions that are not finite
+    (:meth:`check_actions`) stop it at once. Each with one line naming what diverged
+    (:func:`diagnosis`), the losses of the last update and the frame.
 
     Args:
-        limit: how many in a row stop the run (0: never).
+        limit: how many skipped updates in a row stop the run (0: never).
     """
 
     def __init__(self, limit: int):
         self.limit = int(limit)
         self.since_log: dict[str, float] = {}
         self.in_a_row: dict[str, int] = {}
+        self.losses: dict[str, float] = {}  # of the last update
+        self._weights: list[torch.Tensor] | None = None  # the agent's, listed once
 
-    def check(self, metrics: dict[str, float], frame: int) -> None:
-        """Count one update's metrics.
+    def check(self, run: Run, metrics: dict[str, float], frame: int,
+              probe: Callable[[], Any]) -> None:
+        """After an update: count its skipped steps, keep its losses, and stop if an optimiser
+        skipped ``limit`` steps in a row or a weight of the agent is not finite (one fused
+        check). ``probe`` runs the policy on the current observations, to find the first
+        module whose output is not finite.
 
         Raises:
-            SeexError: an optimiser skipped ``limit`` steps in a row.
+            SeexError: naming the modules, the update's losses and the frame.
         """
+        self.losses = {key: value for key, value in metrics.items() if key.endswith("/loss")}
         for key, skipped in metrics.items():
             if not key.endswith("/nonfinite"):
                 continue
@@ -286,17 +309,96 @@ class NonFinite:
             self.in_a_row[key] = self.in_a_row.get(key, 0) + 1 if skipped else 0
             if self.limit and self.in_a_row[key] >= self.limit:
                 loss = key.removesuffix("/nonfinite") + "/loss"
-                raise SeexError(
-                    f"{loss} or its gradient was not finite in {self.limit} updates in a row, "
-                    f"the last at frame {frame}: the run stopped with its last checkpoint and "
-                    "snapshots as they were; lower the learning rate (agent.optim.*_lr) or look "
-                    "for corrupted inputs, and start a new run_dir (train.max_nonfinite sets "
-                    "the limit)")
+                raise self.diverged(run, frame, probe, (
+                    f"{loss} or its gradient was not finite in {self.limit} updates in a row "
+                    "(each skipped; train.max_nonfinite sets the limit)"))
+        agent = run.agent
+        if not isinstance(agent, nn.Module):
+            return
+        if self._weights is None:
+            self._weights = floating_tensors(agent)
+        if not all_finite(self._weights):
+            raise self.diverged(run, frame, probe)
+
+    def check_actions(self, run: Run, actions: np.ndarray, frame: int,
+                      again: Callable[[], Any]) -> None:
+        """Before the environments step: stop if an action of the agent is not finite
+        (``again`` repeats the call that chose it, to find the module that failed).
+
+        Raises:
+            SeexError: naming the first module whose output was not finite.
+        """
+        if not np.isfinite(actions).all():
+            raise self.diverged(run, frame, again, "the agent's action is not finite")
+
+    def diverged(self, run: Run, frame: int, again: Callable[[], Any],
+                 seen: str = "") -> SeexError:
+        """The one line of a run that diverged at ``frame`` (``seen``: what was caught)."""
+        what, hint = diagnosis(run.agent, again)
+        losses = ", ".join(f"{key}={value:.3g}" for key, value in self.losses.items())
+        kept = checkpoint.checkpoints(run.run_dir / "checkpoints")
+        kept = f"its last checkpoint ({kept[0].name})" if kept else "no checkpoint yet"
+        return SeexError(
+            f"the model diverged at frame {frame}: {'; '.join(filter(None, (seen, what)))} "
+            f"(the losses of the last update: {losses or 'none yet'}); the run stopped before "
+            f"acting on it, with {kept} and its snapshots as they were; {hint} and start a new "
+            "run_dir")
 
     def take(self) -> dict[str, float]:
         """The counts since the last call (for a metrics line), then zero."""
         counts, self.since_log = self.since_log, dict.fromkeys(self.since_log, 0.0)
         return counts
+
+
+def diagnosis(agent: Any, again: Callable[[], Any]) -> tuple[str, str]:
+    """What went non-finite in ``agent`` and which learning rate to lower.
+
+    Names the modules whose weights are not finite, the first module whose output is not
+    finite when ``again`` runs (a forward pass, watched), and the largest finite weight (the
+    usual cause: a learning rate far too high makes finite but huge weights, whose activations
+    overflow); the hint names the learning rate of the optimiser that moved the non-finite
+    weights, else that of the largest one.
+    """
+    hint = "lower the learning rates (agent.optim.*_lr) or look for corrupted inputs"
+    if not isinstance(agent, nn.Module):
+        return "", hint
+    named = dict(agent.named_parameters()) | dict(agent.named_buffers())
+    named = {key: t for key, t in named.items() if t.is_floating_point() and t.numel()}
+    bad = checkpoint.nonfinite(named)
+    modules = list(dict.fromkeys(_module(key) for key in bad))
+    parts = []
+    if modules:
+        more = f" and {len(modules) - 3} more modules" if len(modules) > 3 else ""
+        verb = "holds" if len(modules) == 1 else "hold"
+        parts.append(f"{', '.join(modules[:3])}{more} {verb} non-finite values")
+    found = first_nonfinite_output(agent, again)
+    if found is not None:
+        source = "from finite inputs" if found[1] else "from non-finite inputs"
+        parts.append(f"{found[0]} gives the first non-finite output of the policy ({source})")
+    size = {key: float(t.detach().abs().max()) for key, t in named.items() if key not in bad}
+    rates = [rate for key in bad if (rate := _learning_rate(agent, named[key]))]
+    if size and parts:  # something is not finite: the weights that grew most are the lead
+        largest = max(size, key=size.get)
+        parts.append(f"the largest weight is {size[largest]:.2g} in {_module(largest)}")
+        rates += [rate for rate in [_learning_rate(agent, named[largest])] if rate]
+    if rates:
+        hint = f"lower {rates[0]}"
+    return "; ".join(parts), hint
+
+
+def _module(name: str) -> str:
+    """The module that holds a parameter or buffer: ``a.b.weight`` → ``a.b``."""
+    return name.rpartition(".")[0] or name
+
+
+def _learning_rate(agent: Any, weight: torch.Tensor) -> str:
+    """``agent.optim.<name>_lr (now <value>)`` of the optimiser of ``weight`` (``""``:
+    none)."""
+    optimizers = getattr(agent, "optimizers", None)
+    for name, optimizer in (optimizers() if callable(optimizers) else {}).items():
+        if any(p is weight for p in getattr(optimizer, "parameters", [])):
+            return f"agent.optim.{name}_lr (now {optimizer.adam.param_groups[0]['lr']:g})"
+    return ""
 
 
 class _Episode:
@@ -340,19 +442,43 @@ def _replay_step(image, action, reward, first, terminal) -> dict[str, np.ndarray
     return {key: np.asarray(values[key], dtype) for key, dtype in STEP_DTYPES.items()}
 
 
-def _act(run: Run, phase: Phase, episodes: list[_Episode], state, seeding: bool):
+def _act(run: Run, phase: Phase, episodes: list[_Episode], state, seeding: bool,
+         nonfinite: NonFinite):
     """Actions ``[N, A]`` for every worker, the agent's recurrent state, and the values the
-    agent wants stored in replay with the step (``state["replay"]``: name → ``[N, ...]``)."""
+    agent wants stored in replay with the step (``state["replay"]``: name → ``[N, ...]``).
+
+    Raises:
+        SeexError: an action of the agent is not finite (:meth:`NonFinite.check_actions`).
+    """
     space = run.env.action_space
     if phase.reward == "none" or (seeding and phase.seed_policy == "random"):
         shape = (len(episodes), *space.shape)
         actions = run.rng.uniform(space.low, space.high, shape).astype(np.float32)
         return actions, state, _random_extras(run.agent, len(episodes))
-    obs = {"image": np.stack([e.obs["image"] for e in episodes]),
-           "is_first": np.asarray([e.length == 0 for e in episodes])}
-    action, state = run.agent.act(obs, state, mode="train")
-    extras = state.get("replay", {}) if isinstance(state, dict) else {}
-    return np.asarray(action, np.float32), state, {k: np.asarray(v) for k, v in extras.items()}
+    obs = _observations(episodes)
+    action, after = run.agent.act(obs, state, mode="train")
+    action = np.asarray(action, np.float32)
+    nonfinite.check_actions(run, action, run.counters.frame,
+                            lambda: run.agent.act(obs, state, mode="train"))
+    extras = after.get("replay", {}) if isinstance(after, dict) else {}
+    return action, after, {k: np.asarray(v) for k, v in extras.items()}
+
+
+def _observations(episodes: list[_Episode]) -> dict[str, np.ndarray]:
+    """The agent's input: every worker's current image and whether its episode just began."""
+    return {"image": np.stack([e.obs["image"] for e in episodes]),
+            "is_first": np.asarray([e.length == 0 for e in episodes])}
+
+
+def _probe(run: Run, episodes: list[_Episode]) -> Callable[[], Any]:
+    """A forward pass of the policy on the current observations from a fresh state."""
+
+    def act():
+        obs = _observations(episodes)
+        return run.agent.act({**obs, "is_first": np.ones_like(obs["is_first"])}, None,
+                             mode="train")
+
+    return act
 
 
 def _random_extras(agent: Any, size: int) -> dict[str, np.ndarray]:
@@ -421,8 +547,15 @@ def run_episodes(agent: Any, env: Any, episodes: int, seed: int) -> list[float]:
         while not done:
             batch = {"image": obs["image"][None], "is_first": np.asarray([first])}
             with torch.no_grad():
-                action, state = agent.act(batch, state, mode="eval")
-            obs, reward, terminated, truncated, _ = env.step(np.asarray(action[0], np.float32))
+                action, after = agent.act(batch, state, mode="eval")
+            action = np.asarray(action[0], np.float32)
+            if not np.isfinite(action).all():
+                what, hint = diagnosis(agent, functools.partial(agent.act, batch, state,
+                                                                mode="eval"))
+                raise SeexError(f"the agent's action is not finite in evaluation episode "
+                                f"{index}: {what}; {hint}")
+            state = after
+            obs, reward, terminated, truncated, _ = env.step(action)
             total, done, first = total + float(reward), terminated or truncated, False
         returns.append(total)
     return returns

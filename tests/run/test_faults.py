@@ -16,6 +16,7 @@ import subprocess
 from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 from omegaconf import OmegaConf
@@ -72,8 +73,10 @@ def test_nan_losses_are_skipped_counted_then_stop_the_run(tmp_path, capsys):
                  "train.checkpoint_every=300", "agent.optim.nan_loss=[wm]",
                  "agent.optim.nan_loss_from=15", f"run_dir={run_dir}"]) == 2
     error = _error(capsys)
-    assert ("pretrain/wm/loss or its gradient was not finite in 10 updates in a row, the last "
-            "at frame 440") in error
+    assert ("the model diverged at frame 440: pretrain/wm/loss or its gradient was not finite "
+            "in 10 updates in a row (each skipped; train.max_nonfinite sets the limit) (the "
+            "losses of the last update: pretrain/wm/loss=nan, ") in error
+    assert "with its last checkpoint (ckpt_300.pt) and its snapshots as they were" in error
     assert [p.name for p in checkpoint.checkpoints(run_dir / "checkpoints")] == ["ckpt_300.pt"]
     assert sorted(p.name for p in (run_dir / "snapshots").iterdir()) == ["snapshot_200.pt"]
     assert not (run_dir / "done.json").exists() and "not finite" in (
@@ -84,6 +87,31 @@ def test_nan_losses_are_skipped_counted_then_stop_the_run(tmp_path, capsys):
     last = checkpoint.load(run_dir / "checkpoints" / "ckpt_300.pt")
     assert last["counters"]["frame"] == 300 and _finite(last["agent"])
     assert _finite(checkpoint.load(run_dir / "snapshots" / "snapshot_200.pt")["agent"])
+
+
+def test_a_learning_rate_far_too_high_stops_the_run_naming_what_diverged(tmp_path, capsys):
+    """agent.optim.world_model_lr=1e12: the first update's losses and gradients are finite and
+    its step makes the world model's weights about 1e12, whose activations overflow. The run
+    stops after that update, before the policy acts on them, and names the module."""
+    run_dir = tmp_path / "diverged"
+    assert main(["pretrain", "agent=seex", *TOY, "frames=800", "snapshots=[100]",
+                 "train.checkpoint_every=100", "agent.optim.world_model_lr=1e12",
+                 f"run_dir={run_dir}"]) == 2
+    error = _error(capsys)  # one line: no traceback
+    assert error.startswith("seex pretrain: error: the model diverged at frame 210: "), error
+    assert re.search(r"world_model\.\S+ gives the first non-finite output of the policy "
+                     r"\(from finite inputs\); the largest weight is 1e\+12 in world_model\.",
+                     error), error
+    assert re.search(r"\(the losses of the last update: pretrain/wm/loss=[\d.e+]+, ", error)
+    assert ("with its last checkpoint (ckpt_200.pt) and its snapshots as they were; lower "
+            "agent.optim.world_model_lr (now 1e+12) and start a new run_dir") in error
+    saved = sorted(run_dir.rglob("*.pt"))
+    assert [p.name for p in saved] == ["ckpt_100.pt", "ckpt_200.pt", "snapshot_100.pt"]
+    assert all(_finite(checkpoint.load(path)["agent"]) for path in saved)
+    for episode in (run_dir / "replay").glob("*.npz"):  # what reached the environment
+        assert np.isfinite(np.load(episode)["action"]).all()
+    assert not (run_dir / "done.json").exists() and "diverged" in (
+        run_dir / "error.txt").read_text()
 
 
 def test_nothing_nonfinite_is_written(tmp_path):

@@ -10,7 +10,7 @@ import torch
 from omegaconf import OmegaConf
 
 from seex.envs import make_env
-from seex.errors import Stopped
+from seex.errors import SeexError, Stopped
 from seex.replay import Replay
 from seex.run import checkpoint, loop
 from seex.run.logger import Logger, read_metrics
@@ -247,3 +247,38 @@ def test_a_signal_someone_else_handles_is_handed_on_after_the_checkpoint(tmp_pat
         signal.signal(signal.SIGUSR2, previous)
     assert seen == [(signal.SIGUSR2, ["ckpt_130.pt", "ckpt_120.pt"])]
     assert run.counters.frame == 200
+
+
+class OverflowingAgent(torch.nn.Module):
+    """A policy whose update moves its first layer's weights by 1e30 (a learning rate far
+    too high): they stay finite, but its layer norm's variance overflows, so its action is
+    NaN."""
+
+    def __init__(self):
+        super().__init__()
+        self.encoder, self.norm = torch.nn.Linear(3, 4), torch.nn.LayerNorm(4)
+        self.head = torch.nn.Linear(4, 2)
+
+    def act(self, obs, state, mode):
+        x = torch.as_tensor(obs["image"][:, 0, 0], dtype=torch.float32) / 255 + 1
+        return torch.tanh(self.head(self.norm(self.encoder(x)))).detach().numpy(), state
+
+    def update(self, batch, reward, world_model_only=False):
+        with torch.no_grad():
+            self.encoder.weight.add_(1e30)
+        return {"wm/loss": 1.5}
+
+
+def test_an_action_that_is_not_finite_never_reaches_the_environment(tmp_path):
+    run = _run(tmp_path)
+    run.agent = OverflowingAgent()
+    phase = loop.Phase("pretrain", frames=200, reward="intrinsic", seed_policy="random")
+    message = (r"^the model diverged at frame 65: the agent's action is not finite; norm gives "
+               r"the first non-finite output of the policy \(from finite inputs\); the largest "
+               r"weight is 1e\+30 in encoder \(the losses of the last update: "
+               r"pretrain/wm/loss=1\.5\); the run stopped before acting on it, with no "
+               r"checkpoint yet and its snapshots as they were; lower the learning rates "
+               r"\(agent\.optim\.\*_lr\) or look for corrupted inputs and start a new run_dir$")
+    with pytest.raises(SeexError, match=message):  # not the environment's ActionError
+        loop.train(run, phase)
+    assert run.counters.frame == 65 and run.counters.updates == 1

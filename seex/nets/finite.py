@@ -2,11 +2,11 @@
 step, and, where an output is not finite although the weights are, the first module whose
 forward pass produced it.
 
-:func:`weights_finite` is what the training loop runs after every update: one fused max-norm
-over every floating-point parameter and buffer (``torch._foreach_norm``, which propagates NaN
-and, unlike a sum or an L2 norm, cannot overflow on finite values) and one synchronisation.
-``bench/finite.py`` measures it against an update. The other functions run only once a check
-failed, to name what diverged.
+:func:`all_finite` is what the training loop runs over every floating-point parameter and
+buffer after every update: one sum per tensor, stacked into one reduction, and one
+synchronisation (NaN and infinity propagate through a sum; a max-norm, which cannot overflow,
+is several times slower on a CPU). ``bench/finite.py`` measures it against an update. The
+other functions run only once a check failed, to name what diverged.
 """
 
 from __future__ import annotations
@@ -27,11 +27,14 @@ def floating_tensors(module: nn.Module) -> list[Tensor]:
 
 @torch.no_grad()
 def all_finite(tensors: list[Tensor]) -> bool:
-    """Whether every value of ``tensors`` is finite: one fused max-norm, one synchronisation."""
+    """Whether every value of ``tensors`` is finite: one sum per tensor (in fp32), stacked and
+    checked at once, one synchronisation. A NaN or an infinity makes its sum non-finite; a sum
+    of finite values overflows only beyond 3e38, and then each tensor is checked exactly."""
     if not tensors:
         return True
-    norms = torch._foreach_norm(tensors, float("inf"))
-    return bool(torch.stack([n.float() for n in norms]).isfinite().all())
+    if bool(torch.stack([t.sum(dtype=torch.float32) for t in tensors]).isfinite().all()):
+        return True
+    return all(bool(t.isfinite().all()) for t in tensors)
 
 
 def weights_finite(module: nn.Module) -> bool:

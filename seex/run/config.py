@@ -64,7 +64,7 @@ class AugmentConfig:
 class ReplayConfig:
     """What the replay keeps in memory (every finished episode is also on disk in replay/)."""
 
-    capacity: int = opt(0, "steps kept in memory (steps = frames / action repeat, plus one a "
+    capacity: int = opt(0, "steps kept in memory (steps = frames / action repeat, plus one per "
                            "episode); the oldest whole episodes leave memory first (FIFO), "
                            "their files stay; 0 = every step of the run")
 

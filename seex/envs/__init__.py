@@ -1,7 +1,8 @@
 """Environments: the 12 URLB pixel tasks with video distractors, and ``toy_reach``.
 
 Importing this package is cheap: MuJoCo and dm_control are imported only when a DMC or Jaco
-environment is built (:func:`make_env`).
+environment is built (:func:`make_env`). It registers every task with gymnasium as
+``seex/<task>-v0`` (:mod:`seex.envs.gymnasium_ids`).
 
 Example:
     >>> from seex.envs import make_env
@@ -20,9 +21,12 @@ from seex.envs.errors import (
     VideoSourceError,
 )
 from seex.envs.gl import gl_backend
+from seex.envs.gymnasium_ids import env_id, register_ids
 from seex.envs.registry import EXPERT_SCORES, PRIMAL_TASKS, TASKS, check_task, domain_of
 
 RENDER_MODES = ("paper", "fast")
+
+register_ids()  # gymnasium.make("seex/<task>-v0", ...) from here on
 
 __all__ = [
     "ActionError",
@@ -36,6 +40,7 @@ __all__ = [
     "UnknownTaskError",
     "VideoSourceError",
     "domain_of",
+    "env_id",
     "gl_backend",
     "make_env",
 ]

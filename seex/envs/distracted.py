@@ -53,6 +53,9 @@ class PixelEnv(gym.Env):
         self.action_space = action_space(self.sim.action_dim)
         self.observation_space = observation_space()
         self.render_mode = "rgb_array"
+        # one rendered frame per agent step, in simulated time
+        fps = 1.0 / (self.sim.env.control_timestep() * self.action_repeat)
+        self.metadata = {**self.metadata, "render_fps": fps}
         super().reset(seed=seed)  # gymnasium's machinery: seeds self.np_random
         self._stream, self._step, self._image = None, 0, None
         self.segmentation, self.background = None, None

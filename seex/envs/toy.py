@@ -135,7 +135,8 @@ class ToyReach(gym.Env):
             or ``"random"`` (a random walk like the agent's under a random policy).
     """
 
-    metadata = {"render_modes": []}
+    #: No simulated time: 10 frames per second shows an episode of 100 steps in 10 s.
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
     def __init__(self, source=None, seed: int = 0, goal: str = "fixed",
                  episode_steps: int = EPISODE_STEPS, lookalike: str = "lissajous"):
@@ -150,7 +151,8 @@ class ToyReach(gym.Env):
         self.observation_space = observation_space()
         super().reset(seed=seed)  # gymnasium's machinery: seeds self.np_random
         self._step, self._agent, self._goal = 0, np.zeros(2), np.array(GOAL)
-        self._path, self._stream = None, None
+        self._path, self._stream, self._image = None, None, None
+        self.render_mode = "rgb_array"
 
     def reset(self, *, seed=None, options=None):
         """Start an episode; ``seed`` re-seeds everything (same seed → same pixels).
@@ -199,6 +201,7 @@ class ToyReach(gym.Env):
         lookalike = self._path.position(self._step)
         distractor = draw_disc(image, lookalike)
         agent = draw_disc(image, self._agent)
+        self._image = image
         state = np.concatenate([self._agent, self._goal]) / IMAGE_SIZE
         info = {
             "agent_mask": agent,
@@ -207,3 +210,7 @@ class ToyReach(gym.Env):
             "distractor_state": (lookalike / IMAGE_SIZE).astype(np.float32),
         }
         return {"image": image}, info
+
+    def render(self):
+        """The last observation image, uint8 (64, 64, 3) (None before the first reset)."""
+        return self._image

@@ -38,9 +38,18 @@ commands:
 """
 
 
+TASKS_USAGE = """usage: seex tasks
+
+List every task with its domain and expert score (normalised score = return / expert score).
+Each is a gymnasium ID too: gymnasium.make("seex/<task>-v0") after `import seex.envs`."""
+
+
 def _tasks(argv: list[str]) -> None:
     from seex.envs import EXPERT_SCORES, TASKS, domain_of
 
+    if argv in (["-h"], ["--help"]):
+        print(TASKS_USAGE)
+        return
     if argv:
         raise SeexError(f"'seex tasks' takes no arguments, got {argv}")
     print(f"{'task':<26}{'domain':<11}expert score")

@@ -54,14 +54,42 @@ def valid_keys(schema: type) -> list[str]:
     return [key for key, _, _ in rows(schema())]
 
 
+#: OmegaConf's mark of an option without a default: the command line must give it.
+MISSING = "???"
+#: Columns of a ``--help`` listing: a help text longer than the line wraps under itself.
+HELP_WIDTH = 100
+
+
+def listing(entries: Iterable[tuple[str, str]], column: int = 0,
+            width: int = HELP_WIDTH) -> list[str]:
+    """``(name, text)`` pairs as aligned lines: the texts start in one column (``column``, or
+    two spaces after the longest name) and wrap within ``width`` columns, so that a name never
+    runs into its text."""
+    import textwrap
+
+    entries = list(entries)
+    column = column or 2 + max((len(name) for name, _ in entries), default=0) + 2
+    lines = []
+    for name, text in entries:
+        wrapped = textwrap.wrap(text, max(width - column, 30)) or [""]
+        lines.append(f"  {name:<{column - 4}}  {wrapped[0]}")
+        lines += [" " * column + more for more in wrapped[1:]]
+    return lines
+
+
 def help_text(command: str, schema: type, usage: str = "[key=value ...]",
-              before: Iterable[str] = (), after: Iterable[str] = (), width: int = 22) -> str:
+              before: Iterable[tuple[str, str]] = (),
+              after: Iterable[tuple[str, str]] = ()) -> str:
     """``seex <command> --help``: usage, the schema's docstring, then every option with its
-    help text and default (``before`` / ``after``: further lines around the options)."""
-    options = [f"  {key:<{width}}{text} [default: {value!r}]"
+    help text and default, all aligned (``before`` / ``after``: further ``(name, text)``
+    entries listed first, e.g. config groups, and last, after a blank line)."""
+    before, after = list(before), list(after)
+    options = [(key, f"{text} " + ("[required]" if value == MISSING else f"[default: {value!r}]"))
                for key, value, text in rows(schema())]
+    column = 2 + max(len(name) for name, _ in [*before, *options, *after]) + 2
+    tail = ["", *listing(after, column)] if after else []
     return "\n".join([f"usage: seex {command} {usage}", "", (schema.__doc__ or "").strip(), "",
-                      *before, *options, *after])
+                      *listing([*before, *options], column), *tail])
 
 
 def check_key(command: str, item: str, keys: list[str]) -> str:
@@ -74,6 +102,17 @@ def check_key(command: str, item: str, keys: list[str]) -> str:
     if keys and key not in keys:
         raise SeexError(unknown_key(command, key, keys))
     return key
+
+
+def check_required(command: str, schema: type, argv: Iterable[str]) -> None:
+    """Refuse ``argv`` when it lacks an option that has no default (``MISSING``), naming each
+    one with its help text."""
+    given = {item.split("=", 1)[0].lstrip("+~") for item in argv if "=" in item}
+    missing = [(key, text) for key, value, text in rows(schema())
+               if value == MISSING and key not in given]
+    if missing:
+        named = "; ".join(f"{key}= — {text}" for key, text in missing)
+        raise SeexError(f"missing {named}; `seex {command} --help` lists every option")
 
 
 def check_once(argv: list[str]) -> None:
@@ -117,6 +156,7 @@ def parse(schema: type, argv: list[str], command: str) -> Any:
     keys = valid_keys(schema)
     for item in argv:
         check_key(command, item, keys)
+    check_required(command, schema, argv)
     try:
         merged = OmegaConf.merge(OmegaConf.structured(schema), OmegaConf.from_dotlist(argv))
         return OmegaConf.to_object(merged)

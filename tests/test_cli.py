@@ -210,6 +210,12 @@ BAD_INPUTS = [
     (["eval", "snapshot=/no/such.pt"], "/no/such.pt"),
     (["analyze", "separation", "snapshot=/no/such.pt"], "/no/such.pt"),
     (["analyze", "everything"], "separation"),
+    (["analyze"], "give an analysis: separation, uncertainty, ood, coverage"),
+    (["finetune", "task=walker_walk"], "missing snapshot="),
+    (["finetune", "-m", "task=walker_walk,walker_run"], "missing snapshot="),
+    (["eval"], "missing snapshot="),
+    (["analyze", "separation"], "missing snapshot="),
+    (["sweep", "run"], "missing grid="),
     (["env-preview", "task=nope"], "nope"),
 ]
 

@@ -211,10 +211,46 @@ def _light(*argv: str, cwd: Path | None = None) -> dict:
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
-@pytest.mark.parametrize("argv", [("--help",), ("tasks",), ("report", "--help"),
-                                  ("sweep", "run", "--help"), ("analyze", "ood", "--help"),
-                                  ("env-preview", "--help"), ("demo", "--help"),
-                                  ("study", "--help")])
+def _every_help() -> list[tuple[str, ...]]:
+    """``--help`` of seex itself, of every command, and of every sub-command."""
+    from seex.analysis.commands import ANALYSES
+    from seex.cli import COMMANDS
+
+    subcommands = {"analyze": list(ANALYSES), "sweep": ["run", "status"]}
+    found = [("--help",)]
+    for command in COMMANDS:
+        found.append((command, "--help"))
+        found += [(command, sub, "--help") for sub in subcommands.get(command, [])]
+    return found
+
+
+LIGHT_HELP = """
+import contextlib, io, json, sys
+from seex.cli import main
+codes = {}
+for argv in json.loads(sys.argv[1]):
+    text = io.StringIO()
+    with contextlib.redirect_stdout(text):
+        codes[" ".join(argv)] = [main(argv), text.getvalue()]
+print(json.dumps({"codes": codes, "torch": "torch" in sys.modules}))
+"""
+
+
+def test_every_help_exits_0_with_aligned_options_and_never_imports_torch():
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), *sys.path])}
+    argvs = _every_help()
+    done = subprocess.run([sys.executable, "-c", LIGHT_HELP, json.dumps(argvs)],
+                          capture_output=True, text=True, env=env, timeout=120)
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    assert result["torch"] is False, "a --help imported torch"
+    assert len(result["codes"]) == len(argvs) > 16
+    for argv, (code, text) in result["codes"].items():
+        assert code == 0 and text.startswith("usage: seex"), (argv, code, text)
+        for line in text.splitlines():  # an option's name never runs into its help text
+            assert not re.match(r"  [\w.]+[^\s\w.=<>,\-]", line), (argv, line)
+
+
+@pytest.mark.parametrize("argv", [("tasks",), ("analyze", "ood", "--help")])
 def test_light_commands_never_import_torch(argv):
     assert _light(*argv) == {"code": 0, "torch": False}
 

@@ -286,13 +286,34 @@ ANALYSES = {
     "ood": (OODConfig, ood),
     "coverage": (CoverageConfig, coverage),
 }
+#: What each analysis measures, for ``seex analyze --help``.
+SUMMARIES = {
+    "separation": "score a SeeX snapshot's learned mask against the ground-truth agent mask",
+    "uncertainty": "Table 1: ensemble uncertainty U(s+), U(s-), U(z) on collected states",
+    "ood": "normalised return under the training and a test distractor set, and the drop",
+    "coverage": "state-space coverage of a pre-training run against random actions",
+}
+
+
+def analyze_usage() -> str:
+    """``seex analyze --help``: the analyses and what each measures."""
+    from seex.options import listing
+
+    return "\n".join(["usage: seex analyze <analysis> [key=value ...]", "", "analyses:",
+                      *listing(SUMMARIES.items()), "",
+                      "`seex analyze <analysis> --help` lists its options, e.g. "
+                      "`seex analyze separation --help`."])
 
 
 def analyze(argv: list[str]) -> None:
     """``seex analyze <analysis> key=value ...``: run it and print its result as JSON."""
-    if not argv or argv[0] not in ANALYSES:
-        given = argv[0] if argv else "nothing"
-        raise SeexError(f"unknown analysis {given!r}; valid: {', '.join(ANALYSES)} "
+    if not argv or argv[0] in ("-h", "--help"):
+        print(analyze_usage())
+        if not argv:
+            raise SeexError(f"give an analysis: {', '.join(ANALYSES)} (listed above)")
+        return
+    if argv[0] not in ANALYSES:
+        raise SeexError(f"unknown analysis {argv[0]!r}; valid: {', '.join(ANALYSES)} "
                         "(e.g. `seex analyze separation snapshot=PATH`)")
     name, rest = argv[0], argv[1:]
     schema, runner = ANALYSES[name]

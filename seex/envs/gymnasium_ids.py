@@ -38,7 +38,7 @@ def make(task: str, distractors="driving", render: str = "paper", render_mode=No
     if render_mode not in RENDER_MODES:
         raise EnvConfigError(f"unknown render_mode {render_mode!r}; valid: None, 'rgb_array' "
                              "(render='paper' | 'fast' sets the render quality)")
-    from seex.envs import make_env
+    from seex.envs.factory import make_env
 
     env = make_env(task, distractors=distractors, seed=seed, render=render, **kwargs)
     env.render_mode = render_mode

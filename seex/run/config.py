@@ -104,7 +104,8 @@ class FinetuneConfig(CommonConfig):
     distractors: str = opt("", "video distractors (empty: those of the pre-training run)")
     frames: int = opt(100_000, "fine-tuning frames")
     transfer_critic: bool = opt(False, "also copy the pre-trained critic (off in the protocol)")
-    run_dir: str = opt("", "run directory (empty: runs/finetune/<pre-training run>/<task>-s<seed>)")
+    run_dir: str = opt("", "run directory (empty: <pre-training run>/finetune/<task>-f<snapshot "
+                           "frame>-s<seed>, inside the run that holds the snapshot)")
     agent: AgentConfig = opt(AgentConfig(), "read from the snapshot's run; agent.* overrides given "
                                             "here apply on top (e.g. learning rates)")
 

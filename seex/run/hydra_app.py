@@ -19,7 +19,14 @@ from pathlib import Path
 
 from seex.agent.config import CONFIG_GROUPS
 from seex.errors import SeexError
-from seex.options import check_key, help_text, one_line, unknown_key, wants_help
+from seex.options import (
+    check_key,
+    check_required,
+    help_text,
+    one_line,
+    unknown_key,
+    wants_help,
+)
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 MULTIRUN_FLAGS = ("-m", "--multirun")
@@ -36,6 +43,7 @@ def run_command(command: str, argv: list[str]) -> None:
     multirun = any(a in MULTIRUN_FLAGS for a in argv)
     overrides = [a for a in argv if a not in MULTIRUN_FLAGS]
     check_overrides(command, schema, overrides)
+    check_required(command, schema, overrides)
     if command == "finetune":
         overrides = _finetune_defaults(overrides)
     if multirun:
@@ -93,11 +101,11 @@ def command_help(command: str, schema: type) -> str:
         for group in CONFIG_GROUPS:
             choices = sorted(p.stem for p in (CONFIG_DIR / group).glob("*.yaml"))
             if choices:
-                groups.append(f"  {group + '=<name>':<34}one of: {', '.join(choices)}")
-    multirun = ["", "  -m, --multirun                    sweep over comma-separated values "
-                    "(Hydra launchers: hydra/launcher=joblib | submitit_slurm | submitit_local)"]
+                groups.append((f"{group}=<name>", f"one of: {', '.join(choices)}"))
+    multirun = [("-m, --multirun", "sweep over comma-separated values (Hydra launchers: "
+                 "hydra/launcher=joblib | submitit_slurm | submitit_local)")]
     return help_text(command, schema, usage="[-m] [key=value ...]", before=groups,
-                     after=multirun, width=34)
+                     after=multirun)
 
 
 def _finetune_defaults(overrides: list[str]) -> list[str]:

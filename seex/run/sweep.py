@@ -53,11 +53,33 @@ class SweepRunConfig:
     dry_run: bool = opt(False, "print the two multirun commands without running them")
 
 
+SWEEP_USAGE = """usage: seex sweep run grid=NAME [key=value ...] | seex sweep status DIR
+
+  run     expand a grid (seex/configs/grid/<name>.yaml) into pre-training and fine-tuning
+          multiruns and run them through a Hydra launcher; `seex sweep run --help` lists its
+          options
+  status  list every run below DIR: done, running, stopped, failed (with its last error line)
+          and, for a grid, missing"""
+
+STATUS_USAGE = """usage: seex sweep status DIR
+
+List every run directory below DIR (a sweep's root, or any folder of runs) with its state:
+done, running (pid and host), stopped (re-run the same command to resume), failed (with the
+last error line) and, for a grid's root, missing; then the count of each. Reads files only."""
+
+
 def sweep(argv: list[str]) -> None:
     """``seex sweep run ...`` or ``seex sweep status DIR``."""
+    if argv and argv[0] in ("-h", "--help"):
+        print(SWEEP_USAGE)
+        return
     if not argv or argv[0] not in ("run", "status"):
-        raise SeexError("usage: seex sweep run grid=NAME [key=value ...] | seex sweep status DIR")
+        raise SeexError("usage: seex sweep run grid=NAME [key=value ...] | seex sweep status DIR"
+                        " (`seex sweep --help` says more)")
     if argv[0] == "status":
+        if wants_help(argv[1:]):
+            print(STATUS_USAGE)
+            return
         if len(argv) != 2:
             raise SeexError("usage: seex sweep status DIR")
         print(format_status(status(Path(argv[1]))))

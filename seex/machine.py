@@ -16,8 +16,9 @@ CUDA-only choice, never chosen by ``auto``.
 
 Description. :func:`describe` names the machine every measured number was taken on: the CPU
 model (lscpu's "Model name"), the cores this process may use, the native-bf16 flag, the CUDA
-device when there is one, and the torch and seex versions. Benchmarks write it into their JSON,
-runs into the first record of ``metrics.jsonl``, and ``seex --version`` prints it.
+device when there is one, the torch and seex versions and seex's git commit. Benchmarks write
+it into their JSON, runs into the first record of ``metrics.jsonl``, and ``seex --version``
+prints it.
 """
 
 from __future__ import annotations
@@ -136,17 +137,45 @@ def _device_name(device) -> str:
     return f"the CPU {cpu_model()}"
 
 
+def source_commit(root: str | os.PathLike | None = None) -> str:
+    """The git commit of the checkout seex runs from: 40 hex digits, ``-dirty`` appended when
+    tracked files differ from it; ``"unknown"`` when seex is not run from a git checkout of its
+    own (an installed package, an archive, no git), never an error.
+
+    Args:
+        root: the folder that holds the ``seex`` package (default: this one's).
+    """
+    from pathlib import Path
+
+    root = Path(root or Path(__file__).resolve().parent.parent).resolve()
+
+    def git(*args: str) -> str | None:
+        try:
+            done = subprocess.run(["git", "-C", str(root), *args], capture_output=True,
+                                  text=True, timeout=10)
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return done.stdout.strip() if done.returncode == 0 else None
+
+    found = git("rev-parse", "--show-toplevel", "HEAD")
+    lines = found.splitlines() if found else []
+    if len(lines) != 2 or Path(lines[0]).resolve() != root:  # none, or another project's
+        return "unknown"
+    dirty = git("status", "--porcelain", "--untracked-files=no")
+    return lines[1] + ("-dirty" if dirty else "")
+
+
 @functools.cache
 def describe(device: str = "cpu") -> dict:
     """The machine measurements are taken on (JSON-ready): CPU model, cores, native bf16 on the
     CPU (and on ``device`` if it is CUDA), torch's CPU kernel level, torch, seex and Python
-    versions."""
+    versions, and seex's git commit (:func:`source_commit`)."""
     import torch
 
     info = {"cpu": cpu_model(), "cores": cores(), "cpu_native_bf16": cpu_native_bf16(),
             "cpu_capability": torch.backends.cpu.get_cpu_capability(),
             "torch": torch.__version__, "seex": metadata.version("seex"),
-            "python": platform.python_version()}
+            "commit": source_commit(), "python": platform.python_version()}
     if torch.device(device).type == "cuda":
         info |= {"gpu": torch.cuda.get_device_name(device),
                  "gpu_native_bf16": native_bf16(device)}

@@ -19,8 +19,10 @@ from pathlib import Path
 import pytest
 import torch
 
+from seex import __version__
 from seex.cli import main
 from seex.envs import EXPERT_SCORES
+from seex.machine import source_commit
 from seex.run import checkpoint
 from seex.run.logger import read_metrics
 
@@ -56,6 +58,11 @@ def test_pretrain_writes_every_file(toy_pretrain):
     assert not any(k.startswith("pretrain/wm/reward") for k in keys)  # reward never learned
     done = json.loads((run_dir / "done.json").read_text())
     assert done["frames"] == 800 and done["updates"] > 0
+    commit = source_commit()  # the code that ran: in config.yaml's first line and the header
+    assert (run_dir / "config.yaml").read_text().startswith(
+        f"# written by seex {__version__}, git commit {commit}\n")
+    header = _lines(run_dir / "metrics.jsonl")[0]
+    assert header["machine"]["seex"] == __version__ and header["machine"]["commit"] == commit
 
 
 def test_rerunning_a_finished_run_does_nothing(toy_pretrain, capsys):

@@ -121,6 +121,27 @@ def make_source(distractors) -> VideoSource | None:
     return folder_source(path, grayscale=grayscale)
 
 
+def folder_name(distractors: str) -> str:
+    """A short name of a ``distractors`` value that is safe as one folder name: a built-in set
+    keeps its name; a path becomes its last component (without a video suffix), ``gray-`` in
+    front for ``gray:<path>``, characters other than letters, digits, ``.``, ``_`` and ``-``
+    replaced by ``_``, and 6 hex digits of the whole value's hash, so that two folders with
+    the same last name stay apart (``/data/kinetics/driving_car`` → ``driving_car-1a2b3c``)."""
+    import re
+
+    text = os.fspath(distractors)
+    if text in CHOICES:
+        return text
+    grayscale = text.startswith(GRAY_PREFIX)
+    path = text[len(GRAY_PREFIX):] if grayscale else text
+    last = os.path.basename(os.path.normpath(path))
+    if last.lower().endswith(VIDEO_EXTENSIONS):
+        last = os.path.splitext(last)[0]
+    last = re.sub(r"[^A-Za-z0-9._-]+", "_", last).strip("._") or "videos"
+    digest = hashlib.sha1(text.encode()).hexdigest()[:6]
+    return f"{'gray-' if grayscale else ''}{last[:40]}-{digest}"
+
+
 def _looks_like_path(text: str) -> bool:
     return os.sep in text or "/" in text or text.startswith(("~", ".")) or os.path.exists(text)
 

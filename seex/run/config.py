@@ -10,8 +10,20 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from omegaconf import OmegaConf
+
 from seex.agent.config import AgentConfig
 from seex.options import opt
+
+
+def _distractors_folder(distractors: str) -> str:
+    """``${distractors_folder:...}`` in ``run_dir``: a distractors value as one folder name."""
+    from seex.envs.videos import folder_name
+
+    return folder_name(str(distractors))
+
+
+OmegaConf.register_new_resolver("distractors_folder", _distractors_folder, replace=True)
 
 
 @dataclass
@@ -89,7 +101,7 @@ class PretrainConfig(CommonConfig):
                                "frames at which snapshots are written (plus one at the end)")
     reward: str = opt("intrinsic", "what behaviour maximises: intrinsic | extrinsic | none "
                                    "(none = random actions throughout)")
-    run_dir: str = opt("runs/pretrain/${agent.name}/${task}/${distractors}/"
+    run_dir: str = opt("runs/pretrain/${agent.name}/${task}/${distractors_folder:${distractors}}/"
                        "${preset_name}-${ablation_name}-f${frames}-s${seed}", "run directory")
     agent: AgentConfig = opt(AgentConfig(), "the agent: world model, behaviour, intrinsic reward")
 

@@ -4,7 +4,8 @@ reads).
 Layout::
 
     run_dir/
-      config.yaml        the resolved config (a re-run with another config is refused)
+      config.yaml        the resolved config (a re-run with another config is refused); its
+                         first line names the seex version and git commit that wrote it
       metrics.jsonl      one line per log step (`frame` + namespaced keys)
       tb/                TensorBoard event files
       replay/            finished episodes (*.npz), reloaded on resume
@@ -149,10 +150,20 @@ def differences(a: Any, b: Any, prefix: str = "", defaults: Any = None) -> list[
 
 
 def write_config(run_dir: Path, resolved: dict) -> None:
-    """Save the resolved config as ``config.yaml`` (the directory is created)."""
+    """Save the resolved config as ``config.yaml`` (the directory is created); its first line,
+    a comment, names the seex version and git commit that wrote it (:func:`provenance`)."""
     from omegaconf import OmegaConf
 
-    write_atomic(run_dir / "config.yaml", OmegaConf.to_yaml(resolved).encode())
+    text = f"# {provenance()}\n" + OmegaConf.to_yaml(resolved)
+    write_atomic(run_dir / "config.yaml", text.encode())
+
+
+def provenance() -> str:
+    """``written by seex 0.1.0, git commit <sha>[-dirty]`` (``unknown`` outside a checkout)."""
+    from seex import __version__
+    from seex.machine import source_commit
+
+    return f"written by seex {__version__}, git commit {source_commit()}"
 
 
 def truncate_jsonl(path: Path, frame: int) -> None:

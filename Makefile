@@ -1,31 +1,53 @@
 # seex — all set-up lives here; every target is idempotent and quick when already done.
-PY      ?= python3.11
+# The first Python >= 3.11 among these builds .venv; PY=/path/to/python picks another.
+PY_CANDIDATES := python3.13 python3.12 python3.11 python3
+PY_OK   = [ "$$($(1) -c 'import sys; print(int(sys.version_info >= (3, 11)))' 2>/dev/null)" = 1 ]
+PY      ?= $(shell for p in $(PY_CANDIDATES); do $(call PY_OK,$$p) && { command -v $$p; break; }; \
+             done)
 VENV    := .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
+GL_STAMP := $(VENV)/.gl-works
 GL_PKGS := libegl1 libgl1 libgles2 libgl1-mesa-dri libosmesa6
 
 .PHONY: setup gl test test-fast demo study lint bench bench-gpu bench-separation bench-separation-check \
   bench-separation-objects clean
 
-setup: gl $(STAMP)
-
-# Debian GL libraries for headless MuJoCo (EGL first, OSMesa as fallback).
-gl:
-	@missing=""; for p in $(GL_PKGS); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
-	if [ -n "$$missing" ]; then \
-	  if [ "$$(id -u)" = 0 ]; then \
-	    echo "installing GL libraries for headless MuJoCo:$$missing"; \
-	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing >/dev/null; \
-	  else \
-	    echo "missing GL libraries for headless MuJoCo. Run: sudo apt-get update && sudo apt-get install -y$$missing"; exit 1; \
-	  fi; \
-	fi
+setup: $(STAMP) gl
 
 $(STAMP): pyproject.toml
+	@if [ -z "$(PY)" ]; then echo "make setup: no Python >= 3.11 found (tried $(PY_CANDIDATES));" \
+	  "install one, or give its path: make setup PY=/path/to/python3.11"; exit 1; fi
+	@$(call PY_OK,$(PY)) || { \
+	  echo "make setup: PY=$(PY) is not a Python >= 3.11; give one: make setup PY=/path/to/python3.11"; \
+	  exit 1; }
 	@test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --disable-pip-version-check -e '.[dev]'
 	@touch $(STAMP)
+
+# Headless rendering for MuJoCo: seex's own probe renders a tiny scene with EGL, then OSMesa
+# (a MUJOCO_GL you set is used as it is). If neither works: on Debian as root the GL libraries
+# are installed; elsewhere the packages to install are printed and the set-up goes on (toy_reach
+# needs no GL; MUJOCO_GL=glfw renders where there is a display). Once a backend works it is not
+# probed again.
+gl: $(GL_STAMP)
+
+GL_PROBE := $(BIN)/python -c "from seex.envs.gl import ensure_gl_backend; \
+  print('MuJoCo renders with', ensure_gl_backend())"
+
+$(GL_STAMP): $(STAMP)
+	@if $(GL_PROBE) 2>/dev/null; then touch $@; \
+	elif [ -f /etc/debian_version ] && [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	  echo "installing the GL libraries for headless MuJoCo: $(GL_PKGS)"; \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(GL_PKGS) >/dev/null \
+	    && $(GL_PROBE) && touch $@ || echo "make setup: the GL libraries did not make MuJoCo render;" \
+	    "the MuJoCo tasks will say why when they are built"; \
+	else \
+	  echo "make setup: MuJoCo cannot render headless here (neither EGL nor OSMesa works). Install" \
+	    "them (Debian/Ubuntu: sudo apt-get install -y $(GL_PKGS); RHEL/Fedora: sudo dnf install -y" \
+	    "mesa-libEGL mesa-dri-drivers mesa-libOSMesa), or set MUJOCO_GL=glfw where there is a" \
+	    "display. Going on: toy_reach needs no GL."; \
+	fi
 
 # Two test workers (pytest-xdist), one torch thread each (tests/conftest.py); whole files go to
 # one worker, so a file's fixtures are built once. TEST_WORKERS=0 runs in this process.

@@ -4,7 +4,8 @@
 :class:`~seex.world_model.config.WorldModelConfig`,
 :class:`~seex.behavior.config.BehaviorConfig`, :class:`~seex.intrinsic.config.IntrinsicConfig`
 and :class:`~seex.nets.config.OptimConfig` (re-exported here). The dataclass defaults are the
-``paper`` values (URLB-pixels sizes, SeeX Table 2; see ``REFERENCE.md`` §4). A preset file
+``paper`` values (URLB-pixels sizes, SeeX Table 2; see
+docs/architecture.md#networks-and-hyper-parameters). A preset file
 ``seex/configs/preset/<name>.yaml`` holds only what differs from them under its ``agent:`` key;
 ``key=value`` overrides come last. An unknown key or a value of the wrong type is an error
 naming the valid keys. Every field carries its help text in ``metadata["help"]``;

@@ -3,8 +3,8 @@
 A snapshot is evaluated with the actor's mean action on its task twice, under the distractor
 set it was trained with and under a test set, with the *same* episode seeds (so the physics'
 initial states are identical and only the videos differ). Reported per set: the returns, their
-mean and std, the normalised score (mean return / expert score, REFERENCE.md §1) and its
-standard error over episodes; and
+mean and std, the normalised score (mean return / expert score,
+docs/architecture.md#protocol) and its standard error over episodes; and
 
 * ``drop``: the paper's "Drop" column, the relative change ``(test - train) / train`` of the
   normalised score (Fig. 6b: SeeX 0.82 → 0.75 is ``-0.09``);

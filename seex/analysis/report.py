@@ -48,7 +48,8 @@ from seex.errors import SeexError
 from seex.jsonio import write_json
 
 ANALYSIS_KINDS = ("separation", "uncertainty", "ood", "coverage")
-#: Paper numbers for comparison (REFERENCE.md §6; Fig. 6a: walker, 2M PT frames, Driving-car).
+#: Paper numbers for comparison (docs/architecture.md#the-papers-results; Fig. 6a: walker,
+#: 2M PT frames, Driving-car).
 PAPER_WALKER = {"seex": {"walker_stand": 0.99, "walker_walk": 0.91, "walker_run": 0.49,
                          "walker_flip": 0.78},
                 "plan2explore": {"walker_stand": 0.97, "walker_walk": 0.77, "walker_run": 0.29,

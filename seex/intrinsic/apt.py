@@ -6,10 +6,10 @@ the whole imagined batch. Reward of transition ``h → h + 1``: the particle rew
 ``deter_{h+1}`` in that set (:mod:`seex.intrinsic.knn`: k = 12 nearest, the point itself
 included as in the reference; distances divided by their running std; ``log(1 + mean)``).
 
-No trained networks: as in the URLB-pixels variant (REFERENCE.md §5) the points are the world
-model's own deterministic states, so ``update`` has nothing to do. Differs deliberately in two
-ways: the kNN is computed block by block (same values, < 1 GB instead of 6.4 GB), and the
-reward carries no gradient into the imagined states (see ``knn``).
+No trained networks: as in the URLB-pixels variant (docs/architecture.md#baselines) the points
+are the world model's own deterministic states, so ``update`` has nothing to do. Differs
+deliberately in two ways: the kNN is computed block by block (same values, < 1 GB instead of
+6.4 GB), and the reward carries no gradient into the imagined states (see ``knn``).
 """
 
 from __future__ import annotations

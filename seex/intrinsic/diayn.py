@@ -15,8 +15,8 @@ Inputs and targets:
   highest mean task reward of the replay steps taken under it — is fixed for the rest.
 
 Follows the reference's discriminator and reward; actor entropy 0.1 in the preset. The choice
-of the fine-tuning skill from data is what REFERENCE.md §5 prescribes (URLB fixes a random
-skill); the estimate uses one replay batch.
+of the fine-tuning skill from data is what URLB-pixels prescribes
+(docs/architecture.md#baselines; URLB fixes a random skill); the estimate uses one replay batch.
 """
 
 from __future__ import annotations

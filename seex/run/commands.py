@@ -25,7 +25,7 @@ from seex.run.snapshot import Snapshot, build_agent, device, open_snapshot, tran
 
 # ------------------------------------------------------------------------------ commands
 def pretrain(cfg, given: list[str] = ()) -> dict[str, Any]:
-    """``seex pretrain``: reward-free pre-training (REFERENCE.md §1).
+    """``seex pretrain``: reward-free pre-training (docs/architecture.md#protocol).
 
     Args:
         cfg: the composed pre-training config.
@@ -36,7 +36,7 @@ def pretrain(cfg, given: list[str] = ()) -> dict[str, Any]:
     from seex.run.loop import Phase
 
     _check_common(cfg)
-    cfg.agent.domain = domain_of(cfg.task)  # picks the domain's Exo-Rec α (REFERENCE.md §4)
+    cfg.agent.domain = domain_of(cfg.task)  # picks the domain's Exo-Rec α
     if cfg.reward not in ("intrinsic", "extrinsic", "none"):
         raise SeexError(f"reward={cfg.reward!r} is not one of intrinsic, extrinsic, none")
     beyond = [int(s) for s in cfg.snapshots if int(s) > int(cfg.frames)]

@@ -1,9 +1,9 @@
 """Typed configuration of the commands (Hydra structured configs).
 
 Every field carries its help text in ``metadata["help"]``; ``seex <command> --help`` prints it.
-Defaults are the paper's protocol (REFERENCE.md §1); presets (``seex/configs/preset/*.yaml``)
-hold only what differs at smaller sizes, and agents (``seex/configs/agent/*.yaml``) what differs
-per method.
+Defaults are the paper's protocol (docs/architecture.md#protocol); presets
+(``seex/configs/preset/*.yaml``) hold only what differs at smaller sizes, and agents
+(``seex/configs/agent/*.yaml``) what differs per method.
 """
 
 from __future__ import annotations

@@ -429,7 +429,8 @@ def run_episodes(agent: Any, env: Any, episodes: int, seed: int) -> list[float]:
 
 
 def score(returns: list[float], task: str, top_k: int = 0) -> dict[str, float]:
-    """Mean, std and normalised score (return / expert, REFERENCE.md §1) of episode returns."""
+    """Mean, std and normalised score (return / expert, docs/architecture.md#protocol) of
+    episode returns."""
     values = np.asarray(returns, np.float64)
     out = {"return_mean": float(values.mean()), "return_std": float(values.std()),
            "normalized_score": float(values.mean() / EXPERT_SCORES[task])}

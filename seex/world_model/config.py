@@ -1,6 +1,7 @@
 """Options of the world model (one branch or SeeX's separated pair), beside the model.
 
-The defaults are the ``paper`` values (URLB-pixels sizes, SeeX Table 2; ``REFERENCE.md`` §4).
+The defaults are the ``paper`` values (URLB-pixels sizes, SeeX Table 2;
+docs/architecture.md#networks-and-hyper-parameters).
 Exo-Rec weight α: ``exo_rec_scale = None`` means "the domain's value" (paper §5.4: 3 for walker,
 1 for quadruped and jaco; 1 for ``toy``, see :data:`DOMAIN_EXO_REC`), resolved by
 :meth:`WorldModelConfig.exo_rec_alpha`.

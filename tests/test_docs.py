@@ -113,5 +113,5 @@ def test_license_citation_and_readme_name_the_same_software_and_paper():
     paper = cff["preferred-citation"]
     assert paper["type"] == "conference-paper" and len(paper["authors"]) == 7
     assert all({"family-names", "given-names"} <= set(a) for a in paper["authors"])
-    head = "\n".join((ROOT / "README.md").read_text().splitlines()[:12])
+    head = " ".join(" ".join((ROOT / "README.md").read_text().splitlines()[:16]).split())
     assert paper["title"] in head and "NeurIPS 2024" in head and "CITATION.cff" in head

@@ -27,6 +27,7 @@ from seex.options import (
     unknown_key,
     wants_help,
 )
+from seex.run.config import SCHEMAS  # also registers the resolvers its run_dir templates use
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 MULTIRUN_FLAGS = ("-m", "--multirun")
@@ -34,8 +35,6 @@ MULTIRUN_FLAGS = ("-m", "--multirun")
 
 def run_command(command: str, argv: list[str]) -> None:
     """Parse ``argv`` (``key=value`` overrides) and run ``command``."""
-    from seex.run.config import SCHEMAS
-
     schema = SCHEMAS[command]
     if wants_help(argv):
         print(command_help(command, schema))
@@ -70,8 +69,6 @@ def compose(command: str, overrides: list[str]):
 def register() -> None:
     """Register the structured schemas with Hydra's ConfigStore (idempotent)."""
     from hydra.core.config_store import ConfigStore
-
-    from seex.run.config import SCHEMAS
 
     store = ConfigStore.instance()
     for name, schema in SCHEMAS.items():
@@ -156,8 +153,6 @@ def sweep_dir(command: str, overrides: list[str]) -> str:
     (``out`` for ``eval``) over its swept values; for fine-tuning into the default run_dir,
     the ``finetune`` folders of the snapshots' pre-training runs (or the folder those share).
     ``.`` when they share none."""
-    from seex.run.config import SCHEMAS
-
     values = dict(o.split("=", 1) for o in overrides if "=" in o)
     key = "out" if command == "eval" else "run_dir"
     if command == "finetune" and not values.get(key):

@@ -246,8 +246,13 @@ def test_every_help_exits_0_with_aligned_options_and_never_imports_torch():
     assert len(result["codes"]) == len(argvs) > 16
     for argv, (code, text) in result["codes"].items():
         assert code == 0 and text.startswith("usage: seex"), (argv, code, text)
-        for line in text.splitlines():  # an option's name never runs into its help text
-            assert not re.match(r"  [\w.]+[^\s\w.=<>,\-]", line), (argv, line)
+        # every listed name ends two spaces or more before its text, and the texts of one
+        # listing start in one column: a long name never runs into its help text
+        listed = [line for line in text.splitlines() if re.match(r"  \S", line)]
+        entries = [re.match(r"  (\S(?:.*?\S)?)  +\S", line) for line in listed]
+        assert all(entries), (argv, [line for line, m in zip(listed, entries, strict=True)
+                                     if not m])
+        assert len({m.end() - 1 for m in entries}) <= 1, (argv, listed)
 
 
 @pytest.mark.parametrize("argv", [("tasks",), ("analyze", "ood", "--help")])

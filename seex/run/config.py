@@ -1,17 +1,29 @@
 """Typed configuration of the commands (Hydra structured configs).
 
 Every field carries its help text in ``metadata["help"]``; ``seex <command> --help`` prints it.
-Defaults are the paper's protocol (REFERENCE.md §1); presets (``seex/configs/preset/*.yaml``)
-hold only what differs at smaller sizes, and agents (``seex/configs/agent/*.yaml``) what differs
-per method.
+Defaults are the paper's protocol (docs/architecture.md#protocol); presets
+(``seex/configs/preset/*.yaml``) hold only what differs at smaller sizes, and agents
+(``seex/configs/agent/*.yaml``) what differs per method.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+from omegaconf import OmegaConf
+
 from seex.agent.config import AgentConfig
 from seex.options import opt
+
+
+def _distractors_folder(distractors: str) -> str:
+    """``${distractors_folder:...}`` in ``run_dir``: a distractors value as one folder name."""
+    from seex.envs.videos import folder_name
+
+    return folder_name(str(distractors))
+
+
+OmegaConf.register_new_resolver("distractors_folder", _distractors_folder, replace=True)
 
 
 @dataclass
@@ -99,7 +111,7 @@ class PretrainConfig(CommonConfig):
                                "frames at which snapshots are written (plus one at the end)")
     reward: str = opt("intrinsic", "what behaviour maximises: intrinsic | extrinsic | none "
                                    "(none = random actions throughout)")
-    run_dir: str = opt("runs/pretrain/${agent.name}/${task}/${distractors}/"
+    run_dir: str = opt("runs/pretrain/${agent.name}/${task}/${distractors_folder:${distractors}}/"
                        "${preset_name}-${ablation_name}-f${frames}-s${seed}", "run directory")
     agent: AgentConfig = opt(AgentConfig(), "the agent: world model, behaviour, intrinsic reward")
 
@@ -114,7 +126,8 @@ class FinetuneConfig(CommonConfig):
     distractors: str = opt("", "video distractors (empty: those of the pre-training run)")
     frames: int = opt(100_000, "fine-tuning frames")
     transfer_critic: bool = opt(False, "also copy the pre-trained critic (off in the protocol)")
-    run_dir: str = opt("", "run directory (empty: runs/finetune/<pre-training run>/<task>-s<seed>)")
+    run_dir: str = opt("", "run directory (empty: <pre-training run>/finetune/<task>-f<snapshot "
+                           "frame>-s<seed>, inside the run that holds the snapshot)")
     agent: AgentConfig = opt(AgentConfig(), "read from the snapshot's run; agent.* overrides given "
                                             "here apply on top (e.g. learning rates)")
 

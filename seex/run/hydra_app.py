@@ -19,7 +19,15 @@ from pathlib import Path
 
 from seex.agent.config import CONFIG_GROUPS
 from seex.errors import SeexError
-from seex.options import check_key, help_text, one_line, unknown_key, wants_help
+from seex.options import (
+    check_key,
+    check_required,
+    help_text,
+    one_line,
+    unknown_key,
+    wants_help,
+)
+from seex.run.config import SCHEMAS  # also registers the resolvers its run_dir templates use
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 MULTIRUN_FLAGS = ("-m", "--multirun")
@@ -27,8 +35,6 @@ MULTIRUN_FLAGS = ("-m", "--multirun")
 
 def run_command(command: str, argv: list[str]) -> None:
     """Parse ``argv`` (``key=value`` overrides) and run ``command``."""
-    from seex.run.config import SCHEMAS
-
     schema = SCHEMAS[command]
     if wants_help(argv):
         print(command_help(command, schema))
@@ -36,6 +42,7 @@ def run_command(command: str, argv: list[str]) -> None:
     multirun = any(a in MULTIRUN_FLAGS for a in argv)
     overrides = [a for a in argv if a not in MULTIRUN_FLAGS]
     check_overrides(command, schema, overrides)
+    check_required(command, schema, overrides)
     if command == "finetune":
         overrides = _finetune_defaults(overrides)
     if multirun:
@@ -62,8 +69,6 @@ def compose(command: str, overrides: list[str]):
 def register() -> None:
     """Register the structured schemas with Hydra's ConfigStore (idempotent)."""
     from hydra.core.config_store import ConfigStore
-
-    from seex.run.config import SCHEMAS
 
     store = ConfigStore.instance()
     for name, schema in SCHEMAS.items():
@@ -93,11 +98,11 @@ def command_help(command: str, schema: type) -> str:
         for group in CONFIG_GROUPS:
             choices = sorted(p.stem for p in (CONFIG_DIR / group).glob("*.yaml"))
             if choices:
-                groups.append(f"  {group + '=<name>':<34}one of: {', '.join(choices)}")
-    multirun = ["", "  -m, --multirun                    sweep over comma-separated values "
-                    "(Hydra launchers: hydra/launcher=joblib | submitit_slurm | submitit_local)"]
+                groups.append((f"{group}=<name>", f"one of: {', '.join(choices)}"))
+    multirun = [("-m, --multirun", "sweep over comma-separated values (Hydra launchers: "
+                 "hydra/launcher=joblib | submitit_slurm | submitit_local)")]
     return help_text(command, schema, usage="[-m] [key=value ...]", before=groups,
-                     after=multirun, width=34)
+                     after=multirun)
 
 
 def _finetune_defaults(overrides: list[str]) -> list[str]:
@@ -148,8 +153,6 @@ def sweep_dir(command: str, overrides: list[str]) -> str:
     (``out`` for ``eval``) over its swept values; for fine-tuning into the default run_dir,
     the ``finetune`` folders of the snapshots' pre-training runs (or the folder those share).
     ``.`` when they share none."""
-    from seex.run.config import SCHEMAS
-
     values = dict(o.split("=", 1) for o in overrides if "=" in o)
     key = "out" if command == "eval" else "run_dir"
     if command == "finetune" and not values.get(key):

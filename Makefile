@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 GL_PKGS := libegl1 libgl1 libgles2 libgl1-mesa-dri libosmesa6
 
-.PHONY: setup gl test test-fast demo study lint bench bench-gpu bench-separation bench-separation-check \
+.PHONY: setup gl test test-fast test-slurm slurm-local demo study lint bench bench-gpu bench-separation bench-separation-check \
   bench-separation-objects clean
 
 setup: gl $(STAMP)
@@ -33,10 +33,21 @@ TEST_WORKERS ?= 2
 PYTEST := $(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 test: setup
-	$(PYTEST)
+	$(PYTEST) -m "not slurm"
 
 test-fast: setup
-	$(PYTEST) -m "not slow"
+	$(PYTEST) -m "not slow and not slurm"
+
+# A one-node SLURM on this machine (Debian's slurm-wlm and munge; needs root): the scheduler
+# that `make test-slurm` runs against. Idempotent (bench/slurm/local.sh).
+slurm-local:
+	@bash bench/slurm/local.sh
+
+# The cluster path against a running SLURM (make slurm-local first): sweeps through
+# submitit_slurm, a requeued pre-training, the GPU launcher's submission script. Fails, never
+# skips, when no SLURM node is up. Minutes; not part of `make test`.
+test-slurm: setup
+	SEEX_TEST_SLURM=1 $(BIN)/python -m pytest -q -m slurm tests/slurm
 
 # DEMO_ARGS: seex demo options, e.g. make demo DEMO_ARGS="seed=1" (seex demo --help).
 DEMO_ARGS ?=

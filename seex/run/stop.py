@@ -5,11 +5,14 @@ limit), SIGINT (Ctrl-C) and, in a submitit job, submitit's preemption signal (SI
 ``SUBMITIT_PREEMPT_SIGNAL`` names another) only set a flag. The loop finishes the update and the
 environment step in progress, writes a checkpoint and then:
 
-- hands the signal on to the handler that was there before, if someone installed one (submitit
-  does: for its preemption signal it requeues the job and exits, so a sweep goes on by itself;
-  SIGTERM it only logs, and training goes on until the preemption signal comes);
+- for submitit's preemption signal, hands it on to submitit's handler (which requeues the job
+  and exits, so a sweep goes on by itself);
 - otherwise raises :class:`~seex.errors.Stopped`, which ``seex`` turns into the line "stopped by
   SIGTERM at frame N; rerun the same command to resume" and the exit status 128 + the signal.
+  In a SLURM job a SIGTERM means the job is being ended (``scontrol requeue``, a preemption,
+  ``scancel``, the time limit): the job exits without a result, so a requeued job resumes from
+  the checkpoint and submitit's waiting launcher waits for it (submitit's own SIGTERM handler
+  only logs, and would leave training to go on until SLURM kills it).
 
 A signal that comes during the last frame, the final snapshot or the final evaluation lets the
 run finish (it would have nothing left to resume). A second signal while the first is being
@@ -47,15 +50,15 @@ class StopSignals:
         self.received = signum
 
     def stop(self, frame: int) -> None:
-        """After the checkpoint: hand the signal on, or raise :class:`Stopped`.
+        """After the checkpoint: hand submitit's preemption signal on, or raise :class:`Stopped`.
 
         Raises:
-            Stopped: when no handler installed before seex's takes the signal over.
+            Stopped: on SIGTERM or SIGINT, and on a preemption signal nobody else handles.
         """
         signum, self.received = self.received, 0
         previous = self.previous.get(signum)
-        if callable(previous) and previous is not signal.default_int_handler:
-            previous(signum, None)  # submitit: requeue and exit, or log and go on
+        if signum not in (signal.SIGTERM, signal.SIGINT) and callable(previous):
+            previous(signum, None)  # submitit's preemption signal: requeue and exit
             return
         name = signal.Signals(signum).name
         raise Stopped(f"stopped by {name} at frame {frame}; rerun the same command to resume",

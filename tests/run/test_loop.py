@@ -247,3 +247,22 @@ def test_a_signal_someone_else_handles_is_handed_on_after_the_checkpoint(tmp_pat
         signal.signal(signal.SIGUSR2, previous)
     assert seen == [(signal.SIGUSR2, ["ckpt_130.pt", "ckpt_120.pt"])]
     assert run.counters.frame == 200
+
+
+def test_sigterm_stops_even_where_someone_else_handles_it(tmp_path):
+    """In a submitit job SIGTERM has submitit's handler, which only logs: SLURM is ending the job
+    (``scontrol requeue``, a preemption, ``scancel``), so seex checkpoints and stops all the
+    same instead of training on until SLURM kills it."""
+    seen = []
+    previous = signal.signal(signal.SIGTERM, lambda number, frame: seen.append(number))
+    try:
+        run = _run(tmp_path)
+        _signal_during_update(run, signal.SIGTERM, frame=130)
+        with pytest.raises(Stopped, match="^stopped by SIGTERM at frame 130"):
+            loop.train(run, loop.Phase("pretrain", frames=200, reward="intrinsic",
+                                       seed_policy="random"))
+        run.logger.close()
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert seen == [] and run.counters.frame == 130
+    assert checkpoint.latest_checkpoint(tmp_path / "checkpoints")["counters"]["frame"] == 130

@@ -183,7 +183,7 @@ def _restore_or_start(run, kind: str, resolved: dict) -> None:
     else:
         run.replay.truncate(0)
         (run_dir / "eval.jsonl").unlink(missing_ok=True)
-    run.logger = _logger(run.cfg, run_dir, data, resolved)
+    run.logger = _logger(run.cfg, run_dir, data, resolved, kind)
 
 
 def _train(cfg, run, phase, kind: str) -> dict[str, Any]:
@@ -221,12 +221,13 @@ def _result(cfg, run, kind: str) -> dict[str, Any]:
             "render": cfg.render, "preset": cfg.preset_name}
 
 
-def _logger(cfg, run_dir: Path, data: dict | None, resolved: dict):
-    from seex.run.logger import Logger
+def _logger(cfg, run_dir: Path, data: dict | None, resolved: dict, kind: str):
+    from seex.run.logger import Logger, wandb_settings
 
     position = data["logger"]["position"] if data else None
     frame = data["counters"]["frame"] if data else 0
-    return Logger(run_dir, tensorboard=cfg.logger.tensorboard, wandb=cfg.logger.wandb,
+    wandb = wandb_settings(cfg, kind) if cfg.logger.wandb else None
+    return Logger(run_dir, tensorboard=cfg.logger.tensorboard, wandb=wandb,
                   position=position, frame=frame, config=resolved)
 
 
@@ -279,6 +280,10 @@ def _check_common(cfg) -> None:
     from seex.envs import check_task
 
     check_task(cfg.task)
+    if cfg.logger.wandb:
+        from seex.run.logger import require_wandb
+
+        require_wandb()
 
 
 # --------------------------------------------------------------------------- env-preview

@@ -38,7 +38,12 @@ class LoggerConfig:
     """Where metrics go: metrics.jsonl always, TensorBoard by default, wandb opt-in."""
 
     tensorboard: bool = opt(True, "write TensorBoard event files to run_dir/tb")
-    wandb: bool = opt(False, "also log to Weights & Biases (needs the wandb package)")
+    wandb: bool = opt(False, "also log to Weights & Biases (needs the wandb package: "
+                             "pip install 'seex[wandb]')")
+    wandb_project: str = opt("seex", "wandb project")
+    wandb_entity: str = opt("", "wandb entity (team or user; empty: your default)")
+    wandb_group: str = opt("", "wandb group (empty: <phase>/<agent>/<ablation>/<task>, so that "
+                               "a grid's seeds share one)")
     progress: bool = opt(True, "show a progress bar on the terminal")
 
 

@@ -5,7 +5,8 @@ without native bf16, the threads, the preset), so the loop measures it: after
 :data:`MEASURED_UPDATES` updates (the first one, which warms up, left out) it knows the seconds
 per update and per frame of everything else since updates began, prints one line with the time
 left, hands the :class:`Expected` to the listeners (``seex demo`` adds the phases that follow),
-and keeps it up to date for the progress bar.
+and keeps it up to date for the progress bar. In a job of a submitit launcher the estimate is
+also held against the job's time limit (:func:`time_limit_warning`).
 """
 
 from __future__ import annotations
@@ -102,3 +103,24 @@ def tell(expected: Expected) -> None:
           file=sys.stderr, flush=True)
     for listener in list(_LISTENERS):
         listener(expected)
+
+
+def time_limit_warning(expected: Expected, limit_min: float, requeues: int,
+                       elapsed: float) -> str | None:
+    """The line that warns that a job's time limit cannot hold what is left of its run, even
+    with its requeues; ``None`` when it can.
+
+    Args:
+        expected: the run's first estimate.
+        limit_min: the job's time limit in minutes (each requeued job gets it again).
+        requeues: requeues left after a time-out (submitit's ``max_num_timeout`` less those
+            used).
+        elapsed: seconds this job has run so far.
+    """
+    budget = limit_min * 60 * (requeues + 1) - elapsed
+    if expected.seconds_left <= budget:
+        return None
+    return (f"seex {expected.phase}: warning: about {minutes(expected.seconds_left)} to go, but "
+            f"a time limit of {limit_min:g} min per job with {requeues} requeues left holds "
+            f"about {minutes(max(budget, 0))}: the run cannot finish; give a longer "
+            "timeout_min= or a larger max_num_timeout= (seex sweep run)")

@@ -44,8 +44,9 @@ def run_command(command: str, argv: list[str]) -> None:
         _task(command)(compose(command, overrides), overrides)
 
 
-def compose(command: str, overrides: list[str]):
-    """The resolved config of ``command`` with ``overrides`` (one-line errors)."""
+def compose(command: str, overrides: list[str], hydra: bool = False):
+    """The resolved config of ``command`` with ``overrides`` (one-line errors); ``hydra``: with
+    Hydra's own ``hydra`` node (its launcher, sweep folder)."""
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
@@ -54,7 +55,8 @@ def compose(command: str, overrides: list[str]):
     GlobalHydra.instance().clear()
     try:
         with initialize_config_dir(str(CONFIG_DIR), version_base="1.3", job_name=command):
-            return hydra_compose(config_name=command, overrides=overrides)
+            return hydra_compose(config_name=command, overrides=overrides,
+                                 return_hydra_config=hydra)
     except Exception as error:  # Hydra/OmegaConf composition and validation errors
         raise SeexError(one_line(error)) from None
 
@@ -131,8 +133,12 @@ def _multirun(command: str, overrides: list[str]) -> None:
     def job(cfg) -> None:
         from hydra.core.hydra_config import HydraConfig
 
+        from seex.run.estimate import listen
+
+        hydra = HydraConfig.get()
         try:
-            task(cfg, list(HydraConfig.get().overrides.task))  # this job's own values
+            with listen(_time_limit_check(hydra.launcher)):
+                task(cfg, list(hydra.overrides.task))  # this job's own values
         except SeexError as error:  # one job's bad input must not end the sweep
             print(f"seex {command}: error: {error}", file=sys.stderr)
             raise
@@ -141,6 +147,29 @@ def _multirun(command: str, overrides: list[str]) -> None:
         overrides = [*overrides, f"hydra.sweep.dir={sweep_dir(command, overrides)}"]
     sys.argv = [f"seex {command}", "--multirun", *overrides]
     hydra.main(config_path=str(CONFIG_DIR), config_name=command, version_base="1.3")(job)()
+
+
+def _time_limit_check(launcher):
+    """A listener of the run's first estimate that prints one warning line when the job's time
+    limit (a submitit launcher's ``timeout_min``) cannot hold the run even with its requeues
+    (``max_num_timeout`` less the job's restarts so far, ``SLURM_RESTART_COUNT``)."""
+    import time
+
+    from seex.run.estimate import time_limit_warning
+
+    start = time.time()
+    restarts = int(os.environ.get("SLURM_RESTART_COUNT") or 0)
+
+    def check(expected) -> None:
+        limit = launcher.get("timeout_min")
+        if not limit:
+            return
+        requeues = max(int(launcher.get("max_num_timeout") or 0) - restarts, 0)
+        line = time_limit_warning(expected, float(limit), requeues, time.time() - start)
+        if line:
+            print(line, file=sys.stderr, flush=True)
+
+    return check
 
 
 def sweep_dir(command: str, overrides: list[str]) -> str:

@@ -1,5 +1,10 @@
 """One logger, several outputs: ``metrics.jsonl`` always, TensorBoard by default, wandb opt-in.
 
+wandb: each run directory is one wandb run, whose id is drawn on the run's first start and
+kept in ``run_dir/wandb_id.txt``, so a resumed run (or a requeued SLURM job) continues the same
+wandb run and two runs never share one, wherever their folders are (:func:`wandb_id`). Group
+and name come from the run (:func:`wandb_settings`); the project is ``logger.wandb_project``.
+
 Keys are namespaced ``phase/component/name`` (``pretrain/wm/endo/kl``, ``episode/return``,
 ``perf/fps``). Each call to :meth:`Logger.write` is one JSON line with the ``frame``. Each start
 of a run (new or resumed) first writes a header line (:meth:`Logger.header`: ``machine``,
@@ -10,15 +15,18 @@ file there, so no frame is duplicated or missing past the resume point.
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import math
 import sys
+import uuid
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from seex.files import space_checked
+from seex.errors import SeexError
+from seex.files import space_checked, write_atomic
 from seex.jsonio import read_jsonl
 
 
@@ -28,14 +36,15 @@ class Logger:
     Args:
         run_dir: the run directory (``metrics.jsonl`` and ``tb/`` go there).
         tensorboard: also write TensorBoard event files.
-        wandb: also log to Weights & Biases (project ``seex``).
+        wandb: also log to Weights & Biases with these :func:`wandb.init` settings (project,
+            entity, group, name, job_type: :func:`wandb_settings`); ``None``: not at all.
         position: byte offset to truncate ``metrics.jsonl`` to (from a checkpoint); ``None``
             starts a new file.
         frame: the frame a resumed run continues from (TensorBoard purges later events).
         config: the resolved config (for wandb).
     """
 
-    def __init__(self, run_dir: str | Path, tensorboard: bool = True, wandb: bool = False,
+    def __init__(self, run_dir: str | Path, tensorboard: bool = True, wandb: dict | None = None,
                  position: int | None = None, frame: int = 0, config: dict | None = None):
         self.path = Path(run_dir) / "metrics.jsonl"
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -47,8 +56,8 @@ class Logger:
             from torch.utils.tensorboard import SummaryWriter
 
             self._tb = SummaryWriter(str(Path(run_dir) / "tb"), purge_step=frame or None)
-        if wandb:
-            self._wandb = _start_wandb(run_dir, config or {})
+        if wandb is not None:
+            self._wandb = _start_wandb(Path(run_dir), config or {}, wandb)
 
     @property
     def position(self) -> int:
@@ -92,16 +101,51 @@ def _number(value: Any) -> float | None:
     return value if math.isfinite(value) else None
 
 
-def _start_wandb(run_dir: str | Path, config: dict):
+WANDB_MISSING = ("logger.wandb=true needs the wandb package: pip install 'seex[wandb]' (in a "
+                 "checkout: .venv/bin/pip install -e '.[wandb]'), or leave logger.wandb=false")
+
+
+def require_wandb() -> None:
+    """Refuse ``logger.wandb=true`` when the wandb package is missing (before anything is
+    written; wandb itself is not imported here, it takes seconds)."""
+    if "wandb" in sys.modules:
+        missing = sys.modules["wandb"] is None  # an import that is blocked
+    else:
+        missing = importlib.util.find_spec("wandb") is None
+    if missing:
+        raise SeexError(WANDB_MISSING)
+
+
+def wandb_id(run_dir: Path) -> str:
+    """The wandb run id of ``run_dir``: drawn at random on its first start and kept in
+    ``run_dir/wandb_id.txt`` (the same id on every resume; another run never has it)."""
+    path = run_dir / "wandb_id.txt"
+    if path.is_file() and path.read_text().strip():
+        return path.read_text().strip()
+    run_id = uuid.uuid4().hex[:16]
+    write_atomic(path, (run_id + "\n").encode())
+    return run_id
+
+
+def wandb_settings(cfg, kind: str) -> dict[str, Any]:
+    """:func:`wandb.init` settings of a run: the configured project and entity, the group
+    ``<kind>/<agent>/<ablation>/<task>`` (a fine-tuning run's task after the pre-training task
+    and frames it starts from) that a grid's seeds share, and the name ``<group>/s<seed>``."""
+    parts = [kind, cfg.agent.name, cfg.ablation_name]
+    if kind == "finetune":
+        parts.append(f"{cfg.pretrain_task}-f{cfg.pretrain_frames}")
+    group = cfg.logger.wandb_group or "/".join([*parts, cfg.task])
+    return {"project": cfg.logger.wandb_project, "entity": cfg.logger.wandb_entity or None,
+            "group": group, "name": f"{group}/s{cfg.seed}", "job_type": kind}
+
+
+def _start_wandb(run_dir: Path, config: dict, settings: dict[str, Any]):
     try:
         import wandb
     except ImportError:
-        from seex.errors import SeexError
-
-        raise SeexError("logger.wandb=true needs the wandb package: "
-                        ".venv/bin/pip install wandb") from None
-    return wandb.init(project="seex", dir=str(run_dir), config=config, resume="allow",
-                      id=Path(run_dir).resolve().name)
+        raise SeexError(WANDB_MISSING) from None
+    return wandb.init(dir=str(run_dir), config=config, resume="allow", id=wandb_id(run_dir),
+                      **settings)
 
 
 def read_metrics(run_dir: str | Path) -> list[dict[str, Any]]:

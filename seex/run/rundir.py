@@ -199,8 +199,31 @@ def mark_finished(run_dir: Path, error: BaseException | None = None) -> None:
             pass  # a full disk: the error itself is reported, the mark is what cannot be
 
 
+def resumes(run_dir: Path) -> list[int]:
+    """The frames at which the run in ``run_dir`` was resumed (a rerun, a requeued SLURM job),
+    from the header line each start writes into ``metrics.jsonl`` (a start that was undone by
+    resuming from an earlier checkpoint is not counted)."""
+    path = run_dir / "metrics.jsonl"
+    if not path.is_file():
+        return []
+    with open(path, encoding="utf-8") as handle:
+        starts = [json.loads(line)["frame"] for line in handle if '"machine":' in line]
+    return starts[1:]
+
+
 def run_state(run_dir: Path) -> tuple[str, str]:
-    """``(state, detail)`` of one run directory: done, failed, running, stopped or missing."""
+    """``(state, detail)`` of one run directory: done, failed, running, stopped or missing;
+    the detail also says how often and where a run was resumed."""
+    state, detail = _state(run_dir)
+    frames = resumes(run_dir)
+    if frames:
+        shown = ", ".join(map(str, frames[:5])) + (" ..." if len(frames) > 5 else "")
+        resumed = f"resumed {len(frames)}× (at frame {shown})"
+        detail = f"{detail}; {resumed}" if detail else resumed
+    return state, detail
+
+
+def _state(run_dir: Path) -> tuple[str, str]:
     if (run_dir / "done.json").exists() or (run_dir / "result.json").exists():
         return "done", ""
     if (run_dir / "error.txt").exists():

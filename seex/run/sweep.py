@@ -252,8 +252,9 @@ def run_stage(args: list[str], on_stop=lambda: None) -> int:
     if received:
         on_stop()
         name = signal.Signals(received[0]).name
-        raise Stopped(f"stopped by {name}: the {args[0]} stage stopped (exit status {code}); "
-                      "rerun the same command to resume", status=128 + received[0])
+        how = f"exit status {code}" if code >= 0 else f"ended by {signal.Signals(-code).name}"
+        raise Stopped(f"stopped by {name}: the {args[0]} stage stopped ({how}); rerun the same "
+                      "command to resume", status=128 + received[0])
     return code
 
 

@@ -1,10 +1,16 @@
 """Sweeps through real Hydra launchers (joblib, submitit_local): PT → FT, skip, failures."""
 
 import json
+import re
+import signal
+import subprocess
+import sys
+import time
 
 import pytest
 
 from seex.cli import main
+from seex.run.logger import read_metrics
 from seex.run.sweep import format_status, load_grid, status
 
 # One agent on toy_reach at the debug preset, 300 pre-training frames: the seeds tell the runs
@@ -84,3 +90,39 @@ def test_grid_overrides_and_unknown_grid():
 def test_status_of_a_missing_folder_is_an_error(tmp_path, capsys):
     assert main(["sweep", "status", str(tmp_path / "nope")]) == 2
     assert "not a folder" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_sigterm_to_the_sweep_stops_its_stage_and_a_rerun_resumes(tmp_path):
+    """SIGTERM to ``seex sweep run`` itself: it hands the signal to the stage in progress (the
+    pre-training, inside the basic launcher), which checkpoints and stops; the sweep exits 143
+    with one line, and the same command resumes the run, every metrics frame once."""
+    root = tmp_path / "sweep"
+    args = [sys.executable, "-m", "seex.cli", "sweep", "run", *GRID[:2], "pretrain_frames=800",
+            "snapshots=[800]", "finetune_from=[800]", "finetune_frames=200",
+            "extra=[logger.progress=false,logger.tensorboard=false]", f"root={root}"]
+    run = root / "pretrain" / "seex" / "none" / "s0"
+    sweep = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 300
+    while _last_frame(run) < 300:  # updates start at frame 200
+        assert time.time() < deadline and sweep.poll() is None, "no updates"
+        time.sleep(0.2)
+    sweep.send_signal(signal.SIGTERM)
+    err = sweep.communicate(timeout=120)[1]
+    assert sweep.returncode == 128 + signal.SIGTERM, err
+    lines = err.strip().splitlines()
+    assert lines[-1] == ("seex sweep: stopped by SIGTERM: the pretrain stage stopped (exit "
+                         "status 143); rerun the same command to resume")
+    frame = int(re.search(r"stopped by SIGTERM at frame (\d+)", err).group(1))
+    assert status(root)[0][:2] == (str(run), "stopped")
+    again = subprocess.run(args, capture_output=True, text=True)
+    assert again.returncode == 0, again.stderr
+    assert status(root)[0] == (str(run), "done", f"resumed 1× (at frame {frame})")
+    frames = [m["frame"] for m in read_metrics(run) if "perf/fps" in m]
+    assert frames == list(range(100, 801, 100))  # none lost, none twice
+
+
+def _last_frame(run_dir):
+    path = run_dir / "metrics.jsonl"
+    lines = path.read_text().splitlines() if path.exists() else []
+    return max((json.loads(x)["frame"] for x in lines if x.endswith("}")), default=0)

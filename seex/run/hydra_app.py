@@ -97,7 +97,8 @@ def command_help(command: str, schema: type) -> str:
             if choices:
                 groups.append(f"  {group + '=<name>':<34}one of: {', '.join(choices)}")
     multirun = ["", "  -m, --multirun                    sweep over comma-separated values "
-                    "(Hydra launchers: hydra/launcher=joblib | submitit_slurm | submitit_local)"]
+                    "(Hydra launchers: hydra/launcher=joblib | submitit_local | submitit_slurm | "
+                    "slurm_gpu | slurm_cpu)"]
     return help_text(command, schema, usage="[-m] [key=value ...]", before=groups,
                      after=multirun, width=34)
 

@@ -7,6 +7,7 @@ Layout::
       config.yaml        the resolved config (a re-run with another config is refused)
       metrics.jsonl      one line per log step (`frame` + namespaced keys)
       tb/                TensorBoard event files
+      wandb_id.txt       logger.wandb=true: the run's wandb id (drawn on the first start)
       replay/            finished episodes (*.npz), reloaded on resume
       checkpoints/       ckpt_<frame>.pt, the last two (resume)
       snapshots/         snapshot_<frame>.pt (pre-training: the configured frames + the end;

@@ -30,14 +30,15 @@ def last_frame(run_dir: Path) -> int:
     return max((json.loads(x)["frame"] for x in lines if x.strip().endswith("}")), default=0)
 
 
-def gpu_submission(root: Path, env: dict | None = None) -> tuple[subprocess.CompletedProcess,
-                                                                  str, object]:
-    """``seex sweep run launcher=slurm_gpu`` up to its submission: the sbatch script and the
-    job pickle that Hydra and submitit wrote (a GPU-less scheduler refuses the script)."""
+def gpu_submission(root: Path, *args: str, env: dict | None = None
+                   ) -> tuple[subprocess.CompletedProcess, str, object]:
+    """``seex sweep run launcher=slurm_gpu partition=debug timeout_min=90 <args>`` up to its
+    submission: the sbatch script and the job pickle that Hydra and submitit wrote (a GPU-less
+    scheduler refuses the script)."""
     from submitit.core.utils import DelayedSubmission
 
     done = subprocess.run(sweep_args(root, "launcher=slurm_gpu", "partition=debug",
-                                     "timeout_min=90"), capture_output=True, text=True,
+                                     "timeout_min=90", *args), capture_output=True, text=True,
                           env=env, cwd=REPO)
     (script,) = (root / ".submitit").glob(".submission_file_*.sh")
     (pickle,) = (root / ".submitit").glob("*.pkl")

@@ -72,7 +72,7 @@ def test_the_gpu_jobs_submission_script(tmp_path):
                                  "\nexit 1\n")
     (fake / "sbatch").chmod(0o755)
     env = {**os.environ, "PATH": f"{fake}{os.pathsep}{os.environ['PATH']}"}
-    done, script, job = gpu_submission(tmp_path / "sweep", env)
+    done, script, job = gpu_submission(tmp_path / "sweep", env=env)
     assert done.returncode == 2, done.stderr
     assert "no scheduler in this test" in done.stderr
     assert "2 of 2 runs of the grid are not done" in done.stderr.splitlines()[-1]

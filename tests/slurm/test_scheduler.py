@@ -123,11 +123,14 @@ def test_sigterm_to_the_sweep_stops_its_jobs_and_a_rerun_resumes(tmp_path):
 def test_the_scheduler_answers_the_gpu_launchers_script(tmp_path):
     """This node has no GPU: the scheduler refuses the GPU launcher's script for its GPU
     request, and accepts the same script without it (``sbatch --test-only``: its time limit,
-    requeue and signal are valid)."""
-    done, script, job = gpu_submission(tmp_path / "sweep")
+    requeue and signal are valid; CPUs and memory set to what this node has)."""
+    done, script, job = gpu_submission(tmp_path / "sweep", "hydra.launcher.cpus_per_task=1",
+                                       "hydra.launcher.mem_gb=1")
     assert done.returncode == 2
     assert "Invalid generic resource (gres) specification" in done.stderr
-    assert "#SBATCH --gpus-per-node=1" in script and job._timeout_countdown == 30
+    assert {"#SBATCH --gpus-per-node=1", "#SBATCH --time=90", "#SBATCH --requeue",
+            "#SBATCH --cpus-per-task=1", "#SBATCH --mem=1GB"} <= set(script.splitlines())
+    assert job._timeout_countdown == 30
     cpu = tmp_path / "cpu.sh"
     cpu.write_text(script.replace("#SBATCH --gpus-per-node=1\n", ""))
     test = subprocess.run(["sbatch", "--test-only", str(cpu)], capture_output=True, text=True)

@@ -100,7 +100,7 @@ def sweep(argv: list[str]) -> None:
         return
     known = {f"{k}=" for k in SweepRunConfig.__dataclass_fields__}
     own = [a for a in argv[1:] if any(a.startswith(k) for k in known)]
-    launcher = [a for a in argv[1:] if a.startswith("hydra.launcher.")]
+    launcher = [a for a in argv[1:] if a.lstrip("+").startswith("hydra.launcher.")]
     cfg = parse(SweepRunConfig, own, "sweep run")
     grid = load_grid(cfg.grid, [a for a in argv[1:] if a not in own and a not in launcher])
     if any(e.replace(" ", "").lower() == "logger.wandb=true" for e in grid.extra):
@@ -198,12 +198,13 @@ def launcher_settings(stage: list[str]) -> dict:
 
     from seex.run.hydra_app import compose
 
-    hydra = [a for a in stage if a.startswith(("hydra.", "hydra/"))]
-    launcher = compose("pretrain", [a for a in hydra if not a.startswith("hydra.launcher.")],
+    hydra = [a for a in stage if a.lstrip("+").startswith(("hydra.", "hydra/"))]
+    fields = [a for a in hydra if a.lstrip("+").startswith("hydra.launcher.")]
+    launcher = compose("pretrain", [a for a in hydra if a not in fields],
                        hydra=True).hydra.launcher
-    for item in hydra:
-        key = item.split("=", 1)[0].removeprefix("hydra.launcher.")
-        if item.startswith("hydra.launcher.") and key.split(".")[0] not in launcher:
+    for item in fields:
+        key = item.lstrip("+").split("=", 1)[0].removeprefix("hydra.launcher.")
+        if key.split(".")[0] not in launcher:
             name = next(a for a in hydra if a.startswith("hydra/launcher=")).split("=")[1]
             raise SeexError(f"hydra.launcher.{key} is not a field of launcher={name}; its "
                             f"fields: {', '.join(sorted(k for k in launcher if k[0] != '_'))}")

@@ -28,13 +28,16 @@ def _squeue(*args: str) -> list[str]:
 
 
 def _job(root) -> str:
-    """The SLURM id of the sweep's one running job (its submitit folder's name)."""
-    def running():
-        folders = [d.name for d in (root / ".submitit").glob("*_*") if d.is_dir()]
-        return folders and _squeue("-j", folders[0], "-o", "%T") == ["RUNNING"]
+    """The SLURM id of the sweep's one running job (its submitit folder's name: ``<id>``, or
+    ``<id>_<task>`` in a job array)."""
+    def folders():
+        found = (root / ".submitit").glob("[0-9]*")
+        return [d.name for d in found if d.is_dir()] if (root / ".submitit").is_dir() else []
 
-    wait_until(running, "the job to run")
-    return next(d.name for d in (root / ".submitit").glob("*_*") if d.is_dir())
+    wait_until(lambda: folders() and _squeue("-j", folders()[0], "-o", "%T") == ["RUNNING"],
+               "the job to run")
+    (job,) = folders()
+    return job
 
 
 def _log(root, job: str) -> str:

@@ -23,8 +23,9 @@ The SLURM launchers: ``submitit_slurm`` is Hydra's own (60 minutes, no GPU, no r
 ``hydra.launcher.<key>=`` (``account``, ``qos``, ``constraint``, ...) goes to both stages.
 
 The sweep's own process forwards SIGTERM and SIGINT to the stage in progress (started in its own
-process group, so that Ctrl-C reaches it once) and, when the stage has stopped, exits with
-128 + the signal and one line: rerunning the same command resumes.
+process group, so that Ctrl-C reaches it once; the group holds the job processes of the local
+launchers too), cancels the SLURM jobs of a SLURM launcher (which checkpoint and stop) and exits
+with 128 + the signal and one line: rerunning the same command resumes.
 
 ``seex sweep status DIR`` lists every run below DIR: done, running, stopped, failed (with the
 last error line) and, for a grid, missing.
@@ -32,6 +33,7 @@ last error line) and, for a grid, missing.
 
 from __future__ import annotations
 
+import os
 import shutil
 import signal
 import subprocess
@@ -228,8 +230,9 @@ def describe_launcher(settings: dict) -> str:
 
 def run_stage(args: list[str], on_stop=lambda: None) -> int:
     """Run ``seex <args>`` in a subprocess (its own process group) and wait for it; SIGTERM or
-    SIGINT to this process is handed to it, and once it has stopped, ``on_stop()`` is called and
-    :class:`Stopped` is raised.
+    SIGINT to this process is handed to that group (the stage and the job processes of a joblib
+    or submitit_local launcher: each run checkpoints and stops), and once the stage has ended,
+    ``on_stop()`` is called and :class:`Stopped` is raised.
 
     Raises:
         Stopped: a signal came while the stage ran (after the stage exited).
@@ -238,9 +241,12 @@ def run_stage(args: list[str], on_stop=lambda: None) -> int:
     process = subprocess.Popen([sys.executable, "-m", "seex.cli", *args], process_group=0)
     received: list[int] = []
 
-    def forward(signum: int, frame) -> None:
+    def forward(signum: int, frame) -> None:  # to the stage and its workers (joblib, local)
         received.append(signum)
-        process.send_signal(signum)
+        try:
+            os.killpg(process.pid, signum)
+        except ProcessLookupError:  # the stage has just ended
+            pass
 
     main = threading.current_thread() is threading.main_thread()  # signals reach it alone
     numbers = (signal.SIGTERM, signal.SIGINT) if main else ()

@@ -8,6 +8,7 @@ Layout::
                          first line names the seex version and git commit that wrote it
       metrics.jsonl      one line per log step (`frame` + namespaced keys)
       tb/                TensorBoard event files
+      wandb_id.txt       logger.wandb=true: the run's wandb id (drawn on the first start)
       replay/            finished episodes (*.npz), reloaded on resume
       checkpoints/       ckpt_<frame>.pt, the last two (resume)
       snapshots/         snapshot_<frame>.pt (pre-training: the configured frames + the end;
@@ -210,8 +211,31 @@ def mark_finished(run_dir: Path, error: BaseException | None = None) -> None:
             pass  # a full disk: the error itself is reported, the mark is what cannot be
 
 
+def resumes(run_dir: Path) -> list[int]:
+    """The frames at which the run in ``run_dir`` was resumed (a rerun, a requeued SLURM job),
+    from the header line each start writes into ``metrics.jsonl`` (a start that was undone by
+    resuming from an earlier checkpoint is not counted)."""
+    path = run_dir / "metrics.jsonl"
+    if not path.is_file():
+        return []
+    with open(path, encoding="utf-8") as handle:
+        starts = [json.loads(line)["frame"] for line in handle if '"machine":' in line]
+    return starts[1:]
+
+
 def run_state(run_dir: Path) -> tuple[str, str]:
-    """``(state, detail)`` of one run directory: done, failed, running, stopped or missing."""
+    """``(state, detail)`` of one run directory: done, failed, running, stopped or missing;
+    the detail also says how often and where a run was resumed."""
+    state, detail = _state(run_dir)
+    frames = resumes(run_dir)
+    if frames:
+        shown = ", ".join(map(str, frames[:5])) + (" ..." if len(frames) > 5 else "")
+        resumed = f"resumed {len(frames)}× (at frame {shown})"
+        detail = f"{detail}; {resumed}" if detail else resumed
+    return state, detail
+
+
+def _state(run_dir: Path) -> tuple[str, str]:
     if (run_dir / "done.json").exists() or (run_dir / "result.json").exists():
         return "done", ""
     if (run_dir / "error.txt").exists():

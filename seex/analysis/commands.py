@@ -78,10 +78,14 @@ class OODConfig:
 @dataclass
 class CoverageConfig:
     """``seex analyze coverage``: how much of the proprioceptive state space a pre-training run
-    visited (histogram and kNN entropies, the share of a position grid), against random
-    actions."""
+    visited (histogram and kNN entropies; on a position grid: the share visited, the visit
+    counts' entropy, the share of steps at a wall, the share of episodes reaching the far
+    corner's quarter) and how saturated its actions are, against random actions and, with
+    ``control=``, against its null control's."""
 
     run_dir: str = opt("???", "a pre-training run directory (with replay/ and config.yaml)")
+    control: str = opt("", "the null control's run directory (the same run with "
+                           "agent.intrinsic.scale=0), measured beside it (empty: none)")
     episodes: int = opt(50, "replay episodes to replay, evenly spaced (0: all)")
     skip_seed: bool = opt(True, "leave out episodes collected entirely in the random seed "
                                 "frames")
@@ -205,10 +209,11 @@ def ood(cfg: OODConfig) -> dict[str, Any]:
                                                   cfg.device)
     if cfg.test == train:
         _note(f"train and test distractors are both {train!r}: the drop measures nothing")
-    from seex.envs import make_env
+    from seex.envs import make_env, options_of
 
     def make(distractors: str):
-        return make_env(task, distractors=distractors, seed=cfg.seed, render=source.render)
+        return make_env(task, distractors=distractors, seed=cfg.seed, render=source.render,
+                        **options_of(source))
 
     found = distractor_shift(agent, make, task, train, cfg.test, cfg.episodes, cfg.seed,
                              cfg.top_k)
@@ -228,7 +233,8 @@ def coverage(cfg: CoverageConfig) -> dict[str, Any]:
         raise SeexError(f"episodes={cfg.episodes} must be >= 0 (0: all)")
     result = run_coverage(Path(cfg.run_dir), episodes=cfg.episodes, skip_seed=cfg.skip_seed,
                           baseline=cfg.baseline, bins=cfg.bins, k=cfg.k,
-                          max_states=cfg.max_states, seed=cfg.seed, progress=_note)
+                          max_states=cfg.max_states, seed=cfg.seed, progress=_note,
+                          control=Path(cfg.control) if cfg.control else None)
     if not result["verified"]:
         _note("replayed images differ from the stored ones: the states below are not exactly "
               "the run's (see 'replay_check')")

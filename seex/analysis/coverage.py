@@ -38,6 +38,20 @@ left out (e.g. toy_reach's fixed goal):
   the stand task's target is 1.2), angle ``[-π, π]`` (every orientation, flips included;
   random actions reach ±2.3). No grid for
   quadruped and jaco (``grid`` is ``None`` and the sets have no ``grid_coverage``).
+* ``grid_entropy``: the entropy (nats) of the grid's visit counts (every state counts once in
+  its cell), at most ``grid_entropy_max`` = ln 400; unlike the kNN estimate it stays bounded
+  for a body resting on a wall (all its states in one cell: 0).
+* ``wall_share``: the share of states touching a wall: a position within ``Grid.wall`` of a
+  bound (toy: 1 px, half a ``toy_explore`` step; the walker's bounds are no walls: ``None``).
+* ``far_quarter``: the share of episodes that reach the quarter of the grid opposite the
+  task's start corner (:data:`FAR_QUARTERS`; ``toy_explore`` starts top-left, so both
+  positions in their upper half), else ``None``.
+* ``saturated`` and ``action_mean_abs``: the share of the episodes' action components with
+  ``|a| >`` :data:`~seex.behavior.actor_critic.SATURATED` and their mean ``|a|``. Saturation
+  is judged against the null control's (the same run with ``agent.intrinsic.scale=0``), not a
+  fixed number: with ``control=RUN_DIR`` that run's episodes are replayed and measured as a
+  third set, ``control``, on the same bins, and ``against_control`` holds each measure's
+  difference, run − control.
 * ``baseline``: the same numbers for as many episodes of uniform random actions (seeds
   ``seed * 1_000_003 + 900_000 + i``), cut to the same lengths.
 """
@@ -59,7 +73,7 @@ from seex.envs.spaces import IMAGE_SIZE
 from seex.envs.toy import POSITION_RANGE
 from seex.errors import SeexError
 from seex.replay import SEED_KEY
-from seex.run.loop import episode_seed
+from seex.run.loop import action_metrics, episode_seed
 
 #: Largest mean absolute pixel difference (grey levels) of a verified replayed episode.
 TOLERANCE = 1.0
@@ -78,6 +92,8 @@ class Grid:
         low, high: their bounds.
         position: ``info["state"]`` rows ``[N, S]`` → the positions ``[N, 2]``.
         cells: cells per position.
+        wall: a position within this distance of a bound touches a wall (``None``: the bounds
+            are no walls).
     """
 
     dims: tuple[str, str]
@@ -85,24 +101,53 @@ class Grid:
     high: tuple[float, float]
     position: Callable[[np.ndarray], np.ndarray]
     cells: int = 20
+    wall: float | None = None
+
+    def index(self, states: np.ndarray) -> np.ndarray:
+        """The cell of each state ``[N, S]``: int ``[N, 2]`` (beyond the bounds: the edge cell)."""
+        low, high = np.asarray(self.low), np.asarray(self.high)
+        where = (self.position(np.asarray(states, np.float64)) - low) / (high - low)
+        return np.clip(np.floor(where * self.cells), 0, self.cells - 1).astype(int)
+
+    def counts(self, states: np.ndarray) -> np.ndarray:
+        """How many of the states ``[N, S]`` lie in each cell: int ``[cells, cells]``."""
+        index = self.index(states)
+        flat = np.bincount(index[:, 0] * self.cells + index[:, 1], minlength=self.cells**2)
+        return flat.reshape(self.cells, self.cells)
 
     def visited(self, states: np.ndarray) -> np.ndarray:
         """Which cells the states ``[N, S]`` visited: bool ``[cells, cells]``."""
-        low, high = np.asarray(self.low), np.asarray(self.high)
-        where = (self.position(np.asarray(states, np.float64)) - low) / (high - low)
-        index = np.clip(np.floor(where * self.cells), 0, self.cells - 1).astype(int)
-        visited = np.zeros((self.cells, self.cells), bool)
-        visited[index[:, 0], index[:, 1]] = True
-        return visited
+        return self.counts(states) > 0
 
     def coverage(self, states: np.ndarray) -> float:
         """The share of cells that the states ``[N, S]`` visited."""
         return float(self.visited(states).mean())
 
+    def entropy(self, states: np.ndarray) -> float:
+        """The entropy (nats) of the visit counts of the states ``[N, S]``, ≤ ln(cells²)."""
+        return entropy_of_counts(self.counts(states))
+
+    def wall_share(self, states: np.ndarray) -> float | None:
+        """The share of the states ``[N, S]`` with a position within ``wall`` of a bound."""
+        if self.wall is None:
+            return None
+        position = self.position(np.asarray(states, np.float64))
+        near = ((position - np.asarray(self.low) <= self.wall)
+                | (np.asarray(self.high) - position <= self.wall))
+        return float(near.any(1).mean())
+
+    def far_quarter(self, episodes: list[np.ndarray], far: tuple[bool, bool]) -> float:
+        """The share of episodes (each states ``[L, S]``) with a state in the quarter whose
+        positions lie in the upper (``True``) or lower half of each bound (``far``)."""
+        half = self.cells // 2
+        reached = [np.all((self.index(states) >= half) == np.asarray(far), 1).any()
+                   for states in episodes]
+        return float(np.mean(reached))
+
     def describe(self) -> dict[str, Any]:
         """What the coverage JSON says about the grid."""
         return {"dims": list(self.dims), "low": list(self.low), "high": list(self.high),
-                "cells": self.cells}
+                "cells": self.cells, "wall": self.wall, "entropy_max": log(self.cells**2)}
 
 
 def _torso(states: np.ndarray) -> np.ndarray:
@@ -114,8 +159,13 @@ def _torso(states: np.ndarray) -> np.ndarray:
 _DISC = tuple(bound / IMAGE_SIZE for bound in POSITION_RANGE)  # info["state"] is px / 64
 #: The grid of each domain that has one (module docstring).
 GRIDS = {"toy": Grid(("x", "y"), (_DISC[0], _DISC[0]), (_DISC[1], _DISC[1]),
-                     lambda states: states[:, :2]),
+                     lambda states: states[:, :2], wall=1.0 / IMAGE_SIZE),
          "walker": Grid(("torso height", "torso angle"), (0.0, -np.pi), (1.5, np.pi), _torso)}
+
+
+#: The quarter of the grid opposite each task's start corner (upper half of each position or
+#: not): ``toy_explore`` starts at the lowest ``x, y`` (:class:`seex.envs.toy.ToyExplore`).
+FAR_QUARTERS = {"toy_explore": (True, True)}
 
 
 def grid_of(task: str) -> Grid | None:
@@ -199,10 +249,22 @@ def coverage_numbers(states: np.ndarray, low: np.ndarray, high: np.ndarray, scal
             "histograms": [c.tolist() for c in per_dim]}
 
 
-def compare_coverage(sets: dict[str, np.ndarray], bins: int, k: int, max_states: int,
-                     seed: int, grid: Grid | None = None) -> dict[str, Any]:
-    """Coverage of each named set of states ``[N, S]`` on shared bins and standardisation, and
-    on ``grid`` when one is given."""
+def compare_coverage(sets: dict[str, np.ndarray | list[np.ndarray]], bins: int, k: int,
+                     max_states: int, seed: int, grid: Grid | None = None,
+                     far: tuple[bool, bool] | None = None,
+                     actions: dict[str, np.ndarray] | None = None) -> dict[str, Any]:
+    """Coverage of each named set of states on shared bins and standardisation, and on
+    ``grid`` when one is given (module docstring).
+
+    Args:
+        sets: each set's states ``[N, S]``, or a list of its episodes' states ``[L, S]`` (the
+            far-quarter share needs episodes).
+        far: the far quarter of :meth:`Grid.far_quarter` (``None``: not measured).
+        actions: each set's actions ``[M, A]`` (a set left out has no saturation numbers).
+    """
+    episodes = {name: found for name, found in sets.items() if isinstance(found, list)}
+    sets = {name: np.concatenate(found) if isinstance(found, list) else found
+            for name, found in sets.items()}
     pooled = np.concatenate(list(sets.values()))
     varying = np.flatnonzero(pooled.max(0) > pooled.min(0))
     if varying.size == 0:
@@ -221,8 +283,28 @@ def compare_coverage(sets: dict[str, np.ndarray], bins: int, k: int, max_states:
         out[name] = coverage_numbers(states[:, varying], low, high, scale, centre, bins, k,
                                      max_states, rng)
         if grid is not None:
-            out[name]["grid_coverage"] = grid.coverage(states)
+            out[name].update(grid_coverage=grid.coverage(states), grid_entropy=grid.entropy(states),
+                             wall_share=grid.wall_share(states), far_quarter=None)
+            if far is not None and name in episodes:
+                out[name]["far_quarter"] = grid.far_quarter(episodes[name], far)
+        if actions is not None and name in actions:
+            found = action_metrics(np.asarray(actions[name]), "set")
+            out[name].update(saturated=found["set/action/saturated"],
+                             action_mean_abs=found["set/action/mean_abs"])
     return out
+
+
+#: The measures ``against_control`` compares (module docstring).
+CONTROL_MEASURES = ("grid_coverage", "grid_entropy", "wall_share", "far_quarter", "saturated",
+                    "action_mean_abs", "knn_entropy")
+
+
+def against_control(run: dict[str, Any], control: dict[str, Any]) -> dict[str, Any]:
+    """Each measure of :data:`CONTROL_MEASURES` both sets have: the run's, the control's and
+    their difference (run − control)."""
+    return {key: {"run": run[key], "control": control[key], "difference": run[key] - control[key]}
+            for key in CONTROL_MEASURES
+            if run.get(key) is not None and control.get(key) is not None}
 
 
 # ------------------------------------------------------------------------------- replaying
@@ -303,19 +385,66 @@ def _difference(obs: dict, images: np.ndarray | None, t: int) -> float:
     return float(np.abs(obs["image"].astype(np.int16) - images[t].astype(np.int16)).mean())
 
 
-def random_episode(env: Any, seed: int, length: int) -> np.ndarray:
-    """States ``[<= length, S]`` of one episode of uniform random actions."""
+def random_episode(env: Any, seed: int, length: int) -> tuple[np.ndarray, np.ndarray]:
+    """States ``[<= length, S]`` of one episode of uniform random actions, and the actions
+    taken ``[<= length - 1, A]``."""
     rng = np.random.default_rng(seed)
     space = env.action_space
     actions = rng.uniform(space.low, space.high, (length,) + space.shape).astype(np.float32)
-    return replay_episode(env, seed, actions)[0]
+    states = replay_episode(env, seed, actions)[0]
+    return states, actions[1:len(states)]
+
+
+def targets_episode(env: Any, seed: int, length: int, rng: np.random.Generator) -> np.ndarray:
+    """States ``[<= length, S]`` of one toy episode driven by the scripted explorer
+    :class:`seex.envs.toy.RandomTargets` (its targets drawn by ``rng``)."""
+    from seex.envs.toy import RandomTargets
+
+    policy = RandomTargets(rng, env.unwrapped.SPEED)
+    _, info = env.reset(seed=seed)
+    states = [info["state"]]
+    for _ in range(length - 1):
+        _, _, terminated, truncated, info = env.step(policy(info["state"]))
+        states.append(info["state"])
+        if terminated or truncated:
+            break
+    return np.asarray(states, np.float64)
+
+
+def scripted_coverage(task: str, episodes: int = 30, seed: int = 0) -> dict[str, Any]:
+    """A toy task's grid measures under scripted policies, ``episodes`` episodes each: uniform
+    random actions (the baseline's seeds) with clipping and with reflecting walls, and the
+    scripted explorer that heads for one random target after another (episode seeds 0, 1, …;
+    targets from ``seed``)."""
+    from seex.envs import make_env
+
+    grid, far = grid_of(task), FAR_QUARTERS.get(task)
+    if grid is None or domain_of(task) != "toy":
+        raise SeexError(f"scripted coverage is measured on the toy tasks, not {task}")
+    found = {}
+    for boundary in ("clip", "reflect"):
+        env = make_env(task, distractors="none", seed=0, boundary=boundary)
+        found[f"random {boundary}"] = [random_episode(env, episode_seed(seed, "baseline", i),
+                                                      env.episode_steps + 1)[0]
+                                       for i in range(episodes)]
+    env, rng = make_env(task, distractors="none", seed=0), np.random.default_rng(seed)
+    found["random targets"] = [targets_episode(env, i, env.episode_steps + 1, rng)
+                               for i in range(episodes)]
+    out = {}
+    for name, states in found.items():
+        pooled = np.concatenate(states)
+        out[name] = {"grid_coverage": grid.coverage(pooled), "grid_entropy": grid.entropy(pooled),
+                     "wall_share": grid.wall_share(pooled),
+                     "far_quarter": grid.far_quarter(states, far) if far else None}
+    return out
 
 
 # ------------------------------------------------------------------------------ the analysis
 def run_coverage(run_dir: Path, episodes: int = 50, skip_seed: bool = True,
                  baseline: bool = True, bins: int = 20, k: int = 12, max_states: int = 10000,
                  seed: int = 0, progress: Callable[[str], None] = lambda text: None,
-                 window: tuple[int, int] | None = None) -> dict[str, Any]:
+                 window: tuple[int, int] | None = None,
+                 control: Path | None = None) -> dict[str, Any]:
     """Replay a pre-training run's episodes and measure their coverage (module docstring).
 
     Args:
@@ -330,48 +459,83 @@ def run_coverage(run_dir: Path, episodes: int = 50, skip_seed: bool = True,
         progress: called with a line of text now and then.
         window: ``(after, until)``: only the episodes ending after frame ``after`` and by
             frame ``until`` (``skip_seed`` is then ignored).
+        control: the null control's run directory (the same task): its episodes, chosen in the
+            same way, are measured as the set ``control`` and compared (``against_control``).
+    """
+    cfg, env, found = replayed(run_dir, episodes, skip_seed, window, progress)
+    states = {"run": found["states"]}
+    actions = {"run": np.concatenate(found["actions"])}
+    if control is not None:
+        other, other_env, kept = replayed(Path(control), episodes, skip_seed, window, progress)
+        other_env.close()
+        if other.task != cfg.task:
+            raise SeexError(f"control={control} is a run on {other.task}, not {cfg.task}; give "
+                            "the null control of the same task")
+        states["control"] = kept["states"]
+        actions["control"] = np.concatenate(kept["actions"])
+        found["check"] += kept["check"]
+    if baseline:
+        progress(f"{len(found['states'])} episodes of random actions")
+        randoms = [random_episode(env, episode_seed(seed, "baseline", i), len(s))
+                   for i, s in enumerate(found["states"])]
+        states["baseline"] = [r[0] for r in randoms]
+        actions["baseline"] = np.concatenate([r[1] for r in randoms])
+    env.close()
+    verified = all(c["mean_abs_diff"] <= TOLERANCE for c in found["check"])
+    result = {"analysis": "coverage", "run_dir": str(run_dir), "agent": cfg.agent.name,
+              "task": cfg.task, "distractors": cfg.distractors,
+              "boundary": cfg.get("boundary", "") or "clip", "frames": _frames(run_dir),
+              "episodes_replayed": len(found["states"]), "skip_seed_frames": found["skip"],
+              "until_frame": found["until"], "verified": verified,
+              "control_dir": str(control) if control is not None else None,
+              "replay_check": found["check"],
+              **compare_coverage(states, bins, k, max_states, seed, grid_of(cfg.task),
+                                 FAR_QUARTERS.get(cfg.task), actions)}
+    if control is not None:
+        result["against_control"] = against_control(result["run"], result["control"])
+    return result
+
+
+def replayed(run_dir: Path, episodes: int, skip_seed: bool, window: tuple[int, int] | None,
+             progress: Callable[[str], None]) -> tuple[Any, Any, dict[str, Any]]:
+    """Replay a run's chosen episodes (:func:`run_coverage`'s arguments).
+
+    Returns:
+        ``(config, env, found)``: ``found`` holds ``states`` and ``actions`` (one array per
+        episode: ``[L, S]`` and the ``[L - 1, A]`` actions taken), ``check`` (the replay
+        check), ``skip`` and ``until`` (the window of frames).
     """
     from omegaconf import OmegaConf
 
-    from seex.envs import make_env
+    from seex.envs import make_env, options_of
 
     if not (run_dir / "config.yaml").is_file():
         raise SeexError(f"{run_dir} has no config.yaml; give a seex pre-training run_dir")
     cfg = OmegaConf.load(run_dir / "config.yaml")
-    env = make_env(cfg.task, distractors=cfg.distractors, seed=int(cfg.seed), render=cfg.render)
+    env = make_env(cfg.task, distractors=cfg.distractors, seed=int(cfg.seed), render=cfg.render,
+                   **options_of(cfg))
     repeat = int(getattr(env.unwrapped, "action_repeat", 1))
     skip = int(cfg.train.seed_frames) if skip_seed else 0
     until = None
     if window is not None:
         skip, until = window
     chosen = choose_episodes(replay_files(run_dir), episodes, skip, repeat, until)
-    states, check = [], []
+    found: dict[str, Any] = {"states": [], "actions": [], "check": [], "skip": skip,
+                             "until": until}
     for number, path in enumerate(chosen):
-        progress(f"replaying {path.name} ({number + 1}/{len(chosen)})")
+        progress(f"replaying {run_dir.name}/{path.name} ({number + 1}/{len(chosen)})")
         with np.load(path) as data:
             actions, images = data["action"], data["image"]
             stored = int(data[SEED_KEY]) if SEED_KEY in data.files else None
         index = episode_index(path)
         start = stored if stored is not None else find_seed(
             env, int(cfg.seed), index, images[0], int(cfg.get("envs", 1)))
-        found, difference = replay_episode(env, start, actions, images)
-        states.append(found)
-        check.append({"episode": index, "seed": start, "steps": len(found),
-                      "mean_abs_diff": difference})
-    sets = {"run": np.concatenate(states)}
-    if baseline:
-        progress(f"{len(chosen)} episodes of random actions")
-        sets["baseline"] = np.concatenate([
-            random_episode(env, episode_seed(seed, "baseline", i), len(s))
-            for i, s in enumerate(states)])
-    env.close()
-    verified = all(c["mean_abs_diff"] <= TOLERANCE for c in check)
-    return {"analysis": "coverage", "run_dir": str(run_dir), "agent": cfg.agent.name,
-            "task": cfg.task, "distractors": cfg.distractors, "frames": _frames(run_dir),
-            "episodes_replayed": len(chosen), "skip_seed_frames": skip, "until_frame": until,
-            "verified": verified,
-            "replay_check": check,
-            **compare_coverage(sets, bins, k, max_states, seed, grid_of(cfg.task))}
+        states, difference = replay_episode(env, start, actions, images)
+        found["states"].append(states)
+        found["actions"].append(np.asarray(actions[1:len(states)], np.float64))
+        found["check"].append({"run_dir": str(run_dir), "episode": index, "seed": start,
+                               "steps": len(states), "mean_abs_diff": difference})
+    return cfg, env, found
 
 
 def _frames(run_dir: Path) -> int | None:

@@ -11,13 +11,13 @@ JACO_TASKS = (
     "jaco_reach_bottom_right",
 )
 URLB_TASKS = WALKER_TASKS + QUADRUPED_TASKS + JACO_TASKS
-TOY_TASKS = ("toy_reach",)
+TOY_TASKS = ("toy_reach", "toy_explore")
 TASKS = URLB_TASKS + TOY_TASKS
 
 #: Expert returns used for normalisation (score = return / expert). The 12 URLB numbers come
-#: from the URLB authors; ``toy_reach``'s is the mean return of the scripted controller
-#: :func:`seex.envs.toy.scripted_action` (heads straight for the goal at full speed) over
-#: 200 seeded episodes, recomputed by ``tests/envs/test_toy.py``.
+#: from the URLB authors; each toy task's is the mean return of the scripted controller
+#: :func:`seex.envs.toy.scripted_action` (heads straight for the goal at full speed, the task's
+#: speed) over 200 seeded episodes, recomputed by ``tests/envs/test_toy.py``.
 EXPERT_SCORES = {
     "walker_stand": 984.0,
     "walker_walk": 971.0,
@@ -32,6 +32,7 @@ EXPERT_SCORES = {
     "jaco_reach_bottom_left": 193.0,
     "jaco_reach_bottom_right": 203.0,
     "toy_reach": 98.9,
+    "toy_explore": 94.2,
 }
 
 #: The task each domain's reward-free pre-training runs in (URLB's "primal" tasks).

@@ -1,4 +1,4 @@
-"""``toy_reach``: a fast synthetic reaching task in pure NumPy (no MuJoCo).
+"""The toy domain: ``toy_reach`` and ``toy_explore``, fast synthetic tasks in pure NumPy.
 
 A disc-shaped agent (radius 9 px, about 6 % of the 64×64 image: as much as the walker covers)
 is moved by a 2-D action (position increments of up to ``SPEED`` px per axis and step, clipped
@@ -12,6 +12,18 @@ frames of an injected :class:`~seex.envs.videos.VideoSource`, one per agent step
 Per-step reward: ``tolerance(distance(agent, goal), bounds=(0, GOAL_RADIUS), margin=MARGIN)``
 with a linear fall-off, in [0, 1]. Episodes last ``EPISODE_STEPS`` agent steps (no action
 repeat) and end with ``truncated=True``; there is no termination.
+
+``toy_explore`` is the same scene with a body that has to travel: the disc starts in the
+top-left corner (``x, y`` within ``JITTER`` px of the lowest position ``RADIUS``), moves at
+most ``EXPLORE_SPEED`` = 2 px per axis and step, for the same ``EPISODE_STEPS``. Random actions
+then spread about 12 px per axis in an episode (σ of a step 2/√3 px, √100 steps), so 30 random
+episodes visit about a sixth of the 20 × 20 position grid, and an explorer has room to beat
+them (``tests/analysis/test_coverage.py`` measures both figures).
+
+Walls (``boundary``): ``"clip"`` (the default of both tasks) stops the disc at the edge, so an
+action that pushes into the wall changes nothing (∂x′/∂a = 0 there); ``"reflect"`` mirrors
+the overshoot back from the edge (x′ = 2·edge − x − a·speed), so pushing into a wall moves the
+disc away from it (∂x′/∂a = −speed) and an actor trained through the dynamics keeps a gradient.
 
 Choices: the goal is fixed at ``GOAL`` by default (like the jaco reach targets), so a world
 model trained for minutes can learn the reward; ``goal="random"`` draws it per episode. The
@@ -29,6 +41,9 @@ from seex.envs.spaces import IMAGE_SIZE, action_space, check_action, observation
 RADIUS = 9.0
 BORDER = 1.6
 SPEED = 4.0
+#: ``toy_explore``: the largest step per axis (px) and the start's jitter from the corner (px).
+EXPLORE_SPEED = 2.0
+JITTER = 3.0
 EPISODE_STEPS = 100
 GOAL = (46.0, 18.0)
 GOAL_RADIUS = 4.0
@@ -48,17 +63,55 @@ def tolerance(distance: float) -> float:
     return float(np.clip(1.0 - (distance - GOAL_RADIUS) / MARGIN, 0.0, 1.0))
 
 
-def scripted_action(state: np.ndarray) -> np.ndarray:
-    """The expert: full speed straight towards the goal (defines EXPERT_SCORES["toy_reach"]).
+def scripted_action(state: np.ndarray, speed: float = SPEED) -> np.ndarray:
+    """The expert: full speed straight towards the goal (defines EXPERT_SCORES of the toy
+    tasks, with each task's ``speed``).
 
     Args:
         state: ``info["state"]``, float32 (4,): agent x, y and goal x, y in pixels / 64.
+        speed: the task's largest step per axis (px).
 
     Returns:
         float32 (2,) action in [-1, 1].
     """
     delta = (state[2:] - state[:2]) * IMAGE_SIZE
-    return np.clip(delta / SPEED, -1.0, 1.0).astype(np.float32)
+    return np.clip(delta / speed, -1.0, 1.0).astype(np.float32)
+
+
+class RandomTargets:
+    """A scripted explorer: full speed towards a uniformly drawn target, and a new target once
+    within 1 px of it (the upper bound of coverage ``toy_explore`` is measured against).
+
+    Args:
+        rng: draws the targets.
+        speed: the task's largest step per axis (px).
+    """
+
+    def __init__(self, rng: np.random.Generator, speed: float):
+        self.rng, self.speed = rng, speed
+        self.target = self._draw()
+
+    def _draw(self) -> np.ndarray:
+        return self.rng.uniform(_LOW, _HIGH, 2) / IMAGE_SIZE
+
+    def __call__(self, state: np.ndarray) -> np.ndarray:
+        """The action for ``info["state"]`` (float32 (4,)): float32 (2,) in [-1, 1]."""
+        if np.abs(state[:2] - self.target).max() * IMAGE_SIZE < 1.0:
+            self.target = self._draw()
+        return scripted_action(np.concatenate([state[:2], self.target]), self.speed)
+
+
+BOUNDARIES = ("clip", "reflect")
+
+
+def move(position: np.ndarray, step: np.ndarray, boundary: str) -> np.ndarray:
+    """``position + step`` (px) kept within :data:`POSITION_RANGE` by the walls: clipped, or
+    reflected from the edge (a step is shorter than the range, so one reflection suffices)."""
+    moved = position + step
+    if boundary == "reflect":
+        moved = np.where(moved < _LOW, 2 * _LOW - moved, moved)
+        moved = np.where(moved > _HIGH, 2 * _HIGH - moved, moved)
+    return np.clip(moved, _LOW, _HIGH)
 
 
 class Lissajous:
@@ -78,16 +131,16 @@ class Lissajous:
 
 class RandomWalk:
     """The ``lookalike="random"`` path: moved like the agent under a uniform random policy —
-    ``SPEED`` × U[-1, 1]² px per step, clipped to the canvas — by its own generator, never by
+    ``speed`` × U[-1, 1]² px per step, clipped to the canvas — by its own generator, never by
     the actions. Under the random policy the two discs then have the same motion statistics and
     only the actions tell them apart; unlike a Lissajous curve, the path cannot be predicted
     from its past."""
 
-    def __init__(self, rng: np.random.Generator, steps: int):
+    def __init__(self, rng: np.random.Generator, steps: int, speed: float = SPEED):
         position = rng.uniform(_LOW, _HIGH, 2)
         path = [position]
-        for move in rng.uniform(-1.0, 1.0, (steps, 2)):
-            position = np.clip(position + SPEED * move, _LOW, _HIGH)
+        for step in rng.uniform(-1.0, 1.0, (steps, 2)):
+            position = np.clip(position + speed * step, _LOW, _HIGH)
             path.append(position)
         self.path = np.stack(path)
 
@@ -125,6 +178,10 @@ def draw_disc(image: np.ndarray, centre: np.ndarray) -> np.ndarray:
 class ToyReach(gym.Env):
     """The ``toy_reach`` task (see the module docstring).
 
+    Class attributes (what ``toy_explore`` changes): ``START`` (``"uniform"``: anywhere;
+    ``"corner"``: within ``JITTER`` px of the top-left corner) and ``SPEED`` (px per axis and
+    step at ``|a| = 1``).
+
     Args:
         source: a :class:`~seex.envs.videos.VideoSource` for the background, or ``None`` for a
             plain static background.
@@ -133,12 +190,20 @@ class ToyReach(gym.Env):
         episode_steps: agent steps per episode.
         lookalike: the look-alike's path: ``"lissajous"`` (smooth, predictable from its past)
             or ``"random"`` (a random walk like the agent's under a random policy).
+        boundary: the walls: ``"clip"`` or ``"reflect"`` (module docstring).
     """
 
     metadata = {"render_modes": []}
+    START = "uniform"
+    SPEED = SPEED
 
     def __init__(self, source=None, seed: int = 0, goal: str = "fixed",
-                 episode_steps: int = EPISODE_STEPS, lookalike: str = "lissajous"):
+                 episode_steps: int = EPISODE_STEPS, lookalike: str = "lissajous",
+                 boundary: str = "clip"):
+        if boundary not in BOUNDARIES:
+            raise EnvConfigError(f"unknown boundary {boundary!r}; valid: "
+                                 f"{', '.join(map(repr, BOUNDARIES))}")
+        self.boundary = boundary
         if goal not in ("fixed", "random"):
             raise EnvConfigError(f"unknown goal mode {goal!r}; valid: 'fixed', 'random'")
         if lookalike not in LOOKALIKES:
@@ -162,9 +227,10 @@ class ToyReach(gym.Env):
         episode_seed = int(self.np_random.integers(2**31))
         agent_rng, path_rng, goal_rng, video_rng = (
             np.random.default_rng(s) for s in np.random.SeedSequence(episode_seed).spawn(4))
-        self._agent = agent_rng.uniform(_LOW, _HIGH, 2)
+        self._agent = (agent_rng.uniform(_LOW, _HIGH, 2) if self.START == "uniform"
+                       else _LOW + agent_rng.uniform(0.0, JITTER, 2))
         self._path = (Lissajous(path_rng) if self.lookalike == "lissajous"
-                      else RandomWalk(path_rng, self.episode_steps))
+                      else RandomWalk(path_rng, self.episode_steps, self.SPEED))
         if self.goal_mode == "random":
             self._goal = goal_rng.uniform(_LOW, _HIGH, 2)
         if self.source is not None:
@@ -173,7 +239,7 @@ class ToyReach(gym.Env):
         return self._observe()
 
     def step(self, action):
-        """Move the agent by ``SPEED * action`` px (clipped to the canvas) and render.
+        """Move the agent by ``SPEED * action`` px (the walls: ``boundary``) and render.
 
         Args:
             action: float32 (2,) in [-1, 1] (x, y).
@@ -182,7 +248,7 @@ class ToyReach(gym.Env):
             ``(obs, reward, terminated, truncated, info)``; reward in [0, 1].
         """
         action = check_action(action, self.action_space)
-        self._agent = np.clip(self._agent + SPEED * action, _LOW, _HIGH)
+        self._agent = move(self._agent, self.SPEED * action, self.boundary)
         self._step += 1
         obs, info = self._observe()
         reward = tolerance(float(np.linalg.norm(self._agent - self._goal)))
@@ -207,3 +273,15 @@ class ToyReach(gym.Env):
             "distractor_state": (lookalike / IMAGE_SIZE).astype(np.float32),
         }
         return {"image": image}, info
+
+
+class ToyExplore(ToyReach):
+    """The ``toy_explore`` task: ``toy_reach``'s scene, the disc starting in the top-left
+    corner and moving at most ``EXPLORE_SPEED`` px per step (module docstring)."""
+
+    START = "corner"
+    SPEED = EXPLORE_SPEED
+
+
+#: The class of each toy task.
+TOY_CLASSES = {"toy_reach": ToyReach, "toy_explore": ToyExplore}

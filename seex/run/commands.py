@@ -134,7 +134,7 @@ def make_run(cfg, run_dir: Path, resolved: dict, kind: str, source: Snapshot | N
     import torch
     from omegaconf import OmegaConf
 
-    from seex.envs import make_env
+    from seex.envs import make_env, options_of
     from seex.replay import Replay
     from seex.run.loop import Run
     from seex.run.workers import EnvPool, EnvSpec
@@ -144,13 +144,13 @@ def make_run(cfg, run_dir: Path, resolved: dict, kind: str, source: Snapshot | N
     # the evaluation env is built first, in this process: bad task or video input fails here,
     # before any worker starts or any file is written
     eval_env = make_env(cfg.task, distractors=cfg.distractors, seed=int(cfg.seed) + 10_000,
-                        render=cfg.render)
+                        render=cfg.render, **options_of(cfg))
     torch.manual_seed(int(cfg.seed))  # the same seed builds the same initial weights
     agent = build_agent(cfg.agent, eval_env, cfg.device)
     if source is not None:
         transfer(agent, source, critic=bool(cfg.transfer_critic))
     rundir.write_config(run_dir, resolved)
-    specs = [EnvSpec(cfg.task, cfg.distractors, int(cfg.seed) + i, cfg.render)
+    specs = [EnvSpec(cfg.task, cfg.distractors, int(cfg.seed) + i, cfg.render, cfg.boundary)
              for i in range(int(cfg.envs))]
     env = EnvPool(specs)
     try:
@@ -250,6 +250,7 @@ def finetune_config(cfg, source, given: list[str] = ()):
     cfg = OmegaConf.merge(cfg, {"agent": merged})
     OmegaConf.set_struct(cfg, False)
     cfg.distractors = cfg.distractors or source.distractors
+    cfg.boundary = cfg.boundary or source.get("boundary", "")
     # the pre-training run's fDA switch and ablation carry over (Fig. 6a's fDA runs)
     cfg.augment.finetune = bool(cfg.augment.finetune or source.augment.finetune)
     if cfg.ablation_name == "none":

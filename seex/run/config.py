@@ -67,6 +67,8 @@ class CommonConfig:
     seed: int = opt(0, "random seed (agent, replay sampling, environment episodes)")
     device: str = opt("auto", "torch device: auto | cpu | cuda | cuda:N")
     render: str = opt("paper", "MuJoCo render quality: paper (shadows, anti-aliasing) | fast")
+    boundary: str = opt("", "the toy tasks' walls: clip | reflect (empty: clip; in fine-tuning, "
+                            "the pre-training run's)")
     envs: int = opt(1, "environment workers: 1 = in this process; N > 1 = N processes that "
                        "step in parallel while the agent trains")
     preset_name: str = opt("paper", "name of the preset in use (set by preset=..., recorded)")

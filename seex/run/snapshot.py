@@ -54,7 +54,7 @@ class Snapshot:
         Raises:
             SeexError: an unknown task, or a task of another domain than the snapshot's.
         """
-        from seex.envs import check_task, domain_of, make_env
+        from seex.envs import check_task, domain_of, make_env, options_of
 
         task = task or self.config.task
         check_task(task)
@@ -62,7 +62,7 @@ class Snapshot:
             raise SeexError(f"{self.path} was trained on {self.config.task}; give a task of the "
                             f"{domain_of(self.config.task)} domain, not {task}")
         return make_env(task, distractors=distractors or self.config.distractors, seed=seed,
-                        render=render or self.config.render)
+                        render=render or self.config.render, **options_of(self.config))
 
     def agent(self, env, device: str = "auto"):
         """The snapshot's agent for ``env``, with every weight loaded, in eval mode."""

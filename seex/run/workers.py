@@ -33,12 +33,13 @@ class EnvSpec:
     distractors: str
     seed: int
     render: str
+    boundary: str = ""
 
     def build(self):
-        from seex.envs import make_env
+        from seex.envs import make_env, options_of
 
         return make_env(self.task, distractors=self.distractors, seed=self.seed,
-                        render=self.render)
+                        render=self.render, **options_of({"boundary": self.boundary}))
 
 
 def _worker(spec: EnvSpec, pipe) -> None:

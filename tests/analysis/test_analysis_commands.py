@@ -126,6 +126,37 @@ def test_coverage_command(pretrained, coverage):
         assert 1 / 400 <= result[side]["grid_coverage"] <= min(1.0, steps / 400)
 
 
+def test_coverage_replays_toy_explore_with_its_walls_beside_a_control(tmp_path):
+    """Two random-action toy_explore runs with reflecting walls (no update): the config records
+    the walls, the replay uses them (verified: a disc that starts by a wall bounces off it),
+    and ``control=`` measures the second run beside the first."""
+    runs = []
+    for seed in (0, 1):
+        run_dir = tmp_path / f"r{seed}"
+        assert main(["pretrain", "agent=plan2explore", "task=toy_explore", "distractors=none",
+                     "boundary=reflect", "preset=debug", "frames=200", "train.seed_frames=200",
+                     f"seed={seed}", "snapshots=[]", "logger.progress=false",
+                     "logger.tensorboard=false", f"run_dir={run_dir}"]) == 0
+        runs.append(run_dir)
+    out = tmp_path / "coverage.json"
+    assert main(["analyze", "coverage", f"run_dir={runs[0]}", f"control={runs[1]}",
+                 "episodes=0", "skip_seed=false", "k=5", f"out={out}"]) == 0
+    result = json.loads(out.read_text())
+    assert result["boundary"] == "reflect" and result["verified"] is True
+    assert len(result["replay_check"]) == 4  # two episodes of each run
+    for side in ("run", "control", "baseline"):
+        found = result[side]
+        assert 0 <= found["grid_entropy"] <= result["grid"]["entropy_max"]
+        assert 0 <= found["wall_share"] <= 1 and found["far_quarter"] in (0.0, 0.5, 1.0)
+        assert 0 <= found["saturated"] < 0.05  # uniform actions: 1 % beyond 0.99
+    compared = result["against_control"]
+    assert compared["saturated"]["difference"] == pytest.approx(
+        result["run"]["saturated"] - result["control"]["saturated"])
+    assert set(compared) == {"grid_coverage", "grid_entropy", "wall_share", "far_quarter",
+                             "saturated", "action_mean_abs", "knn_entropy"}
+    assert main(["analyze", "coverage", f"run_dir={runs[0]}", "control=/no/such/run"]) == 2
+
+
 @pytest.mark.parametrize("argv, named", [
     (["analyze", "uncertainty", "snapshots=[]"], "snapshots"),
     (["analyze", "uncertainty", "snapshots=[missing.pt]"], "does not exist"),

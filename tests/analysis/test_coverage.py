@@ -86,7 +86,41 @@ def test_grid_coverage_counts_the_cells_ever_visited():
         20)[:, None]}, bins=5, k=3, max_states=500, seed=0, grid=grid)
     assert (result["run"]["grid_coverage"], result["baseline"]["grid_coverage"]) == (1.0, 1 / 400)
     assert result["grid"] == {"dims": ["x", "y"], "low": [low, low], "high": [high, high],
-                              "cells": 20}
+                              "cells": 20, "wall": 1 / 64, "entropy_max": math.log(400)}
+
+
+def test_grid_entropy_wall_share_far_quarter_and_saturation_by_hand():
+    grid = coverage.GRIDS["toy"]
+    low, high = grid.low[0], grid.high[0]
+    cell = (high - low) / 20
+    mid = low + 10.5 * cell  # the centre of cell 10: the upper half
+    # episode 1: 2 states on the top-left wall, 2 in the middle of the far quarter
+    first = np.array([[low, low, 0, 0]] * 2 + [[mid, mid, 0, 0]] * 2)
+    # episode 2: 4 states in the near quarter, one touching the right wall (within 1 px)
+    second = np.array([[low + 5 * cell, low + 5 * cell, 0, 0]] * 3
+                      + [[low + 5 * cell, high - 0.5 / 64, 0, 0]])
+    assert grid.entropy(np.concatenate([first, second])) == pytest.approx(
+        -(2 * 0.25 * math.log(0.25) + 3 / 8 * math.log(3 / 8) + 1 / 8 * math.log(1 / 8)))
+    assert grid.entropy(first[:2]) == 0.0  # a body resting in one cell
+    assert grid.wall_share(np.concatenate([first, second])) == 3 / 8
+    assert grid.far_quarter([first, second], (True, True)) == 0.5
+    assert grid.far_quarter([first, second], (False, False)) == 1.0
+    assert coverage.GRIDS["walker"].wall_share(np.zeros((2, 24))) is None
+    run_actions = np.array([[1.0, 0.0], [-1.0, 0.5], [0.995, 0.2], [0.0, 0.0]])
+    control_actions = np.array([[1.0, 0.0], [0.2, 0.5]])
+    result = coverage.compare_coverage(
+        {"run": [first, second], "control": second + 1e-4 * np.arange(4)[:, None]},
+        bins=5, k=2, max_states=100, seed=0, grid=grid, far=(True, True),
+        actions={"run": run_actions, "control": control_actions})
+    run, control = result["run"], result["control"]
+    assert (run["grid_coverage"], run["wall_share"], run["far_quarter"]) == (4 / 400, 3 / 8, 0.5)
+    assert control["far_quarter"] is None  # no episodes given: not measured
+    assert run["saturated"] == 3 / 8 and control["saturated"] == 1 / 4
+    assert run["action_mean_abs"] == pytest.approx(3.695 / 8)
+    compared = coverage.against_control(run, control)
+    assert compared["saturated"] == {"run": 3 / 8, "control": 1 / 4, "difference": 1 / 8}
+    assert compared["grid_coverage"]["difference"] == pytest.approx(4 / 400 - 2 / 400)
+    assert "far_quarter" not in compared
 
 
 def test_walker_grid_reads_the_torso_height_and_angle():
@@ -146,3 +180,13 @@ def test_find_seed_looks_near_the_stored_index():
     images, _ = _recorded_episode(env, 5 * 1_000_003 + 12, 1)  # run seed 5, started 12th
     assert coverage.find_seed(env, 5, 10, images[0], window=2) == 5 * 1_000_003 + 12
     assert coverage.find_seed(env, 5, 10, images[0], window=1) == 5 * 1_000_003 + 10
+
+
+def test_toy_explore_separates_random_actions_from_an_explorer():
+    """30 episodes of random actions (the analysis's own baseline) visit at most 35 % of the
+    20 × 20 grid of toy_explore; a scripted explorer that heads for random targets, one after
+    the other, at least 90 % (the table of docs/environments.md: bench/toy_explore.py)."""
+    found = coverage.scripted_coverage("toy_explore", episodes=30)
+    randoms, explorer = found["random clip"], found["random targets"]
+    assert randoms["grid_coverage"] <= 0.35 and explorer["grid_coverage"] >= 0.9, found
+    assert randoms["far_quarter"] < 0.2 and explorer["far_quarter"] > 0.8

@@ -5,12 +5,13 @@ import numpy as np
 import pytest
 from dm_control.utils import rewards
 
-from seex.envs import TASKS, ActionError, make_env
+from seex.envs import ActionError, make_env
 from seex.envs.jaco import TARGETS
+from seex.envs.registry import URLB_TASKS
 from seex.envs.render import AGENT, BACKGROUND, SKY, STATIC, dilate
 from seex.envs.videos import VideoSource
 
-URLB = [task for task in TASKS if task != "toy_reach"]
+URLB = list(URLB_TASKS)
 ACTION_DIMS = {"walker": 6, "quadruped": 12, "jaco": 9}
 
 

@@ -17,12 +17,12 @@ from seex.envs import (
 
 
 def test_task_table():
-    assert len(TASKS) == 13 and len(set(TASKS)) == 13
+    assert len(TASKS) == 14 and len(set(TASKS)) == 14
     assert set(EXPERT_SCORES) == set(TASKS)
     assert EXPERT_SCORES["walker_flip"] == 799 and EXPERT_SCORES["jaco_reach_top_right"] == 223
     domains = [domain_of(task) for task in TASKS]
     assert {d: domains.count(d) for d in set(domains)} == {
-        "walker": 4, "quadruped": 4, "jaco": 4, "toy": 1}
+        "walker": 4, "quadruped": 4, "jaco": 4, "toy": 2}
 
 
 def test_unknown_task_lists_tasks():

@@ -1,4 +1,5 @@
-"""toy_reach: API, reward, expert score, exogeneity of background and look-alike, seeding."""
+"""toy_reach and toy_explore: API, reward, expert scores, exogeneity of background and
+look-alike, seeding, toy_explore's start, speed and walls."""
 
 import numpy as np
 import pytest
@@ -78,16 +79,25 @@ def test_actions_move_the_agent_and_are_clipped_to_canvas():
     assert np.allclose(info["state"][:2] * 64, 9.0) and info["agent_mask"].any()
 
 
-def test_expert_score_matches_scripted_controller():
-    """EXPERT_SCORES['toy_reach'] is the scripted controller's mean return (50 episodes)."""
-    env, returns = ToyReach(None, seed=0), []
-    for seed in range(50):
+def scripted_returns(env, speed: float, episodes: int = 50) -> list[float]:
+    """Returns of the scripted controller at ``speed`` on episodes seeded 0, 1, …"""
+    returns = []
+    for seed in range(episodes):
         _, info = env.reset(seed=seed)
         total, done = 0.0, False
         while not done:
-            _, reward, terminated, truncated, info = env.step(scripted_action(info["state"]))
+            _, reward, terminated, truncated, info = env.step(
+                scripted_action(info["state"], speed))
             total, done = total + reward, terminated or truncated
         returns.append(total)
+    return returns
+
+
+def test_expert_score_matches_scripted_controller():
+    """EXPERT_SCORES['toy_reach'] is the scripted controller's mean return (50 episodes)."""
+    from seex.envs.toy import SPEED
+
+    returns = scripted_returns(ToyReach(None, seed=0), SPEED)
     assert np.mean(returns) == pytest.approx(EXPERT_SCORES["toy_reach"], abs=0.5)
     actions = np.random.default_rng(0).uniform(-1, 1, (EPISODE_STEPS, 2)).astype(np.float32)
     _, _, random_rewards = rollout(ToyReach(None, seed=0), actions)
@@ -172,3 +182,66 @@ def test_random_walk_lookalike_moves_like_the_agent_and_ignores_the_actions():
     assert min(np.corrcoef(curve[:-1, i], curve[1:, i])[0, 1] for i in range(2)) > 0.9
     with pytest.raises(EnvConfigError, match="unknown look-alike path 'spiral'.*'random'"):
         make_env("toy_reach", distractors="none", seed=0, lookalike="spiral")
+
+
+# ------------------------------------------------------------------------------ toy_explore
+def test_toy_explore_starts_in_the_corner_and_moves_two_pixels():
+    from seex.envs.toy import EXPLORE_SPEED, JITTER, RADIUS
+
+    env = make_env("toy_explore", distractors="none", seed=0)
+    starts = np.array([env.reset(seed=s)[1]["state"][:2] * 64 for s in range(20)])
+    assert np.all(starts >= RADIUS) and np.all(starts <= RADIUS + JITTER)
+    assert len({tuple(s) for s in starts}) == 20  # jittered
+    _, info = env.reset(seed=0)
+    before = info["state"][:2] * 64
+    _, _, _, _, info = env.step(np.array([1.0, 0.5], np.float32))
+    np.testing.assert_allclose(info["state"][:2] * 64 - before, [EXPLORE_SPEED, 1.0], atol=1e-4)
+    flags = [env.step(np.zeros(2, np.float32))[3] for _ in range(EPISODE_STEPS - 1)]
+    assert flags[-1] and not any(flags[:-1])
+
+
+def test_toy_explore_walls_clip_by_default_and_reflect_as_an_option():
+    from seex.envs.errors import EnvConfigError
+    from seex.envs.toy import POSITION_RANGE
+
+    low = POSITION_RANGE[0]
+    left = np.array([-1.0, -1.0], np.float32)
+    for boundary, expected in (("clip", low), ("reflect", None)):
+        env = make_env("toy_explore", distractors="none", seed=0, boundary=boundary)
+        _, info = env.reset(seed=0)
+        path = [info["state"][:2] * 64]
+        for _ in range(6):
+            path.append(env.step(left)[4]["state"][:2] * 64)
+        path = np.array(path)
+        assert np.all(path >= low - 1e-4)
+        if expected is not None:  # clipped: stuck on the wall
+            np.testing.assert_allclose(path[-4:], low, atol=1e-4)
+        else:  # reflected: the overshoot comes back, the disc bounces between low and low + 2
+            assert np.all(path[-4:] <= low + 2 + 1e-4) and np.ptp(path[-4:, 0]) > 0.5
+            # at the wall, pushing into it moves the disc away: x' = 2 low - (x - 2)
+            x = path[-2, 0]
+            assert path[-1, 0] == pytest.approx(2 * low - (x - 2) if x - 2 < low else x - 2,
+                                                abs=1e-4)
+    with pytest.raises(EnvConfigError, match="unknown boundary 'bounce'; valid: 'clip', 'reflect'"):
+        make_env("toy_explore", distractors="none", seed=0, boundary="bounce")
+    with pytest.raises(EnvConfigError, match="toy tasks only"):
+        make_env("walker_stand", distractors="none", seed=0, boundary="reflect")
+
+
+def test_toy_explore_expert_score_matches_its_scripted_controller():
+    """EXPERT_SCORES['toy_explore'] is the scripted controller's mean return at 2 px/step."""
+    from seex.envs.toy import EXPLORE_SPEED, ToyExplore
+
+    returns = scripted_returns(ToyExplore(None, seed=0), EXPLORE_SPEED)
+    assert np.mean(returns) == pytest.approx(EXPERT_SCORES["toy_explore"], abs=0.5)
+
+
+def test_toy_explore_keeps_the_scene_of_toy_reach():
+    """Same renderer: look-alike, videos, goal ring, masks and state."""
+    env = make_env("toy_explore", distractors="driving", seed=0, lookalike="random")
+    obs, info = env.reset(seed=1)
+    assert obs["image"].shape == (64, 64, 3) and info["state"].shape == (4,)
+    assert info["agent_mask"].sum() == 253 and info["distractor_mask"].any()
+    from gymnasium.utils.env_checker import check_env
+
+    check_env(make_env("toy_explore", distractors="none", seed=0), skip_render_check=True)

@@ -1,15 +1,24 @@
-"""How the exploring actors behave at the CPU study's ``toy_reach`` sizes (a benchmark, not a test).
+"""How the exploring actors behave at the CPU study's toy sizes (a benchmark, not a test).
 
-Each job is one real ``seex pretrain`` (4000 frames: 1000 random seed frames, then one update
-every 10 frames, 300 updates; ``small`` preset; video distractors; one torch thread), run in its
+Each job is one real ``seex pretrain`` (1000 random seed frames, then one update every 10
+frames, ``--updates`` updates, 300 by default: 4000 frames; ``small`` preset; ``--task``,
+``toy_reach`` by default; ``--distractors``, video by default; one torch thread), run in its
 own process, ``--workers`` at a time (2 on a 2-core machine). For every run it reports, over the
 actions collected after the seed frames, the share of action components with ``|a| > 0.99``
 and the mean ``|a|`` (the training loop's ``pretrain/action/*`` windows), the actor's σ and
 ``|μ|`` in imagination at the end (``pretrain/actor/*``), and the coverage of the visited
 positions against as many episodes of uniform random actions (``seex analyze coverage``: the
-20 × 20 grid's visited share and the kNN entropy). ``--check`` exits 1 unless every run meets the
-exploration criteria: at most 25 % of the actions saturated and a grid coverage at least the
-random actions'.
+20 × 20 grid's visited share, the entropy of its visit counts, the share of steps at a wall,
+the share of episodes reaching the far corner's quarter, and the kNN entropy).
+
+``--control`` adds, for every seex agent and variant, its null control: the same run with
+``agent.intrinsic.scale=0`` (variant ``<name>-null``), whose coverage is then measured beside
+the run's (``seex analyze coverage control=``). ``--check`` exits 1 unless every run beats both
+random actions and its null control (where there is one) by at least :data:`MARGIN` grid
+coverage (the sanity stage's criterion; the null controls are not judged).
+
+A job whose run directory holds a finished run of the same job is not run again (it is only
+measured), so a grid of jobs can be run a few at a time with the same ``--root``.
 
 For SeeX runs it also records each branch's KL and the mask's mean along the run;
 ``--table FILE --branches`` prints, per run, the final values and whether the endo branch has
@@ -29,6 +38,8 @@ replay, batches, schedule and analysis. The reference's heads are rebuilt at see
     python bench/explore.py --agents seex plan2explore --seeds 0 1 2 --check
     python bench/explore.py --agents plan2explore --seeds 0 1 2 --reference ../mastering-urlb
     python bench/explore.py --agents seex --seeds 0 --variant v3:agent.behavior.critic_init=zero
+    python bench/explore.py --task toy_explore --distractors none --updates 1000 \
+        --agents plan2explore --seeds 0 --control --check
 
 Writes ``--out`` (default ``bench/results/explore.json``) with the machine, every run's numbers
 and its curves; the runs stay in ``--root``.
@@ -56,24 +67,26 @@ GRID = Path(__file__).resolve().parents[1] / "seex" / "configs" / "grid" / "cpu_
 UPDATES = 300
 
 
-def study_options(grid: Path = GRID, updates: int = UPDATES) -> list[str]:
-    """The ``seex pretrain`` options of the study's ``toy_reach`` runs (from ``grid``), run to
-    ``updates`` updates."""
+def study_options(grid: Path = GRID, updates: int = UPDATES, task: str = "") -> list[str]:
+    """The ``seex pretrain`` options of the study's toy runs (from ``grid``), run to
+    ``updates`` updates, on ``task`` (empty: the grid's)."""
     import yaml
 
     spec = yaml.safe_load(grid.read_text())
     extra = {o.partition("=")[0]: o for o in spec["extra"]}
     seed_frames = int(extra["train.seed_frames"].partition("=")[2])
     every = int(extra["train.train_every"].partition("=")[2])
-    return [f"task={spec['tasks'][0]}", f"preset={spec['preset']}",
+    return [f"task={task or spec['tasks'][0]}", f"preset={spec['preset']}",
             f"frames={seed_frames + updates * every}", "snapshots=[]", extra["train.seed_frames"],
             extra["train.train_every"], "train.log_every=250", "train.checkpoint_every=0",
             "train.media_every=0", "logger.progress=false", "logger.tensorboard=false"]
 
 
 STUDY = study_options()
-#: Largest share of saturated action components, and the least grid coverage / random's.
-MAX_SATURATED = 0.25
+#: The least grid coverage by which an explorer beats random actions and its null control.
+MARGIN = 0.15
+#: The null control's override (variant ``<name>-null``).
+NULL = "agent.intrinsic.scale=0"
 BEHAVIOUR = ("pretrain/action/saturated", "pretrain/action/mean_abs", "pretrain/actor/std",
              "pretrain/actor/mean_abs", "pretrain/actor/saturated")
 #: Which branch holds the content (SeeX): each branch's KL (nats; the free nats, 1, bound the
@@ -181,14 +194,21 @@ def run_job(job: dict) -> None:
         commands.build_agent = build  # built after the run seeds torch with its seed
     options = {o.partition("=")[0]: o for o in [
         f"agent={job['agent']}", f"seed={job['seed']}", f"distractors={job['distractors']}",
-        *STUDY, *job["overrides"], f"run_dir={job['run_dir']}"]}  # a variant's value wins
+        *job["study"], *job["overrides"], f"run_dir={job['run_dir']}"]}  # a variant's value wins
     code = main(["pretrain", *options.values()])
     raise SystemExit(code)
 
 
 # --------------------------------------------------------------------------- the analysis
-def summarise(run_dir: Path) -> dict[str, Any]:
-    """A finished run's behaviour (the windows after the seed frames) and coverage."""
+#: The coverage measures of a row (``seex analyze coverage``'s names → the row's), each beside
+#: random actions' (``<name>_random``) and the null control's (``<name>_control``).
+MEASURES = {"grid_coverage": "grid", "knn_entropy": "knn", "grid_entropy": "grid_entropy",
+            "wall_share": "wall_share", "far_quarter": "far_quarter"}
+
+
+def summarise(run_dir: Path, control: Path | None = None) -> dict[str, Any]:
+    """A finished run's behaviour (the windows after the seed frames) and coverage, beside
+    random actions' and, with ``control``, its null control's."""
     from seex.analysis.coverage import run_coverage
     from seex.jsonio import read_jsonl
 
@@ -197,16 +217,21 @@ def summarise(run_dir: Path) -> dict[str, Any]:
               for key in (*BEHAVIOUR, *BRANCHES)}
     collected = [v for _, v in curves["pretrain/action/saturated"]]
     magnitude = [v for _, v in curves["pretrain/action/mean_abs"]]
-    coverage = run_coverage(run_dir, episodes=0)
-    run, base = coverage["run"], coverage["baseline"]
+    coverage = run_coverage(run_dir, episodes=0, control=control)
     last = {key.removeprefix("pretrain/"): values[-1][1] for key, values in curves.items()
             if values and key.startswith(("pretrain/actor/", "pretrain/wm/"))}
-    return {"saturated": sum(collected) / max(len(collected), 1),
-            "mean_abs": sum(magnitude) / max(len(magnitude), 1),
-            "final": last, "grid": run.get("grid_coverage"),
-            "grid_random": base.get("grid_coverage"), "knn": run["knn_entropy"],
-            "knn_random": base["knn_entropy"], "verified": coverage["verified"],
-            "curves": curves}
+    row = {"saturated": sum(collected) / max(len(collected), 1),
+           "mean_abs": sum(magnitude) / max(len(magnitude), 1),
+           "final": last, "verified": coverage["verified"], "curves": curves,
+           "control_dir": str(control) if control is not None else None}
+    sides = {"": "run", "_random": "baseline", "_control": "control"}
+    for suffix, side in sides.items():
+        for name, key in MEASURES.items():
+            if side in coverage:
+                row[key + suffix] = coverage[side].get(name)
+    if control is not None:
+        row["saturated_control"] = coverage["control"]["saturated"]
+    return row
 
 
 def probe(run_dir: Path, starts: int = 16, seed: int = 0) -> dict[str, float]:
@@ -255,8 +280,11 @@ def constant(action, feat):
 
 
 def passes(row: dict) -> bool:
-    """The exploration criteria (module docstring)."""
-    return row["saturated"] <= MAX_SATURATED and row["grid"] >= row["grid_random"]
+    """The sanity stage's criterion (module docstring): at least :data:`MARGIN` more grid
+    coverage than random actions and than the null control, where the row has one."""
+    beats_random = row["grid"] - row["grid_random"] >= MARGIN
+    control = row.get("grid_control")
+    return beats_random and (control is None or row["grid"] - control >= MARGIN)
 
 
 # ---------------------------------------------------------------------------------- main
@@ -270,6 +298,10 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--no-default", action="store_true")
     parser.add_argument("--reference", type=Path, help="a checkout of mazpie/mastering-urlb")
     parser.add_argument("--distractors", default="driving")
+    parser.add_argument("--task", default="", help="the toy task (default: the study's)")
+    parser.add_argument("--updates", type=int, default=UPDATES, help="updates of every run")
+    parser.add_argument("--control", action="store_true",
+                        help=f"also run each seex agent's null control ({NULL})")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--root", type=Path, default=Path("/tmp/seex-explore"))
     parser.add_argument("--out", type=Path, default=HERE / "results" / "explore.json")
@@ -278,37 +310,57 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
                         help="print the markdown table of finished results and exit")
     parser.add_argument("--branches", action="store_true",
                         help="with --table: each SeeX run's branch KLs and mask mean instead")
+    parser.add_argument("--coverage", action="store_true",
+                        help="with --table: the coverage measures beside the null control's "
+                        "and random actions', and the criterion, instead")
     parser.add_argument("--job", help=argparse.SUPPRESS)
     return parser.parse_args(argv)
 
 
 def jobs_of(args: argparse.Namespace) -> list[dict]:
+    """Every job of the command line: each variant of each agent (and its null control with
+    ``--control``; the reference with the first variant), each seed."""
     variants = [] if args.no_default else [("default", [])]
     for text in args.variant:
         name, _, overrides = text.partition(":")
         variants.append((name, [o for o in overrides.split(",") if o]))
+    study = study_options(updates=args.updates, task=args.task)
+    task = study[0].partition("=")[2]
     jobs = []
-    for name, overrides in variants:
-        implementations = [(agent, "seex") for agent in args.agents]
-        if args.reference is not None and (name == "default" or args.no_default):
-            implementations.append(("plan2explore", "reference"))
-        for agent, impl in implementations:
+    for number, (name, overrides) in enumerate(variants):
+        implementations = [(agent, "seex", name, overrides) for agent in args.agents]
+        if args.control:
+            implementations += [(agent, "seex", f"{name}-null", [*overrides, NULL])
+                                for agent in args.agents]
+        if args.reference is not None and number == 0:
+            implementations.append(("plan2explore", "reference", name, overrides))
+        for agent, impl, variant, options in implementations:
             for seed in args.seeds:
                 label = agent if impl == "seex" else "reference:plan2explore"
-                run_dir = args.root / f"{label.replace(':', '_')}-{name}-{args.distractors}-{seed}"
-                jobs.append({"agent": agent, "impl": impl, "variant": name, "label": label,
-                             "overrides": overrides, "seed": seed, "run_dir": str(run_dir),
-                             "distractors": args.distractors,
+                run_dir = args.root / (f"{label.replace(':', '_')}-{variant}-{args.distractors}-"
+                                       f"{seed}" + ("" if task == "toy_reach" else f"-{task}")
+                                       + ("" if args.updates == UPDATES else f"-u{args.updates}"))
+                jobs.append({"agent": agent, "impl": impl, "variant": variant, "label": label,
+                             "overrides": options, "seed": seed, "run_dir": str(run_dir),
+                             "distractors": args.distractors, "study": study,
                              "reference": str(args.reference) if args.reference else None})
+    for job in jobs:  # each run's null control: the same agent, variant and seed, scale 0
+        control = [other["run_dir"] for other in jobs if other["impl"] == "seex"
+                   and other["variant"] == f"{job['variant']}-null"
+                   and other["seed"] == job["seed"]
+                   and other["agent"] == ("plan2explore" if job["impl"] == "reference"
+                                          else job["agent"])]
+        job["control"] = control[0] if control else None
     return jobs
 
 
-def launch(job: dict) -> dict:
+def launch(job: dict) -> float:
     """Run ``job`` in a child process (one thread) unless the same job finished its run
-    already (``bench_job.json`` in the run directory: the job and its wall time); then
-    summarise."""
+    already (``bench_job.json`` in the run directory: the job and its wall time); returns its
+    wall time."""
     run_dir = Path(job["run_dir"])
     record = run_dir / "bench_job.json"
+    job = {k: v for k, v in job.items() if k != "control"}  # the run does not depend on it
     if (run_dir / "done.json").is_file():
         done = json.loads(record.read_text()) if record.is_file() else {}
         if done.get("job") != job:
@@ -328,10 +380,17 @@ def launch(job: dict) -> dict:
                              f"({code}): see {log}")
         seconds = round(time.perf_counter() - start, 1)
         record.write_text(json.dumps({"job": job, "seconds": seconds}))
+    return seconds
+
+
+def measure(job: dict, seconds: float) -> dict:
+    """The row of a finished job: its behaviour, coverage (beside its null control's) and, for
+    seex's disagreement agents, the disagreement probe."""
+    control = Path(job["control"]) if job.get("control") else None
     row = {**{k: job[k] for k in ("label", "variant", "seed", "overrides", "run_dir")},
-           "seconds": seconds, **summarise(run_dir)}
+           "seconds": seconds, **summarise(Path(job["run_dir"]), control)}
     if job["impl"] == "seex" and job["agent"] in ("seex", "plan2explore"):
-        row["disagreement"] = probe(run_dir)
+        row["disagreement"] = probe(Path(job["run_dir"]))
     return row
 
 
@@ -350,6 +409,34 @@ def markdown(rows: list[dict]) -> str:
             f"{row['mean_abs']:.2f} | {final.get('actor/std', float('nan')):.2f} | "
             f"{final.get('actor/mean_abs', float('nan')):.2f} | {row['grid']:.3f} | "
             f"{row['grid_random']:.3f} | {row['knn']:.2f} | {row['knn_random']:.2f} | {ratios} |")
+    return "\n".join(lines)
+
+
+def coverage_markdown(rows: list[dict]) -> str:
+    """One line per run (``--table --coverage``): its grid coverage beside its null control's
+    and random actions', the margins the criterion reads, then each of the other coverage
+    measures as run / null control / random, the saturated share as run / null control, the
+    run's minutes and the verdict."""
+    def three(row: dict, key: str, digits: int = 2) -> str:
+        values = [row.get(key), row.get(f"{key}_control"), row.get(f"{key}_random")]
+        return " / ".join("—" if v is None else f"{v:.{digits}f}" for v in values)
+
+    lines = ["| run | seed | grid | null control's | random's | − null | − random | far quarter "
+             "| grid entropy | wall share | saturated | minutes | ≥ 0.15 over both |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for row in sorted(rows, key=lambda r: (r["variant"], r["label"], r["seed"])):
+        control = row.get("grid_control")
+        null = "—" if control is None else f"{control:.3f}"
+        less_null = "—" if control is None else f"{row['grid'] - control:+.3f}"
+        saturated = f"{row['saturated']:.2f}" + (
+            "" if row.get("saturated_control") is None else f" / {row['saturated_control']:.2f}")
+        judged = ("control" if row["variant"].endswith("-null")
+                  else "yes" if passes(row) else "no")
+        lines.append(
+            f"| {row['label']} {row['variant']} | {row['seed']} | {row['grid']:.3f} | {null} | "
+            f"{row['grid_random']:.3f} | {less_null} | {row['grid'] - row['grid_random']:+.3f} | "
+            f"{three(row, 'far_quarter')} | {three(row, 'grid_entropy')} | "
+            f"{three(row, 'wall_share')} | {saturated} | {row['seconds'] / 60:.1f} | {judged} |")
     return "\n".join(lines)
 
 
@@ -377,14 +464,17 @@ def main(argv: list[str] | None = None) -> int:
         run_job(json.loads(args.job))
     if args.table:
         rows = [row for path in args.table for row in json.loads(path.read_text())["runs"]]
-        print(branch_markdown(rows) if args.branches else markdown(rows))
+        table = (branch_markdown if args.branches else coverage_markdown if args.coverage
+                 else markdown)
+        print(table(rows))
         return 0
     sys.path.insert(0, str(HERE))
     from timing import machine
 
     jobs = jobs_of(args)
     with ThreadPoolExecutor(max_workers=args.workers) as pool:
-        rows = list(pool.map(launch, jobs))
+        seconds = list(pool.map(launch, jobs))
+    rows = [measure(job, took) for job, took in zip(jobs, seconds, strict=True)]
     print(f"{'run':34} {'seed':>4} {'sat.':>5} {'|a|':>5} {'σ':>5} {'|μ|':>5} "
           f"{'grid':>5} {'rand.':>5} {'kNN':>6} {'rand.':>6}")
     for row in rows:
@@ -394,7 +484,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{final.get('actor/std', float('nan')):5.2f} "
               f"{final.get('actor/mean_abs', float('nan')):5.2f} {row['grid']:5.3f} "
               f"{row['grid_random']:5.3f} {row['knn']:6.2f} {row['knn_random']:6.2f}"
-              f"{'' if passes(row) else '  (fails)'}")
+              f"{verdict(row)}")
     print("raw disagreement in imagination, relative to uniform random actions':")
     for row in rows:
         if "disagreement" in row:
@@ -404,10 +494,19 @@ def main(argv: list[str] | None = None) -> int:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps({"machine": {**machine(), "torch_threads": 1,
                                                 "workers": args.workers},
-                                    "study": STUDY, "distractors": args.distractors,
-                                    "max_saturated": MAX_SATURATED, "runs": rows}, indent=1))
+                                    "study": jobs[0]["study"] if jobs else STUDY,
+                                    "distractors": args.distractors, "margin": MARGIN,
+                                    "runs": rows}, indent=1))
     print(f"wrote {args.out}")
-    return 1 if args.check and not all(passes(row) for row in rows) else 0
+    judged = [row for row in rows if not row["variant"].endswith("-null")]
+    return 1 if args.check and not all(passes(row) for row in judged) else 0
+
+
+def verdict(row: dict) -> str:
+    """What the printed line says of the criterion (the null controls are not judged)."""
+    if row["variant"].endswith("-null"):
+        return "  (null control)"
+    return "" if passes(row) else "  (fails)"
 
 
 if __name__ == "__main__":

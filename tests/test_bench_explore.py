@@ -1,6 +1,6 @@
-"""bench/explore.py and bench/curves.py at a tiny size: one real pre-training per variant, its
-behaviour, coverage and disagreement probe in the JSON, the exploration criteria; the curve's
-mask and coverage at each snapshot."""
+"""bench/explore.py and bench/curves.py at a tiny size: one real pre-training per variant and
+its null control, their behaviour, coverage and disagreement probe in the JSON, the sanity
+stage's criterion; the curve's mask and coverage at each snapshot."""
 
 import json
 from pathlib import Path
@@ -13,29 +13,49 @@ TINY = ("preset=debug,frames=400,train.seed_frames=200,train.train_every=20,"
 
 def test_explore_runs_a_variant_and_reports_behaviour_coverage_and_disagreement(tmp_path):
     data = run_bench("explore.py", tmp_path / "explore.json", "--agents", "plan2explore",
-                     "--seeds", "0", "--no-default",
-                     "--variant", f"zc:{TINY},agent.behavior.critic_init=zero",
+                     "--seeds", "0", "--no-default", "--task", "toy_explore", "--control",
+                     "--variant", f"zc:{TINY},agent.behavior.critic_init=zero,boundary=reflect",
                      "--root", str(tmp_path / "runs"), "--workers", "1")
     rows = {row["variant"]: row for row in data["runs"]}
-    assert set(rows) == {"zc"}
+    assert set(rows) == {"zc", "zc-null"}
+    assert rows["zc-null"]["overrides"][-1] == "agent.intrinsic.scale=0"
+    assert rows["zc"]["control_dir"] == rows["zc-null"]["run_dir"]
+    assert rows["zc-null"]["control_dir"] is None and "grid_control" not in rows["zc-null"]
+    assert 0.0 < rows["zc"]["grid_control"] <= 1.0
+    assert "task=toy_explore" in data["study"]
     for row in rows.values():
+        config = (Path(row["run_dir"]) / "config.yaml").read_text()
+        assert "task: toy_explore" in config and "boundary: reflect" in config
+        assert 0.0 <= row["far_quarter"] <= 1.0 and 0.0 <= row["wall_share"] <= 1.0
+        assert 0.0 <= row["grid_entropy"] <= 6.0 and 0.0 <= row["grid_entropy_random"] <= 6.0
         assert 0.0 <= row["saturated"] <= 1.0 and 0.0 < row["mean_abs"] <= 1.0
         assert 0.0 < row["grid"] <= 1.0 and 0.0 < row["grid_random"] <= 1.0
         assert finite(row["knn"]) and finite(row["knn_random"]) and row["verified"]
         assert set(row["disagreement"]) == {"c=0.0", "c=0.5", "c=1.0", "uniform", "actor"}
         assert all(value > 0 for value in row["disagreement"].values())
         assert [frame for frame, _ in row["curves"]["pretrain/action/saturated"]] == [300, 400]
-    assert rows["zc"]["overrides"][-1] == "agent.behavior.critic_init=zero"
+    assert rows["zc"]["overrides"][-1] == "boundary=reflect"
     for row in rows.values():  # the variant's value replaces the study's (frames=4000 there)
         assert json.loads((Path(row["run_dir"]) / "done.json").read_text())["frames"] == 400
 
 
-def test_the_exploration_criteria():
+def test_the_sanity_criterion_needs_0_15_over_random_and_the_null_control():
     explore = bench_module("explore")
-    row = {"saturated": 0.25, "grid": 0.30, "grid_random": 0.30}
+    row = {"grid": 0.50, "grid_random": 0.35, "grid_control": 0.35}
     assert explore.passes(row)
-    assert not explore.passes({**row, "saturated": 0.26})
-    assert not explore.passes({**row, "grid": 0.29})
+    assert not explore.passes({**row, "grid_random": 0.36})
+    assert not explore.passes({**row, "grid_control": 0.36})
+    assert explore.passes({"grid": 0.50, "grid_random": 0.35})  # no control: random alone
+    table = explore.coverage_markdown([
+        {**row, "label": "plan2explore", "variant": "default", "seed": 0, "seconds": 600,
+         "far_quarter": 0.5, "far_quarter_control": 0.1, "far_quarter_random": 0.0,
+         "saturated": 0.4, "saturated_control": 0.3},
+        {"grid": 0.35, "grid_random": 0.3, "label": "plan2explore", "variant": "default-null",
+         "seed": 0, "seconds": 540, "saturated": 0.3}]).splitlines()
+    assert table[2] == ("| plan2explore default | 0 | 0.500 | 0.350 | 0.350 | +0.150 | +0.150 | "
+                        "0.50 / 0.10 / 0.00 | — / — / — | — / — / — | 0.40 / 0.30 | 10.0 | yes |")
+    assert table[3].endswith("| — | 0.300 | — | +0.050 | — / — / — | — / — / — | — / — / — "
+                             "| 0.30 | 9.0 | control |")
 
 
 def test_the_branch_table_marks_a_collapsed_endo_branch():

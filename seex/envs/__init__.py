@@ -1,4 +1,5 @@
-"""Environments: the 12 URLB pixel tasks with video distractors, and ``toy_reach``.
+"""Environments: the 12 URLB pixel tasks with video distractors, and the toy tasks
+``toy_reach`` and ``toy_explore``.
 
 Importing this package is cheap: MuJoCo and dm_control are imported only when a DMC or Jaco
 environment is built (:func:`make_env`). It registers every task with gymnasium as
@@ -20,7 +21,7 @@ from seex.envs.errors import (
     UnknownTaskError,
     VideoSourceError,
 )
-from seex.envs.factory import RENDER_MODES, make_env
+from seex.envs.factory import RENDER_MODES, make_env, options_of
 from seex.envs.gl import gl_backend
 from seex.envs.gymnasium_ids import env_id, register_ids
 from seex.envs.registry import EXPERT_SCORES, PRIMAL_TASKS, TASKS, check_task, domain_of
@@ -43,4 +44,5 @@ __all__ = [
     "env_id",
     "gl_backend",
     "make_env",
+    "options_of",
 ]

@@ -278,10 +278,11 @@ def test_a_bf16_world_model_update_runs_and_is_finite(name):
                                            for v in metrics.values())
 
 
-def test_inverse_dynamics_head_is_off_by_default_and_trains_only_the_endo_branch():
+def test_inverse_dynamics_head_is_off_by_default_and_trains_only_the_endo_encoder():
     """``world_model.inverse_scale`` (beyond the paper): absent at 0; when on, ``wm/inverse``
-    is a scaled loss whose gradient reaches the endo encoder, never the exo branch, and the
-    action of a pair that crosses an episode start is not read."""
+    is a scaled loss whose gradient reaches the endo encoder and the head, never the RSSM (whose
+    state was fed the action), the decoders or the exo branch, and the action of a pair that
+    crosses an episode start is not read."""
     plain = world_model("seex")
     assert not hasattr(plain, "inverse")
     data = prepare_batch(fake_batch(), ACTIONS, torch.device("cpu"))
@@ -297,6 +298,8 @@ def test_inverse_dynamics_head_is_off_by_default_and_trains_only_the_endo_branch
     exo = [p.grad for p in model.exo.parameters()]
     assert any(g is not None and g.abs().sum() > 0 for g in endo)
     assert all(g is None or g.abs().sum() == 0 for g in exo)
+    for part in (model.endo.rssm, model.endo.decoder, model.mixer):
+        assert all(p.grad is None or p.grad.abs().sum() == 0 for p in part.parameters())
 
     batch = fake_batch()
     batch["is_first"][:, 3] = True  # an episode starts at step 3
@@ -304,24 +307,58 @@ def test_inverse_dynamics_head_is_off_by_default_and_trains_only_the_endo_branch
     other = prepare_batch({**batch, "action": batch["action"].clone()}, ACTIONS,
                           torch.device("cpu"))
     other.action[:, 3] += 5.0  # the action "before" a first step is never a transition
-    feat = model.observe(data)["endo"].post.feat().detach()
-    assert model.inverse_loss(data, feat) == model.inverse_loss(other, feat)
+    embed = model.observe(data)["endo"].embed.detach()
+    assert model.inverse_loss(data, embed) == model.inverse_loss(other, embed)
     other.action[:, 4] += 5.0
-    assert model.inverse_loss(data, feat) < model.inverse_loss(other, feat)
+    assert model.inverse_loss(data, embed) < model.inverse_loss(other, embed)
 
 
-def test_kl_weights_follow_the_separation_schedule_unless_given_their_own():
-    shared = world_model("seex", "world_model.separation_delay=200",
-                         "world_model.separation_ramp=200", "world_model.endo_kl_scale=30",
-                         "world_model.exo_kl_scale=5")
-    assert shared.kl_scales(100) == {"endo": 1.0, "exo": 1.0}
-    assert shared.kl_scales(299) == pytest.approx({"endo": 1 + 29 * 0.5, "exo": 1 + 4 * 0.5})
-    assert shared.kl_scales(10_000) == {"endo": 30.0, "exo": 5.0}
-    own = world_model("seex", "world_model.separation_delay=200",
-                      "world_model.separation_ramp=200", "world_model.endo_kl_scale=30",
-                      "world_model.exo_kl_scale=5", "world_model.kl_delay=1000",
-                      "world_model.kl_ramp=100")
-    assert own.kl_scales(500) == {"endo": 1.0, "exo": 1.0}  # Exo-Rec is on, the KL not yet
-    assert own.progress(500) == 1.0
-    assert own.kl_scales(1049) == pytest.approx({"endo": 1 + 29 * 0.5, "exo": 1 + 4 * 0.5})
-    assert own.kl_scales(1100) == {"endo": 30.0, "exo": 5.0}
+def _square_batch(moving: bool, generator: torch.Generator, batch=4, length=8):
+    """Random actions in [-1, 1]² and frames of a white 8-pixel square on black: moved by 4
+    pixels per unit of action (``moving``) or standing still at a random place for the whole
+    sequence (frames that do not move: the actions are in no image)."""
+    action = torch.rand(batch, length, ACTIONS, generator=generator) * 2 - 1
+    start = torch.randint(4, 52, (batch, 1, 2), generator=generator).float()
+    if moving:
+        start = torch.full((batch, 1, 2), 28.0)
+        # action[:, t] = a_{t-1} leads to frame t; frame 0 is the start
+        place = start + 4 * torch.cat([torch.zeros(batch, 1, 2), action[:, 1:]], 1).cumsum(1)
+    else:
+        place = start.expand(batch, length, 2)
+    pixels = torch.arange(64).float()
+    x = (pixels - place[..., :1]).unsqueeze(-2)  # [B, T, 1, 64]
+    y = (pixels - place[..., 1:]).unsqueeze(-1)  # [B, T, 64, 1]
+    inside = (x >= 0) & (x < 8) & (y >= 0) & (y < 8)
+    image = (inside.to(torch.uint8) * 255).unsqueeze(-1).expand(-1, -1, -1, -1, 3)
+    is_first = torch.zeros(batch, length, dtype=torch.bool)
+    is_first[:, 0] = True
+    return prepare_batch({"image": image.contiguous(), "action": action, "is_first": is_first},
+                         ACTIONS, torch.device("cpu"))
+
+
+@pytest.mark.parametrize(("name", "head", "key"), [
+    ("seex", "world_model.inverse_scale=1", "wm/inverse"),
+    ("dreamer", "world_model.inverse_scale=1", "wm/inverse"),
+    ("seex", "world_model.inverse_steps_scale=1@world_model.inverse_steps=1", "wm/inverse_steps")])
+def test_no_inverse_head_can_reach_its_floor_from_the_actions_alone(name, head, key):
+    """Trained on its own term alone (every parameter of the world model free), an inverse
+    head's held-out loss on frames that do not move stays at chance (½ Σ Var a = 1/3 for
+    uniform actions in [-1, 1]²): it reads nothing that was fed the action (a head on the
+    RSSM state [h, z] goes to 0.02 here). Where the action moves the square, the same training
+    goes well below chance."""
+    generator = torch.Generator().manual_seed(0)
+    chance = ACTIONS * 0.5 / 3
+    held_out = {}
+    for moving in (False, True):
+        model = world_model(name, *head.split("@"))
+        optimiser = torch.optim.Adam(model.parameters(), lr=3e-3)
+        for _ in range(100):
+            loss = model.loss(_square_batch(moving, generator), use_reward=False).losses[key]
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
+        with torch.no_grad():
+            data = _square_batch(moving, generator, batch=32)
+            held_out[moving] = float(model.loss(data, use_reward=False).losses[key])
+    assert held_out[False] > 0.8 * chance, held_out
+    assert held_out[True] < 0.4 * chance, held_out

@@ -43,8 +43,9 @@ class WorldModel(nn.Module, abc.ABC):
         self.endo = endo
         self.reward = MLP(endo.feat_size, 1, config.reward_layers, config.reward_units)
         if config.inverse_scale > 0:  # an extension, off by default (not in the paper)
-            self.inverse = MLP(2 * endo.feat_size, endo.rssm.action_size, config.reward_layers,
-                               config.reward_units)
+            # it reads the endo encoder's embeddings, never the RSSM state: h_t was fed a_{t-1}
+            self.inverse = MLP(2 * endo.encoder.outputs, endo.rssm.action_size,
+                               config.reward_layers, config.reward_units)
 
     def branch(self, name: str) -> Branch:
         """The branch called ``name`` (``"endo"`` or ``"exo"``)."""
@@ -84,7 +85,7 @@ class WorldModel(nn.Module, abc.ABC):
             losses["wm/reward"] = 0.5 * (predicted.float() - data.reward).square().mean()
             scales["wm/reward"] = self.config.reward_scale
         if self.config.inverse_scale > 0:
-            losses["wm/inverse"] = self.inverse_loss(data, observed["endo"].post.feat())
+            losses["wm/inverse"] = self.inverse_loss(data, observed["endo"].embed)
             scales["wm/inverse"] = self.config.inverse_scale
         if set(losses) != set(scales):
             raise RuntimeError(f"loss keys {sorted(losses)} differ from scales {sorted(scales)}")
@@ -103,13 +104,16 @@ class WorldModel(nn.Module, abc.ABC):
         inverse term)."""
         return {}, {}, {}
 
-    def inverse_loss(self, data: Batch, feat: Tensor) -> Tensor:
-        """``wm/inverse``: ``½ ‖â_{t-1} - a_{t-1}‖²`` with ``â_{t-1} = I([s⁺_{t-1}, s⁺_t])``,
-        averaged over the transitions inside episodes (a pair whose second step starts an
-        episode has no action). Its gradient reaches the endogenous posterior: s⁺ must hold
-        whatever the actions changed between two frames. Under ``zero_actions`` the target is
-        zero."""
-        pairs = torch.cat([feat[:, :-1], feat[:, 1:]], -1)
+    def inverse_loss(self, data: Batch, embed: Tensor) -> Tensor:
+        """``wm/inverse``: ``½ ‖â_{t-1} - a_{t-1}‖²`` with ``â_{t-1} = I([e⁺_{t-1}, e⁺_t])`` on
+        the endogenous encoder's embeddings ``e⁺ = E⁺(o)`` ``[B, T, E]``, averaged over the
+        transitions inside episodes (a pair whose second step starts an episode has no
+        action). It reads the embeddings, never the posterior features ``[h, z]``: ``h_t`` is
+        computed from ``a_{t-1}``, so a head on it could read the action without looking at
+        the images (and ``z_t``'s posterior reads ``h_t`` too). Its gradient reaches the endo
+        encoder and the head only: E⁺ must hold whatever the actions changed between two
+        frames. Under ``zero_actions`` the target is zero."""
+        pairs = torch.cat([embed[:, :-1], embed[:, 1:]], -1)
         predicted = self.inverse(pairs).float()
         inside = (~data.is_first[:, 1:]).float()
         action = self.seen_actions(data)[:, 1:]

@@ -55,7 +55,8 @@ class WorldModelConfig:
     image_scale: float = opt(1.0, "weight of the (mixed) image reconstruction loss")
     inverse_scale: float = opt(
         0.0, "beyond the paper: weight of an inverse-dynamics head that predicts a_{t-1} from "
-        "[s+_{t-1}, s+_t] (wm/inverse; it pulls what the actions move into s+); 0 = off, as in "
+        "the endo encoder's embeddings [e+_{t-1}, e+_t] (wm/inverse; trains the endo encoder and "
+        "the head only, never reads the RSSM state, which was fed the action); 0 = off, as in "
         "the paper")
     inverse_steps_scale: float = opt(
         0.0, "beyond the paper, SeeX only: weight of a multi-step inverse head g(e+_t+k - "

@@ -16,10 +16,11 @@ windows (0 when they do not vary).
 
 What it is for: it only speeds up the grounding of ``E⁺`` in the actions, which the
 contingency and open-loop separation variants (``docs/separation.md``) rely on; it makes no
-split by itself. Unlike the one-step inverse head (``world_model.inverse_scale``, ``wm/inverse``,
-on the posterior features ``[s⁺_{t-1}, s⁺_t]``) it reads the encoder's embedding, so its
-gradient reaches only the endogenous encoder and g: not the RSSMs, the decoders, the mask or
-the exogenous branch (``tests/test_inverse_steps.py``). All ``Σ_k (T - k)`` windows of a
+split by itself. Like the one-step inverse head (``world_model.inverse_scale``, ``wm/inverse``,
+on ``[e⁺_{t-1}, e⁺_t]``) it reads the encoder's embedding, never the RSSM state (``h_t`` was fed
+``a_{t-1}``), so its gradient reaches only the endogenous encoder and g: not the RSSMs, the
+decoders, the mask or the exogenous branch (``tests/test_inverse_steps.py``), and it cannot
+reach its floor on frames that do not move (``tests/test_world_model.py``). All ``Σ_k (T - k)`` windows of a
 batch go through g in one call.
 """
 

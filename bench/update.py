@@ -225,9 +225,11 @@ def phases(agent) -> list[tuple[object, str, str]]:
 
 
 @contextlib.contextmanager
-def instrumented(agent, watch: Stopwatch):
-    """While inside, ``agent``'s phases (and its intrinsic reward's labelling) are timed."""
-    targets = phases(agent)
+def instrumented(agent, watch, targets: list[tuple[object, str, str]] | None = None):
+    """While inside, ``agent``'s phases (and its intrinsic reward's labelling) are timed by
+    ``watch`` (anything with :meth:`Stopwatch.timed`); ``targets``: other ``(owner, method,
+    phase)`` to time instead of :func:`phases`."""
+    targets = phases(agent) if targets is None else targets
     for owner, attribute, name in targets:
         object.__setattr__(owner, attribute, watch.timed(name, getattr(owner, attribute)))
     try:

@@ -1,0 +1,183 @@
+"""How an update's cost grows with its work: update time and FLOPs against one factor at a time,
+with the fitted exponent of each (a benchmark, not a test).
+
+From a preset's agent config (the base), each factor is varied alone over ``--multipliers`` of
+its base value (rounded to whole numbers): ``batch`` (``batch_size``, B), ``length``
+(``batch_length``, T), ``horizon`` (``behavior.horizon``, H) and ``heads``
+(``intrinsic.heads``, K). At each point the agent is built afresh, one update is counted
+(``bench/roofline.py``'s ``FlopCounterMode`` pass, also the warm-up) and ``--repeats`` are
+timed (median; ``bench/roofline.py``'s stages). The exponent of a factor is the slope of
+log(time) on log(value), least squares over its points (``time ∝ value^exponent``), and the same
+for the FLOPs and for each stage's time. The image size is not a factor: the encoder and the
+decoder are built for 64 × 64 images (``seex/nets/conv.py``).
+
+    python bench/scaling.py --preset small --agent seex --threads 2 --repeats 2
+    python bench/scaling.py --preset debug --factors batch heads --multipliers 1 2 --plot ''
+
+Writes ``bench/results/scaling.json`` (``{"machine", "points": {FACTOR: [{"value", "ms",
+"gflop", "stages_ms"}]}, "exponents": {FACTOR: {"time", "flops", "stages"}}}``) and the plot
+``--plot`` (a PNG; ``''``: none).
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import json
+import statistics
+from pathlib import Path
+
+import numpy as np
+import roofline
+import torch
+import update
+from timing import machine
+
+from seex.agent import load_agent_config
+
+#: factor: (config key, what it is)
+FACTORS = {"batch": ("batch_size", "batch size B"), "length": ("batch_length", "sequence length T"),
+           "horizon": ("behavior.horizon", "imagination horizon H"),
+           "heads": ("intrinsic.heads", "disagreement heads K")}
+
+
+def parse(argv: list[str] | None = None) -> argparse.Namespace:
+    """Command-line options."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--preset", default="small", help="the base's agent preset")
+    parser.add_argument("--agent", default="seex", help="agent (bench/update.py's spec)")
+    parser.add_argument("--factors", nargs="+", default=list(FACTORS), choices=list(FACTORS),
+                        help="factors varied, each alone")
+    parser.add_argument("--multipliers", nargs="+", type=float, default=[0.5, 1, 2, 4],
+                        help="each factor's values, as multiples of its base value")
+    parser.add_argument("--device", default="cpu", help="torch device")
+    parser.add_argument("--precision", default="fp32", help="agent precision")
+    parser.add_argument("--repeats", type=int, default=2, help="timed updates per point")
+    parser.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+    parser.add_argument("--out", default="bench/results/scaling.json", help="JSON output")
+    parser.add_argument("--plot", default="docs/img/scaling.png", help="PNG ('': none)")
+    parser.add_argument("overrides", nargs="*", help="config overrides key=value of the base")
+    args = parser.parse_args(argv)
+    if args.repeats < 1 or min(args.multipliers) <= 0:
+        parser.error("--repeats and --multipliers must be positive")
+    return args
+
+
+def base_value(config, factor: str) -> int:
+    """The factor's value in ``config`` (an agent config)."""
+    value = config
+    for part in FACTORS[factor][0].split("."):
+        value = getattr(value, part)
+    return value
+
+
+def values(args: argparse.Namespace, config, factor: str) -> list[int]:
+    """The factor's points: its base value times each multiplier, whole and distinct."""
+    base = base_value(config, factor)
+    points = sorted({max(1, round(base * m)) for m in args.multipliers})
+    if len(points) < 2:
+        raise SystemExit(f"scaling: {factor} takes one value only ({points}): give "
+                         f"--multipliers that differ")
+    return points
+
+
+def point(args: argparse.Namespace, factor: str, value: int) -> dict:
+    """Update time (median, by stage) and FLOPs with ``factor`` at ``value``."""
+    spec = f"{args.agent}@{FACTORS[factor][0]}={value}"
+    agent, batch, reward, *_ = update.build(args.preset, spec, args)
+    flops, _ = roofline.count_update(agent, batch, reward)  # also the warm-up
+    runs = [roofline.time_update(agent, batch, reward) for _ in range(args.repeats)]
+    del agent, batch
+    gc.collect()
+    stages = {name: statistics.median(run[name] for run in runs) for name in roofline.STAGES}
+    return {"value": value, "ms": statistics.median(run["total"] for run in runs),
+            "gflop": sum(sum(f.values()) for f in flops.values()) / 1e9, "stages_ms": stages,
+            "stages_gflop": {name: sum(f.values()) / 1e9 for name, f in flops.items()}}
+
+
+def exponent(xs: list[float], ys: list[float]) -> float | None:
+    """Least-squares slope of log(y) on log(x); ``None`` where a y is not positive."""
+    if min(ys) <= 0:
+        return None
+    return float(np.polyfit(np.log(xs), np.log(ys), 1)[0])
+
+
+def exponents(points: list[dict]) -> dict:
+    """Time's, FLOPs' and each stage's time's exponent over one factor's points."""
+    xs = [p["value"] for p in points]
+    return {"time": exponent(xs, [p["ms"] for p in points]),
+            "flops": exponent(xs, [p["gflop"] for p in points]),
+            "stages": {name: exponent(xs, [p["stages_ms"][name] for p in points])
+                       for name in roofline.STAGES}}
+
+
+def plot(data: dict, path: Path) -> None:
+    """Time and FLOPs over their base value against each factor over its base, log-log."""
+    import matplotlib
+    import matplotlib.ticker
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axes = plt.subplots(1, 2, figsize=(10, 4.2), sharex=True)
+    for factor, points in data["points"].items():
+        base = next(p for p in points if p["value"] == data["base"][factor])
+        xs = [p["value"] / base["value"] for p in points]
+        for axis, key in zip(axes, ("ms", "gflop"), strict=True):
+            slope = data["exponents"][factor]["time" if key == "ms" else "flops"]
+            axis.plot(xs, [p[key] / base[key] for p in points], "o-",
+                      label=f"{FACTORS[factor][1]} ({slope:.2f})")
+    ratios = sorted({p["value"] / data["base"][f] for f, ps in data["points"].items()
+                     for p in ps})
+    for axis, title in zip(axes, ("update time", "FLOPs"), strict=True):
+        axis.plot(ratios, ratios, "k:", label="proportional (1.00)")
+        axis.set(xscale="log", yscale="log", title=f"{title} / base (exponent)",
+                 xlabel="factor / base value")
+        axis.set_xticks(ratios, [f"{r:g}" for r in ratios])
+        axis.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        axis.yaxis.set_major_locator(matplotlib.ticker.LogLocator(base=2))
+        axis.yaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:g}"))
+        axis.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        axis.legend(fontsize=8)
+    where = data["machine"]
+    figure.suptitle(f"{data['agent']} update, {data['preset']} base, {data['precision']}, "
+                    f"{where['cpu']}, {where['torch_threads']} threads", fontsize=9)
+    figure.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+
+
+def main(argv: list[str] | None = None) -> dict:
+    """Measure every factor's points, print the exponents, write the JSON and the plot."""
+    args = parse(argv)
+    args.overrides = [f"precision={args.precision}", *args.overrides]
+    torch.set_num_threads(args.threads)
+    config = load_agent_config(args.preset, update.parse_spec(args.agent)[0], "walker",
+                               args.overrides)
+    grid = {factor: values(args, config, factor) for factor in args.factors}  # before work
+    data = {"machine": machine(args.device), "agent": args.agent, "preset": args.preset,
+            "precision": args.precision, "repeats": args.repeats, "points": {},
+            "base": {}, "exponents": {}}
+    point(args, args.factors[0], base_value(config, args.factors[0]))  # the process warms up
+    print(f"{'factor':<9}{'value':>7}{'ms':>9}{'GFLOP':>9}")
+    for factor, points in grid.items():
+        base = base_value(config, factor)
+        data["base"][factor] = base if base in points else points[0]
+        data["points"][factor] = []
+        for value in points:
+            row = point(args, factor, value)
+            data["points"][factor].append(row)
+            print(f"{factor:<9}{value:>7}{row['ms']:>9.0f}{row['gflop']:>9.2f}", flush=True)
+        data["exponents"][factor] = exponents(data["points"][factor])
+        slopes = data["exponents"][factor]
+        print(f"{factor:<9}exponent: time {slopes['time']:.2f}, FLOPs {slopes['flops']:.2f}")
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(data, indent=1) + "\n")
+    if args.plot:
+        plot(data, Path(args.plot))
+    return data
+
+
+if __name__ == "__main__":
+    main()

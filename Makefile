@@ -79,13 +79,20 @@ bench: setup
 	$(BIN)/python bench/decoder.py --threads $(BENCH_THREADS)
 	$(BIN)/python bench/disagreement.py --threads $(BENCH_THREADS)
 	$(BIN)/python bench/heads.py --threads $(BENCH_THREADS)
+	$(BIN)/python bench/roofline.py --preset small --agents dreamer plan2explore seex --threads 2 \
+	  --repeats 3 --out bench/results/roofline_small_fp32.json
+	$(BIN)/python bench/roofline.py --preset paper --agents dreamer plan2explore seex --threads 2 \
+	  --repeats 1 --op-repeats 1 --out bench/results/roofline_paper_fp32.json
+	$(BIN)/python bench/scaling.py --preset small --agent seex --threads 2 --repeats 2 \
+	  --out bench/results/scaling_small_fp32.json --plot docs/img/scaling.png
 	@if [ -n "$(REFERENCE)" ]; then $(BIN)/python bench/update.py --presets paper \
 	  --agents plan2explore seex --reference $(REFERENCE) --threads 2 --repeats 1 --warmup 1 \
 	  --no-peak --out bench/results/update_paper_reference.json; \
 	else echo "REFERENCE=<a checkout of mazpie/mastering-urlb> also times the reference's update"; fi
 
 # On a machine with a CUDA GPU (a few minutes): the paper preset's update of SeeX, Dreamer and
-# Plan2Explore in bf16 and a short SeeX pre-training with environment workers; writes
+# Plan2Explore in bf16, a short SeeX pre-training with environment workers, and the roofline of
+# the update (the card's name, its measured bf16 and fp32 peaks, each stage's efficiency); writes
 # bench/results/gpu_<card>.json. Target: a SeeX paper update <= 100 ms on an H100-class card.
 bench-gpu: setup
 	$(BIN)/python bench/gpu.py

@@ -1,6 +1,6 @@
-"""The ``paper`` preset's update and a short pre-training on a GPU (``make bench-gpu``; not a test).
+"""The ``paper`` update, its roofline and a short pre-training on a GPU (``make bench-gpu``).
 
-Two parts, each measured by another benchmark's own code:
+Three parts (not a test), each measured by another benchmark's own code:
 
 1. ``bench/update.py`` at ``--preset`` (``paper``) for SeeX, Dreamer and Plan2Explore in
    ``--precision`` (``auto``: bf16 on a card that computes it natively) on ``--device``: ms
@@ -10,17 +10,20 @@ Two parts, each measured by another benchmark's own code:
    environment worker processes (collection overlaps the updates): frames/s, updates/s and the
    shares of time spent acting, stepping the environments and updating. The first quarter of
    ``--frames`` are seed frames; with ``E`` workers the first walker episodes end at ``E × 1000``
-   frames, and updates start only then.
+   frames, and updates start only then;
+3. ``bench/roofline.py`` for the same agents, preset and precision: the card's measured peaks
+   (a ``--square`` matrix product in fp32 and bf16, the bandwidth, one tiny op's time), each
+   stage's FLOPs, time, peak at its own shapes and efficiency (``--no-roofline`` skips it).
 
 Writes ``bench/results/gpu_<card>.json`` (``--out`` to choose): ``device_name`` (CUDA:
-``torch.cuda.get_device_name``), ``update`` and ``pipeline`` (the two benchmarks' JSON),
+``torch.cuda.get_device_name``), ``update``, ``pipeline`` and ``roofline`` (the benchmarks' JSON),
 ``target`` (a SeeX ``paper`` update of at most 100 ms on an H100-class card; ``met`` is only
 judged at ``--preset paper`` on CUDA), ``pretrain_2m_hours`` (2M frames at the measured
 frames/s, and the updates of 2M frames alone at the measured ms per update) and ``seconds``.
 
     .venv/bin/python bench/gpu.py                                   # make bench-gpu
     .venv/bin/python bench/gpu.py --device cpu --preset debug --task toy_reach --frames 400 \\
-        --log-every 100 --render fast --repeats 1 --warmup 1 --threads 1   # the CPU path
+        --log-every 100 --render fast --repeats 1 --warmup 1 --threads 1 --square 256  # CPU
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ import time
 from pathlib import Path
 
 import pipeline
+import roofline
 import torch
 import update
 from timing import machine
@@ -65,6 +69,10 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--envs", type=int, default=2, help="environment worker processes")
     parser.add_argument("--render", default="paper", help="render quality: paper | fast")
     parser.add_argument("--log-every", type=int, default=500, help="frames between perf lines")
+    parser.add_argument("--roofline", action=argparse.BooleanOptionalAction, default=True,
+                        help="part 3: the roofline of the agents' update (bench/roofline.py)")
+    parser.add_argument("--square", type=int, default=8192, help="side of the roofline's "
+                        "square matrix product (the card's peak)")
     parser.add_argument("--out", default="", help="JSON output (default: "
                         "bench/results/gpu_<card>.json)")
     parser.add_argument("overrides", nargs="*", help="agent config overrides key=value of the "
@@ -105,6 +113,17 @@ def time_pretraining(args: argparse.Namespace, folder: Path) -> dict:
                           "--out", str(folder / "pipeline.json")])
 
 
+def time_roofline(args: argparse.Namespace, folder: Path) -> dict | None:
+    """Part 3: bench/roofline.py's JSON for the agents at the preset (``None``: skipped)."""
+    if not args.roofline:
+        return None
+    return roofline.main(["--preset", args.preset, "--agents", *args.agents,
+                          "--device", args.device, "--precision", args.precision,
+                          "--repeats", str(args.repeats), "--square", str(args.square),
+                          "--threads", str(args.threads), "--out", str(folder / "roofline.json"),
+                          *args.overrides])
+
+
 def summary(args: argparse.Namespace, updates: dict, pretraining: dict) -> dict:
     """The target and the 2M-frame projections from the two parts."""
     seex_ms = updates["results"][args.preset]["seex"]["ms_per_update"] \
@@ -135,12 +154,15 @@ def main(argv: list[str] | None = None) -> dict:
         print(f"== {name}: seex pretrain, {args.frames} frames, {args.envs} environment workers",
               flush=True)
         pretraining = time_pretraining(args, Path(tmp))
-    seconds["pipeline"] = time.perf_counter() - start - seconds["update"]
+        seconds["pipeline"] = time.perf_counter() - start - seconds["update"]
+        print(f"== {name}: roofline of the {args.preset} update", flush=True)
+        roof = time_roofline(args, Path(tmp))
+    seconds["roofline"] = time.perf_counter() - start - seconds["update"] - seconds["pipeline"]
     seconds["total"] = time.perf_counter() - start
     data = {"device_name": name, "device": args.device, "machine": machine(args.device),
             "torch": torch.__version__,
             "args": vars(args), **summary(args, updates, pretraining), "seconds": seconds,
-            "update": updates, "pipeline": pretraining}
+            "update": updates, "pipeline": pretraining, "roofline": roof}
     target, hours = data["target"], data["pretrain_2m_hours"]
     verdict = {True: "met", False: "not met", None: "not judged (paper preset on CUDA only)"}
     if target["seex_ms"] is not None:

@@ -89,7 +89,8 @@ def test_gpu_bench_cpu_path_times_the_updates_and_a_pretraining_with_workers(tmp
     data = run_bench("gpu.py", tmp_path / "gpu.json", "--device", "cpu", "--preset", "debug",
                      "--task", "toy_reach", "--frames", "400", "--log-every", "100",
                      "--render", "fast", "--repeats", "1", "--warmup", "1", "--threads", "1",
-                     "--no-peak", timeout=300)  # the peaks: the update benchmark's own test
+                     "--no-peak", "--square", "128", timeout=300)  # the peaks: the update
+    # benchmark's own test
     assert data["device_name"] and data["device"] == "cpu"
     rows = data["update"]["results"]["debug"]
     assert set(rows) == {"seex", "dreamer", "plan2explore"}
@@ -109,7 +110,13 @@ def test_gpu_bench_cpu_path_times_the_updates_and_a_pretraining_with_workers(tmp
     assert target["seex_ms"] == rows["seex"]["ms_per_update"]
     assert data["pretrain_2m_hours"]["at_measured_fps"] == pytest.approx(
         2e6 / run["fps"] / 3600)
-    assert all(positive(data["seconds"][k]) for k in ("update", "pipeline", "total"))
+    assert all(positive(data["seconds"][k]) for k in ("update", "pipeline", "roofline", "total"))
+    lines = data["roofline"]  # the roofline of the same agents, with the device's peaks
+    assert lines["device_name"] and positive(lines["peaks"]["square_bf16_gflops"])
+    assert set(lines["results"]["debug"]) == set(rows)
+    for spec, row in lines["results"]["debug"].items():
+        assert row["precision"] == rows[spec]["precision"], spec
+        assert positive(row["update"]["gflop"]) and positive(row["update"]["efficiency"]), spec
 
 
 def test_gpu_bench_refuses_cuda_without_a_gpu(tmp_path, monkeypatch):

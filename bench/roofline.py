@@ -27,7 +27,8 @@ Three measurements per agent:
    to the counter's in every stage.
 2. **Time** — ``--repeats`` updates without counting, median milliseconds per stage.
 3. **Peaks** — every signature replayed alone on random tensors of the same shapes, strides and
-   dtype (``timing.best_ms``): the stage's ``peak`` is its FLOPs over the time its counted ops
+   dtype (``timing.best_ms``, after each timed update: the machine's drift hits both alike;
+   median over the repeats): the stage's ``peak`` is its FLOPs over the time its counted ops
    take alone (split into its matrix products, ``gemm``, and convolutions, ``conv``); and the
    machine's: a large square matrix product in fp32 and bf16 (``--square``), the bandwidth of
    an element-wise add of large tensors, and the time of one tiny op (dispatch).
@@ -100,8 +101,9 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--precision", default="fp32",
                         help="agent precision: fp32 (default), auto, bf16 (fp16: CUDA)")
     parser.add_argument("--repeats", type=int, default=2, help="timed updates (median)")
-    parser.add_argument("--op-repeats", type=int, default=2,
-                        help="timed blocks of each op replayed alone (fastest)")
+    parser.add_argument("--op-repeats", type=int, default=1,
+                        help="timed blocks of each op replayed alone after each timed update "
+                             "(fastest)")
     parser.add_argument("--square", type=int, default=4096,
                         help="side of the square matrix product of the machine's peak")
     parser.add_argument("--threads", type=int, default=2, help="torch CPU threads")
@@ -315,15 +317,15 @@ def machine_peaks(args: argparse.Namespace) -> dict[str, float]:
     return peaks
 
 
-def op_times(recorder: Recorder, cache: dict, repeats: int, device: str) -> None:
-    """Into ``cache``: each signature's milliseconds replayed alone (``timing.best_ms``)."""
+def op_times(recorder: Recorder, repeats: int, device: str) -> dict[tuple, float]:
+    """Each signature's milliseconds replayed alone (``timing.best_ms``)."""
+    times = {}
     for key, (func, args, kwargs, _) in recorder.ops.items():
-        if key in cache:
-            continue
         call = functools.partial(func, *materialise(args), **dict(materialise(kwargs)))
         with torch.no_grad():
-            cache[key] = best_ms(call, repeats, device)
+            times[key] = best_ms(call, repeats, device)
         del call
+    return times
 
 
 # ------------------------------------------------------------------------------ results
@@ -370,18 +372,21 @@ def gflops(flops: float, ms: float) -> float | None:
     return flops / ms / 1e6 if ms > 0 else None
 
 
-def measure(preset: str, spec_: str, args: argparse.Namespace, cache: dict,
-            peaks: dict) -> dict:
+def measure(preset: str, spec_: str, args: argparse.Namespace, peaks: dict) -> dict:
     """The roofline of one agent at one preset (see the module docstring)."""
     agent, batch, reward, config, overrides = update.build(preset, spec_, args)
     checks = hand_check(agent)
     flops, recorder = count_update(agent, batch, reward)  # also the warm-up
-    runs = [time_update(agent, batch, reward) for _ in range(args.repeats)]
+    runs, alone = [], collections.defaultdict(list)
+    for _ in range(args.repeats):  # the update and its ops alone in turn: the machine's
+        runs.append(time_update(agent, batch, reward))  # drift hits both alike
+        for key, value in op_times(recorder, args.op_repeats, args.device).items():
+            alone[key].append(value)
     ms = {key: statistics.median(run[key] for run in runs) for key in runs[0]}
+    cache = {key: statistics.median(values) for key, values in alone.items()}
     precision = agent.precision
     del agent, batch
     gc.collect()
-    op_times(recorder, cache, args.op_repeats, args.device)
     stages = {name: stage_row(flops[name], recorder.counted[name], recorder, name, ms[name],
                               cache, peaks, precision) for name in STAGES}
     every = sum((recorder.counted[name] for name in STAGES), collections.Counter())
@@ -432,16 +437,15 @@ def main(argv: list[str] | None = None) -> dict:
           f"{peaks['square_fp32_gflops']:.0f} GFLOP/s fp32, {peaks['square_bf16_gflops']:.0f} "
           f"bf16; add {peaks['bandwidth_gbs']:.1f} GB/s; tiny op {peaks['tiny_op_us']:.1f} us",
           flush=True)
-    cache: dict = {}
+    data = {"machine": where, "device_name": name, "peaks": peaks, "args": vars(args),
+            "results": results}
+    out.parent.mkdir(parents=True, exist_ok=True)
     for preset in args.preset:
         rows = results.setdefault(preset, {})
         for spec_ in args.agents:
-            rows[spec_] = measure(preset, spec_, args, cache, peaks)
+            rows[spec_] = measure(preset, spec_, args, peaks)
             show(preset, spec_, rows[spec_])
-    data = {"machine": where, "device_name": name, "peaks": peaks,
-            "args": {k: v for k, v in vars(args).items()}, "results": results}
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(data, indent=1, default=str) + "\n")
+            out.write_text(json.dumps(data, indent=1) + "\n")  # each agent's row kept
     return data
 
 

@@ -81,9 +81,11 @@ bench: setup
 	$(BIN)/python bench/heads.py --threads $(BENCH_THREADS)
 	$(BIN)/python bench/roofline.py --preset small --agents dreamer plan2explore seex --threads 2 \
 	  --repeats 3 --out bench/results/roofline_small_fp32.json
+	$(BIN)/python bench/roofline.py --preset small --agents dreamer plan2explore seex --threads 2 \
+	  --repeats 3 --precision bf16 --out bench/results/roofline_small_bf16.json
 	$(BIN)/python bench/roofline.py --preset paper --agents dreamer plan2explore seex --threads 2 \
-	  --repeats 1 --op-repeats 1 --out bench/results/roofline_paper_fp32.json
-	$(BIN)/python bench/scaling.py --preset small --agent seex --threads 2 --repeats 2 \
+	  --repeats 2 --out bench/results/roofline_paper_fp32.json
+	$(BIN)/python bench/scaling.py --preset small --agent seex --threads 2 --repeats 3 \
 	  --out bench/results/scaling_small_fp32.json --plot docs/img/scaling.png
 	@if [ -n "$(REFERENCE)" ]; then $(BIN)/python bench/update.py --presets paper \
 	  --agents plan2explore seex --reference $(REFERENCE) --threads 2 --repeats 1 --warmup 1 \

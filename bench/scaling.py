@@ -132,11 +132,10 @@ def plot(data: dict, path: Path) -> None:
         axis.plot(ratios, ratios, "k:", label="proportional (1.00)")
         axis.set(xscale="log", yscale="log", title=f"{title} / base (exponent)",
                  xlabel="factor / base value")
-        axis.set_xticks(ratios, [f"{r:g}" for r in ratios])
-        axis.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
-        axis.yaxis.set_major_locator(matplotlib.ticker.LogLocator(base=2))
-        axis.yaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:g}"))
-        axis.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        for scale in (axis.xaxis, axis.yaxis):  # ticks at powers of 2
+            scale.set_major_locator(matplotlib.ticker.LogLocator(base=2))
+            scale.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:g}"))
+            scale.set_minor_formatter(matplotlib.ticker.NullFormatter())
         axis.legend(fontsize=8)
     where = data["machine"]
     figure.suptitle(f"{data['agent']} update, {data['preset']} base, {data['precision']}, "

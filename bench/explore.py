@@ -229,6 +229,7 @@ def summarise(run_dir: Path, control: Path | None = None) -> dict[str, Any]:
         for name, key in MEASURES.items():
             if side in coverage:
                 row[key + suffix] = coverage[side].get(name)
+    row["saturated_replayed"] = coverage["run"]["saturated"]  # the measured episodes' actions
     if control is not None:
         row["saturated_control"] = coverage["control"]["saturated"]
     return row
@@ -343,7 +344,8 @@ def jobs_of(args: argparse.Namespace) -> list[dict]:
                 jobs.append({"agent": agent, "impl": impl, "variant": variant, "label": label,
                              "overrides": options, "seed": seed, "run_dir": str(run_dir),
                              "distractors": args.distractors, "study": study,
-                             "reference": str(args.reference) if args.reference else None})
+                             "reference": str(args.reference) if impl == "reference"
+                             else None})  # a seex run's job is the same with or without it
     for job in jobs:  # each run's null control: the same agent, variant and seed, scale 0
         control = [other["run_dir"] for other in jobs if other["impl"] == "seex"
                    and other["variant"] == f"{job['variant']}-null"
@@ -415,8 +417,8 @@ def markdown(rows: list[dict]) -> str:
 def coverage_markdown(rows: list[dict]) -> str:
     """One line per run (``--table --coverage``): its grid coverage beside its null control's
     and random actions', the margins the criterion reads, then each of the other coverage
-    measures as run / null control / random, the saturated share as run / null control, the
-    run's minutes and the verdict."""
+    measures as run / null control / random, the saturated share of the measured episodes'
+    actions as run / null control, the run's minutes and the verdict."""
     def three(row: dict, key: str, digits: int = 2) -> str:
         values = [row.get(key), row.get(f"{key}_control"), row.get(f"{key}_random")]
         return " / ".join("—" if v is None else f"{v:.{digits}f}" for v in values)
@@ -428,7 +430,7 @@ def coverage_markdown(rows: list[dict]) -> str:
         control = row.get("grid_control")
         null = "—" if control is None else f"{control:.3f}"
         less_null = "—" if control is None else f"{row['grid'] - control:+.3f}"
-        saturated = f"{row['saturated']:.2f}" + (
+        saturated = f"{row.get('saturated_replayed', row['saturated']):.2f}" + (
             "" if row.get("saturated_control") is None else f" / {row['saturated_control']:.2f}")
         judged = ("control" if row["variant"].endswith("-null")
                   else "yes" if passes(row) else "no")

@@ -237,6 +237,7 @@ def finetune_config(cfg, source, given: list[str] = ()):
     from omegaconf import OmegaConf
 
     from seex.agent import AgentConfig
+    from seex.envs import options_of
 
     keys = [key for key in _keys(given) if key.startswith("agent.")]
     options = OmegaConf.from_dotlist([])
@@ -250,7 +251,7 @@ def finetune_config(cfg, source, given: list[str] = ()):
     cfg = OmegaConf.merge(cfg, {"agent": merged})
     OmegaConf.set_struct(cfg, False)
     cfg.distractors = cfg.distractors or source.distractors
-    cfg.boundary = cfg.boundary or source.get("boundary", "")
+    cfg.boundary = cfg.boundary or options_of(source).get("boundary", "")
     # the pre-training run's fDA switch and ablation carry over (Fig. 6a's fDA runs)
     cfg.augment.finetune = bool(cfg.augment.finetune or source.augment.finetune)
     if cfg.ablation_name == "none":

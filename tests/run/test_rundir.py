@@ -83,3 +83,21 @@ def test_fine_tuning_an_older_snapshot_keeps_its_behaviour_unless_told_otherwise
     cfg.agent.behavior.actor_dist = "trunc_normal"
     merged = finetune_config(cfg, source, ["agent.behavior.actor_dist=trunc_normal"])
     assert merged.agent.behavior.actor_dist == "trunc_normal"
+
+
+def test_fine_tuning_takes_the_walls_of_the_pre_training_run_unless_given():
+    from seex.run.commands import finetune_config
+
+    def given(**options):
+        cfg = OmegaConf.create(_schema("finetune"))
+        cfg.snapshot, cfg.task = "/x/run/snapshots/snapshot_100.pt", "toy_explore"
+        for key, value in options.items():
+            cfg[key] = value
+        return cfg
+
+    source = OmegaConf.create({**_schema(), "boundary": "reflect", "frame": 100,
+                               "task": "toy_explore"})
+    assert finetune_config(given(), source).boundary == "reflect"
+    assert finetune_config(given(boundary="clip"), source).boundary == "clip"
+    del source["boundary"]  # a run made before the option: the default walls
+    assert finetune_config(given(), source).boundary == ""

@@ -20,8 +20,8 @@ split by itself. Like the one-step inverse head (``world_model.inverse_scale``, 
 on ``[e⁺_{t-1}, e⁺_t]``) it reads the encoder's embedding, never the RSSM state (``h_t`` was fed
 ``a_{t-1}``), so its gradient reaches only the endogenous encoder and g: not the RSSMs, the
 decoders, the mask or the exogenous branch (``tests/test_inverse_steps.py``), and it cannot
-reach its floor on frames that do not move (``tests/test_world_model.py``). All ``Σ_k (T - k)`` windows of a
-batch go through g in one call.
+reach its floor on frames that do not move (``tests/test_world_model.py``). All
+``Σ_k (T - k)`` windows of a batch go through g in one call.
 """
 
 from __future__ import annotations

@@ -34,7 +34,8 @@ Three measurements per agent:
    an element-wise add of large tensors, and the time of one tiny op (dispatch).
 
 Per stage: ``gflops`` achieved (FLOPs / time), ``efficiency`` = FLOPs / (time × peak), i.e. the
-share of the stage's time its counted ops take at their own speed alone, and
+share of the stage's time its counted ops take at their own speed alone (the five that take
+longest alone: ``top_counted``), and
 ``square_efficiency`` against the square product's peak; ``unexplained_ms`` = time − counted
 ops alone, with two lower bounds of what it is made of: the other ops' bytes at the measured
 bandwidth (``elementwise_ms``) and their number of calls at the tiny op's time
@@ -334,10 +335,15 @@ def stage_row(flops: dict[str, int], counted: collections.Counter, recorder: Rec
     """One stage's (or the update's) roofline from its FLOPs, signatures and time."""
     alone = {"gemm": 0.0, "conv": 0.0}
     work = {"gemm": 0, "conv": 0}
+    slowest = []
     for key, n in counted.items():
         kind = "conv" if "conv" in key[0] else "gemm"
         alone[kind] += n * cache[key]
         work[kind] += n * recorder.ops[key][3]
+        shapes = [list(a.shape) for a in key[1] if isinstance(a, Spec)]
+        slowest.append({"op": key[0], "shapes": shapes, "calls": n, "alone_ms": n * cache[key],
+                        "gflops": gflops(recorder.ops[key][3], cache[key])})
+    slowest.sort(key=lambda op: -op["alone_ms"])
     total, alone_ms = sum(flops.values()), sum(alone.values())
     square = peaks["square_bf16_gflops" if precision == "bf16" else "square_fp32_gflops"]
     other = recorder_other(recorder, stage)
@@ -354,7 +360,8 @@ def stage_row(flops: dict[str, int], counted: collections.Counter, recorder: Rec
         "other_gb": other_bytes / 1e9, "elementwise_ms": other_bytes / peaks["bandwidth_gbs"] / 1e6,
         "ops": calls, "dispatch_ms": calls * peaks["tiny_op_us"] / 1e3,
         "top_other": [{"op": op, "calls": c, "gb": b / 1e9} for op, (c, b) in
-                      sorted(other.items(), key=lambda item: -item[1][1])[:4]]}
+                      sorted(other.items(), key=lambda item: -item[1][1])[:4]],
+        "top_counted": slowest[:5]}
 
 
 def recorder_other(recorder: Recorder, stage: str) -> dict[str, tuple[int, int]]:

@@ -83,7 +83,7 @@ bench: setup
 	  --repeats 3 --out bench/results/roofline_small_fp32.json
 	$(BIN)/python bench/roofline.py --preset small --agents dreamer plan2explore seex --threads 2 \
 	  --repeats 3 --precision bf16 --out bench/results/roofline_small_bf16.json
-	$(BIN)/python bench/roofline.py --preset paper --agents dreamer plan2explore seex --threads 2 \
+	$(BIN)/python bench/roofline.py --preset paper --agents seex plan2explore dreamer --threads 2 \
 	  --repeats 2 --out bench/results/roofline_paper_fp32.json
 	$(BIN)/python bench/scaling.py --preset small --agent seex --threads 2 --repeats 3 \
 	  --out bench/results/scaling_small_fp32.json --plot docs/img/scaling.png

@@ -160,7 +160,9 @@ def test_head_learns_a_high_score_where_the_action_moves_things_and_none_elsewhe
     generator = torch.Generator().manual_seed(0)
     head = ContingencyHead(ACTIONS)
     optimiser = torch.optim.Adam(head.parameters(), 3e-3)
-    for _ in range(400):  # g alone, 8 pairs of 16 × 16 frames per step (seconds on one thread)
+    # g alone, 8 pairs of 16 × 16 frames per step (seconds on one thread); at 400 steps the score
+    # off the agent still ranged over -0.6 to 0.33 across seeds 0-3, at 800 within 0.21
+    for _ in range(800):
         now, before, taken, inside = transitions(*_pairs(8, generator))
         loss = head_nll(*head(now, before), taken, inside)
         optimiser.zero_grad()

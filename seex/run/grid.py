@@ -30,7 +30,8 @@ class GridConfig:
     pretrain_frames: int = opt(2_000_000, "pre-training frames")
     snapshots: list[int] = opt([100_000, 500_000, 1_000_000, 2_000_000], "snapshot frames")
     finetune_from: list[int] = opt([2_000_000], "snapshot frames that are fine-tuned")
-    tasks: list[str] = opt([], "fine-tuning tasks (empty: the domain's four URLB tasks)")
+    tasks: list[str] = opt([], "fine-tuning tasks (empty: the domain's four URLB tasks; toy: "
+                               "toy_reach)")
     finetune_frames: int = opt(100_000, "fine-tuning frames")
     extra: list[str] = opt([], "further overrides given to both stages (e.g. render=fast)")
 
@@ -70,12 +71,16 @@ def _format(value) -> str:
 
 
 def grid_tasks(grid: GridConfig) -> list[str]:
-    from seex.envs import TASKS, domain_of
+    """The fine-tuning tasks: ``tasks``, or the domain's URLB tasks; for the toy domain its
+    primal task alone (``toy_explore`` moves the disc otherwise than ``toy_reach``: it is a
+    testbed of its own, not another reward of the same dynamics)."""
+    from seex.envs import PRIMAL_TASKS, TASKS, domain_of
 
     if grid.tasks:
         return list(grid.tasks)
-    return [t for t in TASKS if domain_of(t) == grid.domain and grid.domain != "toy"] or [
-        t for t in TASKS if domain_of(t) == grid.domain]
+    if grid.domain == "toy":
+        return [PRIMAL_TASKS["toy"]]
+    return [t for t in TASKS if domain_of(t) == grid.domain]
 
 
 def expected_snapshots(grid: GridConfig, root: Path) -> list[Path]:

@@ -159,7 +159,7 @@ def test_a_real_full_disk_stops_the_run_and_the_rerun_resumes(tmp_path, capsys):
 
 # ----------------------------------------------------------------------------- memory
 def test_a_run_whose_replay_cannot_fit_is_refused_before_anything(tmp_path, capsys, monkeypatch):
-    """The issue's case: 100M frames of walker keep 50.1M steps of 12 318 bytes in memory."""
+    """A paper-length mistake: 100M frames of walker keep 50.1M steps of 12 318 bytes in memory."""
     from seex.memory import available_memory
     from seex.run import commands
 

@@ -1,10 +1,10 @@
 """The cost of the divergence check over an update (not a test).
 
 After every update the training loop checks that every weight of the agent is finite
-(:func:`seex.nets.finite.weights_finite`: one fused max-norm over every parameter and buffer,
-one synchronisation). This builds an agent at a preset, then times its update and the check
-taking turns (:func:`timing.interleaved_ms`) on a synthetic replay batch of the preset's size
-(``bench/update.py``), and prints both and their ratio.
+(:func:`seex.nets.finite.all_finite` over every floating-point parameter and buffer: one sum
+per tensor, stacked, one synchronisation). This builds an agent at a preset, then times its
+update and the check taking turns (:func:`timing.interleaved_ms`) on a synthetic replay batch
+of the preset's size (``bench/update.py``), and prints both and their ratio.
 
     python bench/finite.py --preset small --agent seex --repeats 10
 

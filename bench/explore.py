@@ -109,7 +109,8 @@ def reference_agent_class():
         Its ``actor/std`` and ``actor/mean_abs`` are the actor's on the imagined states its
         actor loss reads (all but the last two; seex's: along its whole imagination)."""
 
-        def __init__(self, source: Path, config: Any, action_size: int):
+        def __init__(self, source: Path, config: Any, action_size: int,
+                     decoder: str = "elu"):
             super().__init__()
             import parity
 
@@ -126,6 +127,8 @@ def reference_agent_class():
             ref.disagreement_opt = common.Optimizer(
                 "disagreement", ref.disagreement.parameters(),
                 **dict(cfg.model_opt, lr=config.optim.intrinsic_lr), use_amp=False)
+            if decoder == "identity":  # seex's: the image mean ends with the conv
+                ref.wm.heads["decoder"]._conv_model[-1] = nn.Identity()
             ref.requires_grad_(requires_grad=False)
             self.action_size, self.device, self.step = action_size, "cpu", 0
             self.actor_stats: dict[str, float] = {}
@@ -189,7 +192,8 @@ def run_job(job: dict) -> None:
 
             config = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(AgentConfig),
                                                          agent_config))
-            return cls(Path(job["reference"]), config, env.action_space.shape[0])
+            return cls(Path(job["reference"]), config, env.action_space.shape[0],
+                       job.get("reference_decoder", "elu"))
 
         commands.build_agent = build  # built after the run seeds torch with its seed
     options = {o.partition("=")[0]: o for o in [
@@ -291,13 +295,17 @@ def passes(row: dict) -> bool:
 # ---------------------------------------------------------------------------------- main
 def parse(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--agents", nargs="+", default=["seex", "plan2explore"])
+    parser.add_argument("--agents", nargs="*", default=["seex", "plan2explore"],
+                        help="seex's agents to run (none: only the reference)")
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     parser.add_argument("--variant", action="append", default=[],
                         help="NAME:OVERRIDE,OVERRIDE (repeatable); 'default' is always run "
                         "unless --no-default")
     parser.add_argument("--no-default", action="store_true")
     parser.add_argument("--reference", type=Path, help="a checkout of mazpie/mastering-urlb")
+    parser.add_argument("--reference-decoder", choices=["elu", "identity"], default="elu",
+                        help="the reference's last decoder activation: its own ELU, or none "
+                        "(seex's decoder)")
     parser.add_argument("--distractors", default="driving")
     parser.add_argument("--task", default="", help="the toy task (default: the study's)")
     parser.add_argument("--updates", type=int, default=UPDATES, help="updates of every run")
@@ -346,6 +354,8 @@ def jobs_of(args: argparse.Namespace) -> list[dict]:
                              "distractors": args.distractors, "study": study,
                              "reference": str(args.reference) if impl == "reference"
                              else None})  # a seex run's job is the same with or without it
+                if impl == "reference" and args.reference_decoder != "elu":
+                    jobs[-1]["reference_decoder"] = args.reference_decoder
     for job in jobs:  # each run's null control: the same agent, variant and seed, scale 0
         control = [other["run_dir"] for other in jobs if other["impl"] == "seex"
                    and other["variant"] == f"{job['variant']}-null"

@@ -701,6 +701,7 @@ SETTINGS = (
     ("horizon", "behavior.horizon", "imag_horizon"),
     ("actor min std", "behavior.actor_min_std", "actor.min_std"),
     ("target critic period", "behavior.target_every", "slow_target_update"),
+    ("actor gradient", "behavior.actor_grad", "actor_grad"),
     ("world model lr", "optim.world_model_lr", "model_opt.lr"),
     ("actor lr", "optim.actor_lr", "actor_opt.lr"),
     ("critic lr", "optim.critic_lr", "critic_opt.lr"),
@@ -730,6 +731,8 @@ def with_seex_settings(cfg: Any, config: AgentConfig) -> Any:
         if name == "model_opt" and leaf in _SHARED_OPTIM:
             for other in ("actor_opt", "critic_opt"):
                 OmegaConf.update(cfg, f"{other}.{leaf}", value, merge=False)
+    # the reference's configs leave it out (its ActorCritic reads it only under actor_grad=both)
+    OmegaConf.update(cfg, "actor_grad_mix", config.behavior.actor_grad_mix, merge=False)
     return cfg
 
 

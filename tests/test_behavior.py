@@ -293,3 +293,68 @@ def test_an_impossible_actor_init_std_is_refused(overrides):
 
     with pytest.raises(SeexError, match="actor_init_std="):
         agent("seex", *overrides)
+
+
+@pytest.mark.parametrize("dist", ["trunc_normal", "tanh_normal"])
+def test_log_prob_of_an_action_is_its_sample_s_log_density(dist):
+    from seex.behavior.actor_critic import Actor
+
+    actor = Actor(8, ACTIONS, 1, 16, 0.1, dist)
+    policy = actor(torch.randn(5, 8))
+    action, log_prob = policy.rsample()
+    if dist == "tanh_normal":  # rsample gives the density of its own sample
+        torch.testing.assert_close(policy.log_prob(action), log_prob, rtol=1e-4, atol=1e-4)
+    else:  # the reference's: the clipped action read as a Normal sample
+        normal = torch.distributions.Normal(policy.mean, policy.std)
+        torch.testing.assert_close(policy.log_prob(action), normal.log_prob(action).sum(-1))
+
+
+def rollout_of(model, horizon: int, actions: torch.Tensor, returns: torch.Tensor):
+    """A rollout of ``N`` starts whose returns are given constants (no path through the
+    dynamics), the actions ``[N, H, A]`` taken."""
+    from seex.behavior.actor_critic import Rollout
+    from seex.types import Imagined
+
+    n = actions.shape[0]
+    feat = torch.zeros(n, horizon + 1, model.world_model.endo.feat_size)
+    imagined = Imagined(endo=None, action=actions)
+    return Rollout(imagined, feat, torch.zeros(n, horizon), torch.zeros(n),
+                   torch.zeros(n, horizon), returns)
+
+
+@pytest.mark.parametrize("grad", ["dynamics", "reinforce", "both"])
+def test_reinforce_moves_the_mean_towards_the_actions_with_the_larger_advantage(grad):
+    model = agent("seex", "behavior.horizon=3", f"behavior.actor_grad={grad}",
+                  "behavior.actor_grad_mix=0.5")
+    behavior = model.behavior
+    # two starts: the one that pushed +1 in the first dimension got the larger return
+    actions = torch.zeros(2, 3, ACTIONS)
+    actions[0, :, 0], actions[1, :, 0] = 1.0, -1.0
+    returns = torch.tensor([[0.0, 5.0, 5.0], [0.0, -5.0, -5.0]])
+    loss = behavior.actor_loss(rollout_of(model, 3, actions, returns))
+    if grad == "dynamics":  # constant returns: nothing reaches the actor
+        assert not loss.requires_grad
+        return
+    behavior.actor.zero_grad()
+    loss.backward()
+    out = behavior.actor.net.net[-1]  # the mean of action dimension 0 is output row 0
+    # descent raises the first dimension's mean (tanh of row 0's output; the features are 0)
+    assert out.bias.grad[0] < 0
+    if grad == "both":  # constant returns: 'both' is (1 - mix) of REINFORCE's gradient
+        full = agent("seex", "behavior.horizon=3", "behavior.actor_grad=reinforce").behavior
+        full.actor.load_state_dict(behavior.actor.state_dict())
+        full.critic_target.load_state_dict(behavior.critic_target.state_dict())
+        full.actor.zero_grad()
+        full.actor_loss(rollout_of(model, 3, actions, returns)).backward()
+        torch.testing.assert_close(out.bias.grad, 0.5 * full.actor.net.net[-1].bias.grad)
+
+
+def test_an_unknown_actor_gradient_or_mix_is_refused():
+    from seex.errors import SeexError
+
+    with pytest.raises(SeexError, match="actor_grad='policy': choose one of dynamics, "
+                                        "reinforce, both"):
+        agent("seex", "behavior.actor_grad=policy")
+    with pytest.raises(SeexError, match=r"actor_grad_mix=1.5 is not a weight: give a value "
+                                        r"in \[0, 1\]"):
+        agent("seex", "behavior.actor_grad_mix=1.5")

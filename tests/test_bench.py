@@ -169,20 +169,3 @@ def test_update_times_the_reference_by_its_own_phases(monkeypatch):
     assert "update" not in vars(agent.agent.wm)  # the timers are gone afterwards
     assert "compute_intr_reward" not in vars(agent.agent)
 
-
-def test_explore_jobs_run_the_reference_alone_and_with_seex_decoder(tmp_path):
-    explore = bench_module("explore")
-    common = ["--task", "toy_explore", "--distractors", "none", "--seeds", "0", "--root",
-              str(tmp_path), "--reference", "ref"]
-    alone = explore.jobs_of(explore.parse([*common, "--agents", "--no-default", "--variant",
-                                           "plain:agent.precision=fp32",
-                                           "--reference-decoder", "identity"]))
-    assert [(j["impl"], j["variant"], j["overrides"]) for j in alone] == [
-        ("reference", "plain", ["agent.precision=fp32"])]
-    assert alone[0]["reference_decoder"] == "identity"
-    both = explore.jobs_of(explore.parse([*common, "--agents", "plan2explore", "--control"]))
-    assert [(j["impl"], j["variant"]) for j in both] == [
-        ("seex", "default"), ("seex", "default-null"), ("reference", "default")]
-    # the reference's own decoder leaves its job as it was (finished runs are still found)
-    assert "reference_decoder" not in both[-1]
-    assert both[-1]["control"] == both[1]["run_dir"] == both[0]["control"]

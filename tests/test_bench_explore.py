@@ -88,3 +88,21 @@ def test_curves_score_the_mask_and_the_coverage_at_each_snapshot(tmp_path):
     curves = bench_module("curves")
     table = curves.markdown(data)
     assert table.count("\n") == 3 and f"| 20 | {rows[1]['updates_per_second']:.2f} |" in table
+
+
+def test_explore_jobs_run_the_reference_alone_and_with_seex_decoder(tmp_path):
+    explore = bench_module("explore")
+    common = ["--task", "toy_explore", "--distractors", "none", "--seeds", "0", "--root",
+              str(tmp_path), "--reference", "ref"]
+    alone = explore.jobs_of(explore.parse([*common, "--agents", "--no-default", "--variant",
+                                           "plain:agent.precision=fp32",
+                                           "--reference-decoder", "identity"]))
+    assert [(j["impl"], j["variant"], j["overrides"]) for j in alone] == [
+        ("reference", "plain", ["agent.precision=fp32"])]
+    assert alone[0]["reference_decoder"] == "identity"
+    both = explore.jobs_of(explore.parse([*common, "--agents", "plan2explore", "--control"]))
+    assert [(j["impl"], j["variant"]) for j in both] == [
+        ("seex", "default"), ("seex", "default-null"), ("reference", "default")]
+    # the reference's own decoder leaves its job as it was (finished runs are still found)
+    assert "reference_decoder" not in both[-1]
+    assert both[-1]["control"] == both[1]["run_dir"] == both[0]["control"]

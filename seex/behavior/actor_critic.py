@@ -1,4 +1,4 @@
-"""The actor-critic trained in imagination (DreamerV2, ``actor_grad: dynamics``).
+"""The actor-critic trained in imagination (DreamerV2, ``actor_grad: dynamics`` by default).
 
 From every posterior state of the batch (gradient-stopped), imagine ``H`` steps with the actor
 in the endogenous latent space; label transitions with a reward (intrinsic or the reward head);
@@ -11,6 +11,12 @@ of state ``h`` (``h = 0 … H-1``):
   is scored by the return of the state it leads to, differentiated through the imagined
   dynamics into the actions (world-model parameters frozen); the last state's action leads
   only to the bootstrap state and is not trained;
+* ``actor_grad=reinforce`` scores the taken action by the likelihood ratio instead,
+  ``log π(sg(a_h) | sg(s_h)) · sg(R_{h+1} - v'(s_h))`` with the target critic ``v'`` as the
+  baseline, and ``actor_grad=both`` weighs the two objectives ``mix`` and ``1 - mix``
+  (DreamerV2's ``actor_grad: both`` and ``actor_grad_mix``, as the reference's ``actor_loss``
+  computes them): the REINFORCE term needs no gradient through the dynamics, so it still
+  moves an actor where the dynamics pass none (a disc pushed against a clipping wall);
 * critic: ``L = mean_h γ^h ½ (v(sg(s_h)) - sg(R_h))²``; its target copy is refreshed after
   every ``target_every``-th update (after updates 0, 100, 200, …, as the reference).
 
@@ -137,6 +143,10 @@ class Rollout:
     policies: list[TanhNormal | TruncNormal] = field(default_factory=list)
 
 
+#: ``behavior.actor_grad``'s values.
+ACTOR_GRADS = ("dynamics", "reinforce", "both")
+
+
 class ActorCritic(nn.Module):
     """Actor, critic and slow target critic, with their optimisers.
 
@@ -155,6 +165,12 @@ class ActorCritic(nn.Module):
         self.config, self.both = config, both
         self.actor = Actor(feat_size, action_size, config.actor_layers, config.actor_units,
                            config.actor_min_std, config.actor_dist, config.actor_init_std)
+        if config.actor_grad not in ACTOR_GRADS:
+            raise SeexError(f"agent.behavior.actor_grad={config.actor_grad!r}: choose one of "
+                            f"{', '.join(ACTOR_GRADS)}")
+        if not 0.0 <= config.actor_grad_mix <= 1.0:
+            raise SeexError(f"agent.behavior.actor_grad_mix={config.actor_grad_mix} is not a "
+                            "weight: give a value in [0, 1]")
         self.critic = MLP(feat_size, 1, config.critic_layers, config.critic_units)
         if config.critic_init == "zero":
             nn.init.zeros_(self.critic.net[-1].weight)
@@ -226,11 +242,20 @@ class ActorCritic(nn.Module):
         return Rollout(imagined, feat, rewards, first, -log_prob, returns, policies)
 
     def actor_loss(self, rollout: Rollout) -> Tensor:
-        """``-mean_{h<H-1} γ^h [R_{h+1} + η H(π(·|s_h))]``, differentiable through the
-        dynamics."""
-        horizon = self.config.horizon - 1
-        weight = discount_weights(horizon, self.config.discount, rollout.feat.device)
-        objective = rollout.returns[:, 1:] + self.config.actor_entropy * rollout.entropy[:, :-1]
+        """``-mean_{h<H-1} γ^h [J_h + η H(π(·|s_h))]`` with ``J_h`` the return ``R_{h+1}``
+        (differentiable through the dynamics), the REINFORCE term, or their mix
+        (``actor_grad``)."""
+        config = self.config
+        weight = discount_weights(config.horizon - 1, config.discount, rollout.feat.device)
+        objective = rollout.returns[:, 1:]
+        if config.actor_grad != "dynamics":
+            feat = rollout.feat[:, :-2].detach()
+            advantage = (objective - self.critic_target(feat).squeeze(-1).float()).detach()
+            taken = rollout.imagined.action[:, :-1].detach().float()
+            reinforce = self.actor(feat).log_prob(taken) * advantage
+            mix = config.actor_grad_mix if config.actor_grad == "both" else 0.0
+            objective = mix * objective + (1.0 - mix) * reinforce
+        objective = objective + config.actor_entropy * rollout.entropy[:, :-1]
         return -(weight * objective).mean()
 
     def critic_loss(self, rollout: Rollout) -> tuple[Tensor, Tensor]:

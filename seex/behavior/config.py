@@ -33,3 +33,10 @@ class BehaviorConfig:
                                    "v ≡ 0, so no actor climbs a random critic) | random "
                                    "(PyTorch's default, as URLB-pixels)")
     target_every: int = opt(100, "updates between copies of the critic into its target")
+    actor_grad: str = opt("dynamics", "the actor's gradient: dynamics (backpropagated through "
+                                      "the imagined dynamics; URLB-pixels') | reinforce (the "
+                                      "likelihood ratio of the taken actions times their "
+                                      "advantage over the target critic) | both (DreamerV2's "
+                                      "mix of the two, actor_grad_mix)")
+    actor_grad_mix: float = opt(0.1, "actor_grad=both: the dynamics term's weight, REINFORCE's "
+                                     "1 - mix (DreamerV2's actor_grad_mix, 0.1)")

@@ -108,6 +108,11 @@ def saturated_share(policy: TanhNormal | TruncNormal, bound: float) -> Tensor:
     return cdf[..., 0] + 1.0 - cdf[..., 1]
 
 
+def normal_log_density(x: Tensor, mean: Tensor, std: Tensor) -> Tensor:
+    """``log N(x; mean, std²)`` element-wise."""
+    return -0.5 * ((x - mean) / std).square() - std.log() - 0.5 * math.log(2 * math.pi)
+
+
 class TanhNormal:
     """A Normal over pre-squash actions ``u`` mapped to ``a = tanh(u)`` in (-1, 1).
 
@@ -126,10 +131,18 @@ class TanhNormal:
         ``log(1 - tanh(u)^2) = 2 * (log 2 - u - softplus(-2u))`` (numerically stable).
         """
         u = self.mean + self.std * torch.randn_like(self.mean)
-        normal = -0.5 * ((u - self.mean) / self.std).square() - self.std.log()
-        normal = normal - 0.5 * math.log(2 * math.pi)
+        return torch.tanh(u), self._log_density(u)
+
+    def _log_density(self, u: Tensor) -> Tensor:
+        """``log π(tanh(u))`` of pre-squash values ``u [..., A]``: ``[...]``."""
         jacobian = 2.0 * (math.log(2.0) - u - nn.functional.softplus(-2.0 * u))
-        return torch.tanh(u), (normal - jacobian).sum(-1)
+        return (normal_log_density(u, self.mean, self.std) - jacobian).sum(-1)
+
+    def log_prob(self, action: Tensor) -> Tensor:
+        """``log π(a)`` of actions ``a`` in (-1, 1) ``[..., A]`` → ``[...]`` (the tanh Jacobian
+        included; ``a`` is clamped to ``±(1 - 1e-6)``, where ``atanh`` is finite)."""
+        bound = 1.0 - 1e-6
+        return self._log_density(torch.atanh(action.clamp(-bound, bound)))
 
     def mode(self) -> Tensor:
         """The squashed mean ``tanh(mean)`` ``[..., A]`` (the evaluation action)."""
@@ -170,6 +183,12 @@ class TruncNormal:
         sample = self.mean + self.std * torch.randn_like(self.mean)
         clipped = sample.clamp(-1.0 + self.EPS, 1.0 - self.EPS)
         return sample + (clipped - sample).detach(), -self.entropy()
+
+    def log_prob(self, action: Tensor) -> Tensor:
+        """The Normal's log-density at actions ``[..., A]``, summed: ``[...]`` (the
+        reference's ``TruncatedNormal.log_prob``, which reads the clipped action as a Normal
+        sample)."""
+        return normal_log_density(action, self.mean, self.std).sum(-1)
 
     def mode(self) -> Tensor:
         """The mean ``[..., A]`` (the evaluation action)."""

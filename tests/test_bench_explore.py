@@ -106,3 +106,30 @@ def test_explore_jobs_run_the_reference_alone_and_with_seex_decoder(tmp_path):
     # the reference's own decoder leaves its job as it was (finished runs are still found)
     assert "reference_decoder" not in both[-1]
     assert both[-1]["control"] == both[1]["run_dir"] == both[0]["control"]
+
+
+def test_lockstep_replays_random_episodes_and_groups_the_reference_s_parameters():
+    import numpy as np
+    import pytest
+    import torch
+
+    lockstep = bench_module("lockstep")
+    with pytest.raises(SystemExit):
+        lockstep.parse([])  # the reference checkout is needed to run
+    replay, env = lockstep.random_replay("toy_explore", 2, 16, seed=3)
+    episode = replay.episode(0)
+    assert len(episode["image"]) == 101 and episode["is_first"][0]
+    assert not episode["is_first"][1:].any()
+    assert not episode["action"][0].any() and np.abs(episode["action"][1:]).max() <= 1.0
+    assert replay.sample(4)["image"].shape == (4, 16, 64, 64, 3)
+    state = {"wm.encoder._conv_model.0.weight": torch.ones(2, 2),
+             "wm.rssm._cell._layer.bias": torch.ones(3),
+             "_task_behavior.actor.dense0.weight": torch.zeros(4),
+             "disagreement.ensemble.0.0.bias": torch.ones(1)}
+    sizes = {g: v.numel() for g, v in lockstep.groups(state).items()}
+    assert sizes == {"wm.encoder": 4, "wm.rssm": 3, "actor": 4, "disagreement": 1}
+    rows = [{"update": u, "losses": {n: [1.0, 2.0] for n, _, _ in lockstep.LOSSES},
+             "distance": {"actor": 1e-5 * (u + 1)}} for u in range(20)]
+    table = lockstep.markdown({"rows": rows}).splitlines()
+    assert [line.split(" | ")[0] for line in table[2:]] == ["| 0", "| 1", "| 2", "| 9", "| 19"]
+    assert table[-1].endswith("| 2.0e-04 |")

@@ -233,10 +233,36 @@ def summarise(run_dir: Path, control: Path | None = None) -> dict[str, Any]:
         for name, key in MEASURES.items():
             if side in coverage:
                 row[key + suffix] = coverage[side].get(name)
+    row["headings"] = headings(run_dir)
     row["saturated_replayed"] = coverage["run"]["saturated"]  # the measured episodes' actions
     if control is not None:
         row["saturated_control"] = coverage["control"]["saturated"]
     return row
+
+
+def headings(run_dir: Path, window: int = 10) -> list[dict[str, Any]]:
+    """Where the collected actions point: the mean action of each ``window`` of episodes after
+    the seed frames (``{"episodes": [first, last], "mean": [A floats]}``), read from the replay
+    files. On ``toy_explore`` the disc starts in the corner of the least ``x`` and ``y``, so a
+    mean with a negative component pushes into a wall of that corner."""
+    import numpy as np
+    from omegaconf import OmegaConf
+
+    files = sorted((run_dir / "replay").glob("*.npz"))
+    seed_frames = OmegaConf.load(run_dir / "config.yaml").train.seed_frames
+    frames, first = 0, len(files)
+    for index, path in enumerate(files):  # the first episode collected after the seed frames
+        if frames >= seed_frames:
+            first = index
+            break
+        frames += int(path.stem.partition("-")[2]) - 1
+    out = []
+    for start in range(first, len(files), window):
+        chunk = files[start:start + window]
+        actions = np.concatenate([np.load(path)["action"][1:] for path in chunk])
+        out.append({"episodes": [start, start + len(chunk) - 1],
+                    "mean": [round(float(v), 3) for v in actions.mean(0)]})
+    return out
 
 
 def probe(run_dir: Path, starts: int = 16, seed: int = 0) -> dict[str, float]:
@@ -322,6 +348,9 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--coverage", action="store_true",
                         help="with --table: the coverage measures beside the null control's "
                         "and random actions', and the criterion, instead")
+    parser.add_argument("--headings", action="store_true",
+                        help="with --table: each run's mean collected action per 10 episodes "
+                        "instead")
     parser.add_argument("--job", help=argparse.SUPPRESS)
     return parser.parse_args(argv)
 
@@ -452,6 +481,22 @@ def coverage_markdown(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def heading_markdown(rows: list[dict], windows: int = 5) -> str:
+    """One line per run: the mean collected action of its first ``windows`` windows of 10
+    episodes after the seed frames and of its last (:func:`headings`; read from the run's
+    replay where the row predates them)."""
+    lines = ["| run | seed | " + " | ".join(f"policy episodes {10 * i + 1}–{10 * i + 10}"
+                                             for i in range(windows)) + " | last 10 |",
+             "|---|---|" + "---|" * (windows + 1)]
+    for row in rows:
+        found = row.get("headings") or headings(Path(row["run_dir"]))
+        picked = [*found[:windows], found[-1]]
+        cells = ["(" + ", ".join(f"{v:+.2f}" for v in w["mean"]) + ")" for w in picked]
+        lines.append(f"| {row['label']} {row['variant']} | {row['seed']} | "
+                     + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def branch_markdown(rows: list[dict]) -> str:
     """One line per SeeX run: which branch holds the content at the end (``--branches``). The
     endo branch has collapsed when its KL is below the free nats (1): its posterior then says
@@ -477,7 +522,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.table:
         rows = [row for path in args.table for row in json.loads(path.read_text())["runs"]]
         table = (branch_markdown if args.branches else coverage_markdown if args.coverage
-                 else markdown)
+                 else heading_markdown if args.headings else markdown)
         print(table(rows))
         return 0
     sys.path.insert(0, str(HERE))

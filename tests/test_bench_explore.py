@@ -133,3 +133,21 @@ def test_lockstep_replays_random_episodes_and_groups_the_reference_s_parameters(
     table = lockstep.markdown({"rows": rows}).splitlines()
     assert [line.split(" | ")[0] for line in table[2:]] == ["| 0", "| 1", "| 2", "| 9", "| 19"]
     assert table[-1].endswith("| 2.0e-04 |")
+
+
+def test_headings_average_the_actions_of_each_window_after_the_seed_frames(tmp_path):
+    import numpy as np
+
+    explore = bench_module("explore")
+    (tmp_path / "replay").mkdir()
+    (tmp_path / "config.yaml").write_text("train: {seed_frames: 200}\n")
+    for index in range(5):  # two seed episodes of 100 steps, then three of the policy
+        action = np.zeros((101, 2), np.float32)
+        action[1:] = [index, -index]
+        np.savez(tmp_path / "replay" / f"{index:06d}-101.npz", action=action)
+    found = explore.headings(tmp_path, window=2)
+    assert found == [{"episodes": [2, 3], "mean": [2.5, -2.5]},
+                     {"episodes": [4, 4], "mean": [4.0, -4.0]}]
+    row = {"label": "plan2explore", "variant": "default", "seed": 0, "headings": found}
+    assert explore.heading_markdown([row], windows=1).splitlines()[-1] == (
+        "| plan2explore default | 0 | (+2.50, -2.50) | (+4.00, -4.00) |")

@@ -168,4 +168,3 @@ def test_update_times_the_reference_by_its_own_phases(monkeypatch):
     assert agent.updates == 1
     assert "update" not in vars(agent.agent.wm)  # the timers are gone afterwards
     assert "compute_intr_reward" not in vars(agent.agent)
-

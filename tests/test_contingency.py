@@ -14,9 +14,11 @@ from seex.world_model.contingency import (
     Contingency,
     ContingencyHead,
     action_spread,
+    consistency_loss,
     head_nll,
     marginal_nll,
     mask_loss,
+    noisy_or_loss,
     score,
     subsample,
     transitions,
@@ -38,7 +40,7 @@ def _parts(wm, batch):
     observed = wm.observe(batch)
     endo, endo_logits = wm.endo.decode(observed["endo"].post.feat())
     exo, exo_logits = wm.exo.decode(observed["exo"].post.feat())
-    return wm.mixer.logit(endo_logits[:, 1:], exo_logits[:, 1:])
+    return wm.mixer.logit(endo_logits, exo_logits)  # frames 0 … T - 1
 
 
 def test_head_nll_trains_only_the_head():
@@ -194,7 +196,7 @@ def test_mask_term_is_gated_until_g_beats_the_batch_marginal():
     torch.manual_seed(0)
     generator = torch.Generator().manual_seed(0)
     term = Contingency(ACTIONS, 32, 1.0, 1.0, 0.5, 0.01, "expected", gate_nats=0.1)
-    logit = torch.zeros(32, 1, 3, SIZE, SIZE)
+    logit = torch.zeros(32, 2, 3, SIZE, SIZE)  # frames 0 and 1
 
     def gated():
         image, action, is_first = _pairs(32, generator)
@@ -357,6 +359,96 @@ def test_the_mask_term_on_a_subsample_of_pairs_reaches_only_their_frames():
     logit = _parts(wm, batch).detach().requires_grad_(True)
     losses, _, metrics = wm.contingency.losses(batch.image, batch.action, batch.is_first, logit)
     losses["wm/contingency_mask"].backward()
-    reached = logit.grad.flatten(2).abs().sum(-1) > 0  # [B, T-1]: the frames the term saw
+    reached = logit.grad[:, 1:].flatten(2).abs().sum(-1) > 0  # [B, T-1]: the frames it saw
     assert 1 <= int(reached.sum()) <= 3 < reached.numel()
+    assert logit.grad[:, :1].abs().sum() == 0  # frame 0 is read only as the previous frame
     assert torch.isfinite(losses["wm/contingency"])
+
+
+# ----------------------------------------------------- the noisy-OR label and the consistency
+def _disc(centre_x, size=SIZE, radius=3):
+    """A hard disc mask ``[size, size]`` bool centred at (centre_x, size / 2)."""
+    y, x = torch.meshgrid(torch.arange(size), torch.arange(size), indexing="ij")
+    return (x - centre_x) ** 2 + (y - size / 2) ** 2 <= radius ** 2
+
+
+def _hard_logits(mask):
+    """Mask logits ``[1, 1, 3, H, W]`` that saturate to ``mask`` (±20)."""
+    return (mask.float() * 40 - 20)[None, None, None].expand(1, 1, 3, *mask.shape)
+
+
+def test_the_noisy_or_label_of_a_moving_disc_is_the_union_of_its_two_discs():
+    """A disc moves 4 px: every changed pixel is labelled 1. The true masks of frames t - 1
+    and t satisfy the noisy-OR label on both crescents (the union of the two discs is 1 on
+    every changed pixel), while the first version's BCE(m_t, y) charges the true mask of t for
+    the trailing crescent, which is background at t."""
+    before, now = _disc(6), _disc(10)
+    changed = (before ^ now)[None, None]
+    trailing = int((before & ~now).sum())
+    target, inside = torch.ones(1, 1, SIZE, SIZE), torch.ones(1, 1)
+    logit, previous = _hard_logits(now), _hard_logits(before)
+    union = 1 - torch.exp(-(torch.nn.functional.softplus(logit)
+                            + torch.nn.functional.softplus(previous)))
+    assert torch.equal(union[0, 0, 0] > 0.5, before | now)
+    assert float(noisy_or_loss(logit, previous, target, changed, inside)) < 1e-6
+    assert trailing > 0
+    current = float(mask_loss(logit, target, changed, inside))
+    assert current == pytest.approx(trailing * 3 * 20, rel=1e-3)  # 20 nats per channel
+    # a changed pixel labelled 0 (the look-alike) pushes both frames' masks off it
+    logit = torch.zeros(1, 1, 3, SIZE, SIZE, requires_grad=True)
+    previous = torch.zeros(1, 1, 3, SIZE, SIZE, requires_grad=True)
+    noisy_or_loss(logit, previous, torch.zeros_like(target), changed, inside).backward()
+    for grad in (logit.grad, previous.grad):
+        assert (grad[0, 0][:, changed[0, 0]] > 0).all()
+        assert grad[0, 0][:, ~changed[0, 0]].abs().sum() == 0
+    # and at zero logits it is the BCE of u = ¾ against y, summed over channels and pixels
+    zero = torch.zeros(1, 1, 3, SIZE, SIZE)
+    expected = int(changed.sum()) * 3 * -math.log(0.75)
+    torch.testing.assert_close(noisy_or_loss(zero, zero, target, changed, inside),
+                               torch.tensor(expected))
+
+
+def test_consistency_pulls_the_mask_logits_together_on_unchanged_pixels_only():
+    previous = torch.zeros(2, 1, 3, SIZE, SIZE)
+    logit = torch.zeros(2, 1, 3, SIZE, SIZE, requires_grad=True)
+    changed = torch.zeros(2, 1, SIZE, SIZE, dtype=torch.bool)
+    changed[:, :, :4] = True  # the first 4 rows changed
+    inside = torch.tensor([[1.0], [0.0]])  # the second pair crosses an episode start
+    with torch.no_grad():
+        logit[:, :, :, :4] = 5.0  # differs only where the frame changed: no cost
+    assert float(consistency_loss(logit.detach(), previous, changed, inside)) == 0.0
+    with torch.no_grad():
+        logit[:, :, 0, 8] = 2.0  # one unchanged row of one channel, 2 apart
+    loss = consistency_loss(logit, previous, changed, inside)
+    torch.testing.assert_close(loss, torch.tensor(0.5 * 4.0 * SIZE))
+    loss.backward()
+    assert logit.grad[0, 0, 0, 8].abs().min() > 0
+    assert logit.grad[0, 0, :, :4].abs().sum() == 0 and logit.grad[1].abs().sum() == 0
+
+
+def test_the_second_version_options_reach_the_mask_path_only():
+    wm = model(*CONTINGENCY, "world_model.contingency_label=noisy_or",
+               "world_model.contingency_consistency_scale=0.5")
+    batch = data()
+    losses, scales, _ = wm.contingency.losses(batch.image, batch.action, batch.is_first,
+                                              _parts(wm, batch))
+    assert scales["wm/contingency_consistency"] == 0.5
+    total = losses["wm/contingency_mask"] + losses["wm/contingency_consistency"]
+    total.backward()
+    assert wm.mixer.conv.weight.grad.abs().sum() > 0
+    for branch in (wm.endo, wm.exo):
+        bias = branch.decoder.net[-1].bias.grad
+        assert bias[3:].abs().sum() > 0 and bias[:3].abs().sum() == 0
+    assert not _touched(wm.contingency.head)
+    output = model("world_model.contingency_scale=1",
+                   "world_model.contingency_consistency_scale=1").loss(data(), use_reward=False)
+    assert output.scales["wm/contingency_consistency"] == 1.0  # without the mask term too
+    assert "wm/contingency_consistency" not in model(*CONTINGENCY).loss(
+        data(), use_reward=False).losses  # off by default
+    with pytest.raises(SeexError, match="contingency_label"):
+        load_agent_config("debug", "seex", "toy", ["world_model.contingency_label=both"])
+    with pytest.raises(SeexError, match="contingency_scale"):
+        load_agent_config("debug", "seex", "toy",
+                          ["world_model.contingency_consistency_scale=1"])
+    with pytest.raises(SeexError, match="contingency_label"):
+        Contingency(ACTIONS, 8, 1.0, 1.0, 0.5, 0.05, "expected", label="both")

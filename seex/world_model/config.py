@@ -17,6 +17,7 @@ from seex.options import check_choice, opt
 DOMAIN_EXO_REC = {"walker": 3.0, "quadruped": 1.0, "jaco": 1.0, "toy": 1.0}
 MASK_SQUASHES = ("sigmoid", "softmax")
 CONTINGENCY_SCORES = ("expected", "pointwise")  # seex.world_model.contingency.score
+CONTINGENCY_LABELS = ("current", "noisy_or")  # seex.world_model.contingency.Contingency
 
 
 @dataclass
@@ -118,6 +119,15 @@ class WorldModelConfig:
         0.05, "nats per pixel by which g's NLL must beat the batch marginal's, Σ_d ½ ln(2πe "
         "σ̄²_d), for wm/contingency_mask to be fully on; it is off below half this value (an "
         "untrained g labels every changed pixel 0); 0 = always on")
+    contingency_label: str = opt(
+        "current", "what wm/contingency_mask trains towards the label: 'current' = the mask of "
+        "frame t, 'noisy_or' = the union of the masks of t-1 and t, 1 - (1 - m_t-1)(1 - m_t) "
+        "(a changed pixel is agent at t-1 or at t: both crescents of a moving disc)")
+    contingency_consistency_scale: float = opt(
+        0.0, "weight of wm/contingency_consistency: on the pixels that did not change, the "
+        "final mask logits of frames t-1 and t pulled together (½ (l_t - l_t-1)² summed over "
+        "pixels and channels per frame), so a label carries over a disc's unchanged interior; "
+        "needs contingency_scale > 0; 0 = off")
     contingency_pairs: int = opt(
         64, "frame pairs per update, drawn at random from the batch, that g and "
         "wm/contingency_mask see (g's full-resolution convs cost in proportion); 0 = all")
@@ -143,6 +153,8 @@ class WorldModelConfig:
                             f"{self.mask_action_steps}")
         check_choice("world_model.contingency_score", self.contingency_score,
                      CONTINGENCY_SCORES)
+        check_choice("world_model.contingency_label", self.contingency_label,
+                     CONTINGENCY_LABELS)
         self.check_contingency()
         self.check_openloop()
         self.check_minimums({"inverse_steps_scale": (0, "0 = off"),
@@ -170,8 +182,11 @@ class WorldModelConfig:
             "contingency_scale": (0, "0 = off"), "contingency_mask_scale": (0, "0 = off"),
             "contingency_change": (0, "0 = every pixel that changed at all"),
             "contingency_gate": (0, "0 = always on"), "contingency_pairs": (0, "0 = all"),
-            "contingency_width": (1, "g's hidden channels")})
+            "contingency_width": (1, "g's hidden channels"),
+            "contingency_consistency_scale": (0, "0 = off")})
         self.check_needs("contingency_mask_scale", "contingency_scale", "the contingency head")
+        self.check_needs("contingency_consistency_scale", "contingency_scale",
+                         "the contingency head")
 
     def check_openloop(self) -> None:
         """The open-loop options' ranges (:mod:`seex.world_model.openloop`); that

@@ -29,6 +29,22 @@ action that led to the frame, ``N(a_{t-1}; μ_p, σ_p)`` per action dimension:
   per pixel; the term is off below half of ``world_model.contingency_gate``, fully on from it,
   linear between (always on at 0).
 
+Two options for what the label trains (``world_model.contingency_label``,
+``world_model.contingency_consistency_scale``), beyond the first version above:
+
+* ``"noisy_or"`` — a changed pixel with a high score is agent at ``t - 1`` *or* at ``t``: when
+  a disc moves, the trailing crescent (agent at ``t - 1``, background at ``t``) changes as much
+  as the leading one, so ``BCE(m_t, y)`` labels background at ``t`` as agent there. The noisy-OR
+  label trains the union of the two frames' masks instead,
+  ``BCE(1 - (1 - m_{t-1})(1 - m_t), y)`` (:func:`noisy_or_loss`), which the true masks of a
+  moving disc satisfy on both crescents (``"current"``, the default: ``BCE(m_t, y)``).
+* ``wm/contingency_consistency`` — on the pixels that did *not* change (inside episodes), the
+  final mask's logit of frame ``t`` is pulled towards that of ``t - 1`` and back,
+  ``Σ_{unchanged p} Σ_c ½ (l_t - l_{t-1})²`` per frame, averaged over the pairs
+  (:func:`consistency_loss`): a disc's unchanged interior was a labelled edge at some earlier
+  frame, and the consistency carries that label over in time. Its gradient reaches the mask
+  path only; not gated (it has no label to wait for). 0 = off.
+
 The score ``c_p`` (nats, summed over the action dimensions whose batch variance ``σ̄²_d`` exceeds
 :data:`MIN_VARIANCE`; 0 where none does) is one of:
 
@@ -55,6 +71,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from seex.errors import SeexError
+from seex.world_model.config import CONTINGENCY_LABELS as LABELS
 from seex.world_model.config import CONTINGENCY_SCORES as SCORES
 from seex.world_model.exclusive import gate
 
@@ -189,6 +206,37 @@ def mask_loss(mask_logit: Tensor, target: Tensor, changed: Tensor, inside: Tenso
     return (per_frame * inside).sum() / inside.sum().clamp(min=1.0)
 
 
+def noisy_or_loss(logit: Tensor, previous: Tensor, target: Tensor, changed: Tensor,
+                  inside: Tensor) -> Tensor:
+    """``wm/contingency_mask`` with the noisy-OR label: ``Σ_{changed p} Σ_c BCE(u_{p,c}, y_p)``
+    per frame, ``u = 1 - (1 - m_{t-1})(1 - m_t)`` the union of the two frames' masks, averaged
+    over the pairs inside episodes.
+
+    Computed from the logits (``ln(1 - u) = -softplus(l_{t-1}) - softplus(l_t)``), so that it
+    stays finite for saturated masks.
+
+    Args:
+        logit: final mask logits of frame ``t`` ``[B, T', 3, H, W]``; previous: of ``t - 1``.
+        target, changed, inside: as in :func:`mask_loss`.
+    """
+    outside = F.softplus(logit.float()) + F.softplus(previous.float())  # -ln(1 - u) > 0
+    log_union = torch.log(-torch.expm1(-outside.clamp(min=1e-12)))  # ln u
+    y = target[:, :, None]
+    bce = y * -log_union + (1 - y) * outside
+    per_frame = (bce.sum(-3) * changed.float()).flatten(-2).sum(-1)
+    return (per_frame * inside).sum() / inside.sum().clamp(min=1.0)
+
+
+def consistency_loss(logit: Tensor, previous: Tensor, changed: Tensor,
+                     inside: Tensor) -> Tensor:
+    """``wm/contingency_consistency``: ``Σ_{unchanged p} Σ_c ½ (l_t - l_{t-1})²`` per frame,
+    averaged over the pairs inside episodes (``logit``, ``previous`` ``[B, T', 3, H, W]``,
+    ``changed [B, T', H, W]`` bool, ``inside [B, T']``)."""
+    gap = 0.5 * (logit.float() - previous.float()).square().sum(-3)
+    per_frame = (gap * (~changed).float()).flatten(-2).sum(-1)
+    return (per_frame * inside).sum() / inside.sum().clamp(min=1.0)
+
+
 def subsample(tensors: tuple[Tensor, ...], pairs: int) -> tuple[Tensor, ...]:
     """The same ``pairs`` random pairs of each ``[B, T', ...]`` tensor, as ``[pairs, 1, ...]``
     (a batch of one-pair sequences: the spread, the losses and the metrics average over them
@@ -214,19 +262,24 @@ class Contingency(nn.Module):
         pairs: frame pairs of the batch, drawn at random each update, that ``g`` and the mask
             term see (0: all ``B · (T - 1)``); ``g``'s convolutions at full resolution cost
             almost all of the term's time, in proportion to the pairs.
+        label: what the label trains, ``"current"`` (``m_t``) or ``"noisy_or"`` (the union of
+            ``m_{t-1}`` and ``m_t``).
+        consistency_scale: weight of ``wm/contingency_consistency`` (0: off).
     """
 
     def __init__(self, action_size: int, width: int, head_scale: float, mask_scale: float,
                  threshold: float, change: float, kind: str, gate_nats: float = 0.0,
-                 pairs: int = 0):
+                 pairs: int = 0, label: str = "current", consistency_scale: float = 0.0):
         super().__init__()
-        if kind not in SCORES:
-            raise SeexError(f"world_model.contingency_score must be one of {SCORES}, got "
-                            f"{kind!r}")
+        for name, value, choices in (("score", kind, SCORES), ("label", label, LABELS)):
+            if value not in choices:
+                raise SeexError(f"world_model.contingency_{name} must be one of {choices}, "
+                                f"got {value!r}")
         self.head = ContingencyHead(action_size, width)
         self.head_scale, self.mask_scale = head_scale, mask_scale
         self.threshold, self.change, self.kind = threshold, change, kind
         self.gate_nats, self.pairs = gate_nats, pairs
+        self.label_kind, self.consistency_scale = label, consistency_scale
 
     def label(self, c: Tensor, variance: Tensor) -> Tensor:
         """``y = 1[c > τ_c]`` ``[B, T', H, W]`` float, and 0 everywhere when no action
@@ -264,11 +317,12 @@ class Contingency(nn.Module):
     def losses(self, image: Tensor, action: Tensor, is_first: Tensor, mask_logit: Tensor | None
                ) -> tuple[dict[str, Tensor], dict[str, float], dict[str, Tensor]]:
         """``(losses, scales, metrics)``: ``wm/contingency`` and, given the final mask's logits
-        of frames ``1 … T - 1`` ``[B, T-1, 3, H, W]``, ``wm/contingency_mask`` at its gated
-        scale; metrics: ``g``'s information over the marginal, the gate, the share of pixels
-        that changed and the share of those labelled 1."""
+        of frames ``0 … T - 1`` ``[B, T, 3, H, W]``, ``wm/contingency_mask`` at its gated
+        scale (and ``wm/contingency_consistency`` when it is on); metrics: ``g``'s
+        information over the marginal, the gate, the share of pixels that changed and the
+        share of those labelled 1."""
         now, before, taken, inside = transitions(image, action, is_first)
-        logits = () if mask_logit is None else (mask_logit,)
+        logits = () if mask_logit is None else (mask_logit[:, 1:], mask_logit[:, :-1])
         if 0 < self.pairs < inside.numel():
             now, before, taken, inside, *logits = subsample(
                 (now, before, taken, inside, *logits), self.pairs)
@@ -281,6 +335,13 @@ class Contingency(nn.Module):
                    "wm/contingency_gate": torch.tensor(on)}
         losses, scales = {"wm/contingency": nll}, {"wm/contingency": self.head_scale}
         if logits:
-            losses["wm/contingency_mask"] = mask_loss(logits[0], y, changed, inside)
+            logit, previous = logits
+            losses["wm/contingency_mask"] = (
+                noisy_or_loss(logit, previous, y, changed, inside)
+                if self.label_kind == "noisy_or" else mask_loss(logit, y, changed, inside))
             scales["wm/contingency_mask"] = self.mask_scale * on
+            if self.consistency_scale > 0:
+                losses["wm/contingency_consistency"] = consistency_loss(
+                    logit, previous, changed, inside)
+                scales["wm/contingency_consistency"] = self.consistency_scale
         return losses, scales, metrics

@@ -187,7 +187,8 @@ class SeparatedWorldModel(WorldModel):
                 action_size, config.contingency_width, config.contingency_scale,
                 config.contingency_mask_scale, config.contingency_threshold,
                 config.contingency_change, config.contingency_score, config.contingency_gate,
-                config.contingency_pairs)
+                config.contingency_pairs, config.contingency_label,
+                config.contingency_consistency_scale)
         if config.inverse_steps_scale > 0:  # seex.world_model.inverse_steps
             self.inverse_steps = InverseSteps(self.endo.encoder.outputs, action_size,
                                               config.inverse_steps, config.reward_layers,
@@ -219,8 +220,9 @@ class SeparatedWorldModel(WorldModel):
             losses["wm/endo_rec"] = self.nll(data.image, endo)
             scales["wm/endo_rec"] = config.endo_rec_scale
         if hasattr(self, "contingency"):
-            logit = (self.mixer.logit(endo_logits[:, 1:], exo_logits[:, 1:])
-                     if config.contingency_mask_scale > 0 else None)
+            logit = (self.mixer.logit(endo_logits, exo_logits)
+                     if config.contingency_mask_scale > 0
+                     or config.contingency_consistency_scale > 0 else None)
             for part, found in zip((losses, scales, metrics), self.contingency.losses(
                     data.image, self.seen_actions(data), data.is_first, logit), strict=True):
                 part |= found

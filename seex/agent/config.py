@@ -83,6 +83,8 @@ class AgentConfig:
                          "from the posteriors that have k steps after them")
         self.check_steps("inverse_steps_scale", "inverse_steps", "wm/inverse_steps reads "
                          "windows of up to K steps inside a sequence")
+        self.check_steps("access_steps", "access_steps", "the exo prior is rolled from the "
+                         "posterior before the last k steps")
 
     def check_steps(self, scale: str, steps: str, why: str) -> None:
         """A world-model term that is on (option ``scale`` > 0) and looks ``steps`` steps ahead
@@ -99,7 +101,8 @@ class AgentConfig:
 
 #: World-model terms only the separated world model has (the one-branch one would ignore them).
 SEPARATED_TERMS = ("mask_action_scale", "exo_adversary_scale", "endo_rec_scale",
-                   "contingency_scale", "openloop_scale", "inverse_steps_scale")
+                   "contingency_scale", "openloop_scale", "inverse_steps_scale",
+                   "access_steps")
 
 
 def check_one_branch(name: str, world_model: WorldModelConfig) -> None:

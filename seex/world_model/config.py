@@ -142,6 +142,11 @@ class WorldModelConfig:
         0.0, "λ: weight of wm/openloop_mask, the open-loop mask summed over pixels and channels "
         "per frame, so that the exo prediction is the default wherever the endo one does not "
         "beat it; on the separation schedule; needs openloop_scale > 0; 0 = off")
+    access_steps: int = opt(
+        0, "beyond the paper, after Iso-Dream's information access: on the last k steps of "
+        "every training sequence the exo image and mask logits are decoded from the exo prior "
+        "rolled k steps open-loop (it sees no frame there), and the mixed reconstruction uses "
+        "sg(endo image) with them; on from update 0; 0 = off, as in the paper")
     reward_scale: float = opt(1.0, "weight of the reward loss (when a reward is learned)")
     reward_layers: int = opt(4, "hidden layers of the reward head")
     reward_units: int = opt(400, "hidden width of the reward head")
@@ -158,6 +163,7 @@ class WorldModelConfig:
         self.check_contingency()
         self.check_openloop()
         self.check_minimums({"inverse_steps_scale": (0, "0 = off"),
+                             "access_steps": (0, "k, the blind steps; 0 = off"),
                              "inverse_steps": (1, "K, the largest step of wm/inverse_steps")})
         if self.mask_action_temperature <= 0 or self.mask_action_gate < 0:
             raise SeexError("world_model.mask_action_temperature must be > 0 and "

@@ -44,6 +44,7 @@ from seex.nets.mix import (
     sigmoid_mix_losses,
 )
 from seex.types import Observed, check_shape
+from seex.world_model.access import access_image_losses
 from seex.world_model.base import WorldModel
 from seex.world_model.branch import Branch
 from seex.world_model.contingency import Contingency
@@ -209,13 +210,19 @@ class SeparatedWorldModel(WorldModel):
         """``wm/recon`` (mixed image) and ``wm/exo_rec`` (exo decoder alone), with scales."""
         endo, endo_logits = self.endo.decode(observed["endo"].post.feat())
         exo, exo_logits = self.exo.decode(observed["exo"].post.feat())
-        recon, exo_rec, mask = mixed_image_losses(data.image, endo, exo, endo_logits,
-                                                  exo_logits, self.mixer)
         config = self.config
+        metrics = {}
+        if config.access_steps > 0:  # seex.world_model.access: the last k frames exo-blind
+            recon, exo_rec, mask, metrics = access_image_losses(
+                data.image, endo, exo, endo_logits, exo_logits, self.mixer, self.exo,
+                observed["exo"].post, data.is_first, config.access_steps, mixed_image_losses)
+        else:
+            recon, exo_rec, mask = mixed_image_losses(data.image, endo, exo, endo_logits,
+                                                      exo_logits, self.mixer)
         losses = {"wm/recon": recon, "wm/exo_rec": exo_rec}
         scales = {"wm/recon": config.image_scale,
                   "wm/exo_rec": self.alpha * self.progress(update)}
-        metrics = {"wm/mask_mean": mask.mean()}
+        metrics["wm/mask_mean"] = mask.mean()
         if config.endo_rec_scale > 0:
             losses["wm/endo_rec"] = self.nll(data.image, endo)
             scales["wm/endo_rec"] = config.endo_rec_scale

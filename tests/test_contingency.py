@@ -452,3 +452,35 @@ def test_the_second_version_options_reach_the_mask_path_only():
                           ["world_model.contingency_consistency_scale=1"])
     with pytest.raises(SeexError, match="contingency_label"):
         Contingency(ACTIONS, 8, 1.0, 1.0, 0.5, 0.05, "expected", label="both")
+
+
+def _head_and_rest(agent):
+    head = {n: p.detach().clone() for n, p in agent.world_model.contingency.head.named_parameters()}
+    rest = {n: p.detach().clone() for n, p in agent.named_parameters()
+            if "contingency" not in n}
+    return head, rest
+
+
+def test_the_prewarm_trains_g_alone_before_the_first_update_only():
+    options = [*CONTINGENCY[:2], "world_model.contingency_prewarm=3"]
+    agent = make_agent(load_agent_config("debug", "seex", "toy", options), ACTIONS)
+    drawn = []
+
+    def sample():
+        drawn.append(1)
+        return fake_batch(2, 8, len(drawn))
+
+    head, rest = _head_and_rest(agent)
+    metrics = agent.prewarm(sample)
+    assert len(drawn) == 3 and set(metrics) == {"wm/contingency_prewarm",
+                                                "wm/contingency_prewarm_information"}
+    assert all(math.isfinite(v) for v in metrics.values())
+    after, rest_after = _head_and_rest(agent)
+    assert all(not torch.equal(head[n], after[n]) for n in head)  # every weight of g moved
+    assert all(torch.equal(rest[n], rest_after[n]) for n in rest)  # nothing else did
+    agent.update(fake_batch(2, 8, 9), reward="intrinsic")
+    assert agent.prewarm(sample) == {} and len(drawn) == 3  # once updated: never again
+    off = make_agent(load_agent_config("debug", "seex", "toy", CONTINGENCY[:2]), ACTIONS)
+    assert off.prewarm(sample) == {} and len(drawn) == 3
+    with pytest.raises(SeexError, match="contingency_scale"):
+        load_agent_config("debug", "seex", "toy", ["world_model.contingency_prewarm=5"])

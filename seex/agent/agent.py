@@ -25,6 +25,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import warnings
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -126,6 +127,17 @@ class Agent(nn.Module):
     def prepare(self, batch: dict[str, Tensor]) -> Batch:
         """Check and move a replay batch (``docs/interfaces.md``) to the device."""
         return prepare_batch(batch, self.action_size, self.device)
+
+    def prewarm(self, sample: Callable[[], dict[str, Tensor]]) -> dict[str, float]:
+        """What the world model trains on the seed frames before the first update
+        (:meth:`WorldModel.prewarm`, e.g. ``world_model.contingency_prewarm``), on the replay
+        batches ``sample()`` draws (CPU tensors, as :meth:`update` takes); its metrics
+        (``{}`` when nothing is pre-warmed, or this agent has been updated before: a
+        snapshot fine-tuned in a new run). The run calls it before its first update."""
+        if int(self.updates) > 0:
+            return {}
+        with self.autocast():
+            return self.world_model.prewarm(lambda: self.prepare(sample()))
 
     def update(self, batch: dict[str, Tensor], reward: str = "intrinsic",
                world_model_only: bool = False) -> dict[str, float]:

@@ -489,8 +489,15 @@ def _random_extras(agent: Any, size: int) -> dict[str, np.ndarray]:
 
 def _update(run: Run, phase: Phase) -> dict[str, float]:
     device = getattr(run.agent, "device", "cpu")
-    batch = run.replay.sample(run.cfg.agent.batch_size, pin_memory=pins(device))
-    batch = to_device(batch, device)  # CUDA: an asynchronous copy; CPU: the batch as it is
+
+    def sample() -> dict[str, torch.Tensor]:
+        batch = run.replay.sample(run.cfg.agent.batch_size, pin_memory=pins(device))
+        return to_device(batch, device)  # CUDA: an asynchronous copy; CPU: the batch as it is
+
+    prewarmed = {}
+    if run.counters.updates == 0 and hasattr(run.agent, "prewarm"):  # on the seed frames
+        prewarmed = run.agent.prewarm(sample)
+    batch = sample()
     augment = run.cfg.get("augment")
     if augment is not None and augment.get(phase.name, False):
         batch = augment_batch(batch, augment.pad, augment.copies, run.shift_generator)
@@ -499,7 +506,7 @@ def _update(run: Run, phase: Phase) -> dict[str, float]:
     else:
         metrics = run.agent.update(batch, reward=phase.reward)
     run.counters.updates += 1
-    return {f"{phase.name}/{key}": value for key, value in metrics.items()}
+    return {f"{phase.name}/{key}": value for key, value in {**prewarmed, **metrics}.items()}
 
 
 def _media(run: Run, phase: Phase) -> None:

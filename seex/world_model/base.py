@@ -120,6 +120,11 @@ class WorldModel(nn.Module, abc.ABC):
         error = 0.5 * (predicted - action).square().sum(-1)
         return (error * inside).sum() / inside.sum().clamp(min=1.0)
 
+    def prewarm(self, sample: Callable[[], Batch]) -> dict[str, float]:
+        """What this model trains on the seed frames before its first update, on the batches
+        ``sample()`` draws; its metrics (``{}``: nothing, as in the paper)."""
+        return {}
+
     def seen_actions(self, data: Batch) -> Tensor:
         """The actions ``[B, T, A]`` the world model's own heads and its open-loop rollout
         (:mod:`seex.world_model.openloop`) read: ``data.action``, or zeros under

@@ -128,6 +128,12 @@ class WorldModelConfig:
         "final mask logits of frames t-1 and t pulled together (½ (l_t - l_t-1)² summed over "
         "pixels and channels per frame), so a label carries over a disc's unchanged interior; "
         "needs contingency_scale > 0; 0 = off")
+    contingency_prewarm: int = opt(
+        0, "steps of the contingency head g alone on replay batches of the seed frames before "
+        "the first world-model update (its own Adam at contingency_prewarm_lr), so that its "
+        "label exists while the branches' split is decided; needs contingency_scale > 0; 0 = "
+        "off")
+    contingency_prewarm_lr: float = opt(1e-3, "learning rate of g's pre-warm")
     contingency_pairs: int = opt(
         64, "frame pairs per update, drawn at random from the batch, that g and "
         "wm/contingency_mask see (g's full-resolution convs cost in proportion); 0 = all")
@@ -189,10 +195,12 @@ class WorldModelConfig:
             "contingency_change": (0, "0 = every pixel that changed at all"),
             "contingency_gate": (0, "0 = always on"), "contingency_pairs": (0, "0 = all"),
             "contingency_width": (1, "g's hidden channels"),
-            "contingency_consistency_scale": (0, "0 = off")})
+            "contingency_consistency_scale": (0, "0 = off"),
+            "contingency_prewarm": (0, "0 = off"), "contingency_prewarm_lr": (0, "0 = off")})
         self.check_needs("contingency_mask_scale", "contingency_scale", "the contingency head")
         self.check_needs("contingency_consistency_scale", "contingency_scale",
                          "the contingency head")
+        self.check_needs("contingency_prewarm", "contingency_scale", "the contingency head")
 
     def check_openloop(self) -> None:
         """The open-loop options' ranges (:mod:`seex.world_model.openloop`); that

@@ -58,6 +58,10 @@ The score ``c_p`` (nats, summed over the action dimensions whose batch variance 
   at the one the actions moved does the prediction fit the action taken (positive on average);
   at the other it is on average ≤ 0.
 
+``world_model.contingency_prewarm`` trains ``g`` alone on the seed frames before the first
+world-model update (:meth:`Contingency.prewarm`; the run calls it through the agent's
+``prewarm``).
+
 Under ``world_model.zero_actions`` ``g`` is shown zeros (the caller routes the actions, as for
 the inverse head): the batch variance is then 0, ``c ≡ 0`` and the target is 0 everywhere.
 """
@@ -65,6 +69,7 @@ the inverse head): the batch variance is then 0, ``c ≡ 0`` and the target is 0
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import torch
 import torch.nn.functional as F
@@ -313,6 +318,27 @@ class Contingency(nn.Module):
             c = score(mean, log_std, taken, inside, self.kind, spread)
             y = self.label(c, spread[1])
         return nll, information, c, y, changed_pixels(now, before, self.change)
+
+    def prewarm(self, sample: Callable[[], tuple[Tensor, Tensor, Tensor]], steps: int,
+                lr: float) -> dict[str, float]:
+        """Train ``g`` alone for ``steps`` steps (Adam at ``lr``, its own optimiser) on the
+        batches ``sample()`` draws, ``(image [B, T, 3, H, W], action [B, T, A], is_first
+        [B, T])`` with the actions the world model sees: what the run does on the seed frames
+        before the first world-model update (``world_model.contingency_prewarm``), so that the
+        label exists when the split between the branches is decided. Returns ``g``'s last NLL
+        and information over the batch marginal (``wm/contingency_prewarm``,
+        ``wm/contingency_prewarm_information``)."""
+        optimiser = torch.optim.Adam(self.head.parameters(), lr=lr)
+        nll, information = torch.tensor(float("nan")), torch.tensor(float("nan"))
+        for _ in range(steps):
+            image, action, is_first = sample()
+            losses, _, metrics = self.losses(image, action, is_first, None)
+            nll, information = losses["wm/contingency"], metrics["wm/contingency_information"]
+            optimiser.zero_grad(set_to_none=True)
+            nll.backward()
+            optimiser.step()
+        return {"wm/contingency_prewarm": float(nll.detach()),
+                "wm/contingency_prewarm_information": float(information)}
 
     def losses(self, image: Tensor, action: Tensor, is_first: Tensor, mask_logit: Tensor | None
                ) -> tuple[dict[str, Tensor], dict[str, float], dict[str, Tensor]]:

@@ -30,6 +30,7 @@ anything, and the mask then has no reason to pick the endogenous branch.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import torch
@@ -194,6 +195,19 @@ class SeparatedWorldModel(WorldModel):
             self.inverse_steps = InverseSteps(self.endo.encoder.outputs, action_size,
                                               config.inverse_steps, config.reward_layers,
                                               config.reward_units)
+
+    def prewarm(self, sample: Callable[[], Batch]) -> dict[str, float]:
+        """The contingency head's pre-warm (``world_model.contingency_prewarm`` steps of g
+        alone, :meth:`Contingency.prewarm`), with the actions the model sees; ``{}`` when off."""
+        steps = self.config.contingency_prewarm
+        if not hasattr(self, "contingency") or steps == 0:
+            return {}
+
+        def pairs() -> tuple[Tensor, Tensor, Tensor]:
+            data = sample()
+            return data.image, self.seen_actions(data), data.is_first
+
+        return self.contingency.prewarm(pairs, steps, self.config.contingency_prewarm_lr)
 
     def decode_parts(self, observed: dict[str, Observed]) -> dict[str, Tensor]:
         """Both decoders and the mixer on the posteriors: ``endo``, ``exo``, ``mask``,

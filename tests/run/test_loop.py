@@ -99,6 +99,31 @@ def test_pretrain_phase_schedule(tmp_path):
     assert list((tmp_path / "media").glob("pretrain_*.png"))
 
 
+class PrewarmedAgent(FakeAgent):
+    """A fake agent that pre-trains on three replay batches before its first update."""
+
+    def __init__(self):
+        super().__init__()
+        self.prewarmed = []  # the updates done when prewarm was called
+
+    def prewarm(self, sample):
+        for _ in range(3):
+            assert sample()["image"].shape[:2] == (4, 8)
+        self.prewarmed.append(self.trained)
+        return {"wm/contingency_prewarm": 0.5}
+
+
+def test_the_agent_prewarms_once_on_the_seed_frames_before_its_first_update(tmp_path):
+    run = _run(tmp_path)
+    run.agent = PrewarmedAgent()
+    loop.train(run, loop.Phase("pretrain", frames=120, reward="intrinsic",
+                               seed_policy="random"))
+    assert run.agent.prewarmed == [0] and run.agent.trained > 1
+    run.logger.close()
+    lines = [line for line in read_metrics(tmp_path) if "pretrain/wm/loss" in line]
+    assert lines[0]["pretrain/wm/contingency_prewarm"] == 0.5  # in the first window's means
+
+
 def test_finetune_phase_evaluates_and_uses_the_agent_from_the_start(tmp_path):
     run = _run(tmp_path)
     phase = loop.Phase("finetune", frames=200, reward="extrinsic", seed_policy="agent",

@@ -8,7 +8,7 @@ import torch
 from torch import nn
 
 from seex.agent import load_agent_config, make_agent
-from seex.analysis.separation import contingency_scores
+from seex.analysis.separation import contingency_scores, fit_world_model
 from seex.errors import SeexError
 from seex.world_model.contingency import (
     Contingency,
@@ -484,3 +484,19 @@ def test_the_prewarm_trains_g_alone_before_the_first_update_only():
     assert off.prewarm(sample) == {} and len(drawn) == 3
     with pytest.raises(SeexError, match="contingency_scale"):
         load_agent_config("debug", "seex", "toy", ["world_model.contingency_prewarm=5"])
+
+
+def test_fitting_the_world_model_alone_prewarms_g_first():
+    options = [*CONTINGENCY[:2], "world_model.contingency_prewarm=2"]
+    agent = make_agent(load_agent_config("debug", "seex", "toy", options), ACTIONS)
+
+    class Data:
+        drawn = 0
+
+        def sample(self, batch, length):
+            self.drawn += 1
+            return fake_batch(2, 8, self.drawn)
+
+    data = Data()
+    fit_world_model(agent, data, updates=1)
+    assert data.drawn == 2 + 1 and int(agent.updates) == 1

@@ -126,7 +126,9 @@ class EpisodeSet:
 def fit_world_model(agent: Any, data: EpisodeSet, updates: int,
                     callback: Callable[[int, dict[str, float]], None] | None = None,
                     every: int = 100) -> None:
-    """Train only the agent's world model for ``updates`` steps on ``data``.
+    """Train only the agent's world model for ``updates`` steps on ``data``, after its
+    pre-warm (``agent.prewarm``, as a run does before its first update; nothing for an agent
+    updated before or without one).
 
     Args:
         agent: a SeeX (or any) agent from ``make_agent``.
@@ -137,6 +139,7 @@ def fit_world_model(agent: Any, data: EpisodeSet, updates: int,
         every: callback period.
     """
     config = agent.config
+    agent.prewarm(lambda: data.sample(config.batch_size, config.batch_length))  # as a run does
     for update in range(1, updates + 1):
         batch = data.sample(config.batch_size, config.batch_length)
         metrics = agent.update(batch, reward="intrinsic", world_model_only=True)

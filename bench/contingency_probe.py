@@ -20,8 +20,9 @@ shown zeros: its label must be 0 everywhere).
 frames, what a pre-warm of ``g`` before the first world-model update could use.
 
 The criterion (docs/separation.md), fixed before the runs: y agent ≥ 0.5 and y look-alike ≤ 0.2
-on fresh episodes by step 75 (the race's decision), or within the steps a pre-warm on the seed
-frames may take.
+on fresh episodes by step 75 (the race's decision); the script prints the first step that meets
+it, which is how many steps a pre-warm of ``g`` on the seed frames
+(``world_model.contingency_prewarm``) would need.
 
     python bench/contingency_probe.py --episodes 10 --steps 1000 \\
         --out bench/results/contingency_probe.json

@@ -30,6 +30,7 @@ anything, and the mask then has no reason to pick the endogenous branch.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import torch
@@ -44,6 +45,7 @@ from seex.nets.mix import (
     sigmoid_mix_losses,
 )
 from seex.types import Observed, check_shape
+from seex.world_model.access import access_image_losses
 from seex.world_model.base import WorldModel
 from seex.world_model.branch import Branch
 from seex.world_model.contingency import Contingency
@@ -187,11 +189,25 @@ class SeparatedWorldModel(WorldModel):
                 action_size, config.contingency_width, config.contingency_scale,
                 config.contingency_mask_scale, config.contingency_threshold,
                 config.contingency_change, config.contingency_score, config.contingency_gate,
-                config.contingency_pairs)
+                config.contingency_pairs, config.contingency_label,
+                config.contingency_consistency_scale)
         if config.inverse_steps_scale > 0:  # seex.world_model.inverse_steps
             self.inverse_steps = InverseSteps(self.endo.encoder.outputs, action_size,
                                               config.inverse_steps, config.reward_layers,
                                               config.reward_units)
+
+    def prewarm(self, sample: Callable[[], Batch]) -> dict[str, float]:
+        """The contingency head's pre-warm (``world_model.contingency_prewarm`` steps of g
+        alone, :meth:`Contingency.prewarm`), with the actions the model sees; ``{}`` when off."""
+        steps = self.config.contingency_prewarm
+        if not hasattr(self, "contingency") or steps == 0:
+            return {}
+
+        def pairs() -> tuple[Tensor, Tensor, Tensor]:
+            data = sample()
+            return data.image, self.seen_actions(data), data.is_first
+
+        return self.contingency.prewarm(pairs, steps, self.config.contingency_prewarm_lr)
 
     def decode_parts(self, observed: dict[str, Observed]) -> dict[str, Tensor]:
         """Both decoders and the mixer on the posteriors: ``endo``, ``exo``, ``mask``,
@@ -208,19 +224,26 @@ class SeparatedWorldModel(WorldModel):
         """``wm/recon`` (mixed image) and ``wm/exo_rec`` (exo decoder alone), with scales."""
         endo, endo_logits = self.endo.decode(observed["endo"].post.feat())
         exo, exo_logits = self.exo.decode(observed["exo"].post.feat())
-        recon, exo_rec, mask = mixed_image_losses(data.image, endo, exo, endo_logits,
-                                                  exo_logits, self.mixer)
         config = self.config
+        metrics = {}
+        if config.access_steps > 0:  # seex.world_model.access: the last k frames exo-blind
+            recon, exo_rec, mask, metrics = access_image_losses(
+                data.image, endo, exo, endo_logits, exo_logits, self.mixer, self.exo,
+                observed["exo"].post, data.is_first, config.access_steps, mixed_image_losses)
+        else:
+            recon, exo_rec, mask = mixed_image_losses(data.image, endo, exo, endo_logits,
+                                                      exo_logits, self.mixer)
         losses = {"wm/recon": recon, "wm/exo_rec": exo_rec}
         scales = {"wm/recon": config.image_scale,
                   "wm/exo_rec": self.alpha * self.progress(update)}
-        metrics = {"wm/mask_mean": mask.mean()}
+        metrics["wm/mask_mean"] = mask.mean()
         if config.endo_rec_scale > 0:
             losses["wm/endo_rec"] = self.nll(data.image, endo)
             scales["wm/endo_rec"] = config.endo_rec_scale
         if hasattr(self, "contingency"):
-            logit = (self.mixer.logit(endo_logits[:, 1:], exo_logits[:, 1:])
-                     if config.contingency_mask_scale > 0 else None)
+            logit = (self.mixer.logit(endo_logits, exo_logits)
+                     if config.contingency_mask_scale > 0
+                     or config.contingency_consistency_scale > 0 else None)
             for part, found in zip((losses, scales, metrics), self.contingency.losses(
                     data.image, self.seen_actions(data), data.is_first, logit), strict=True):
                 part |= found

@@ -21,6 +21,8 @@ class GridConfig:
     """A methods × tasks × seeds grid (``seex/configs/grid/*.yaml``)."""
 
     domain: str = opt("walker", "domain: its primal task is pre-trained, its tasks fine-tuned")
+    pretrain_task: str = opt("", "the task pre-trained (empty: the domain's primal task); a "
+                                 "task of the domain, e.g. toy_explore")
     agents: list[str] = opt(["seex"], "agents to pre-train")
     ablations: list[str] = opt(["none"], "ablation presets (seex/configs/ablation/); none = "
                                          "the full method")
@@ -31,7 +33,7 @@ class GridConfig:
     snapshots: list[int] = opt([100_000, 500_000, 1_000_000, 2_000_000], "snapshot frames")
     finetune_from: list[int] = opt([2_000_000], "snapshot frames that are fine-tuned")
     tasks: list[str] = opt([], "fine-tuning tasks (empty: the domain's four URLB tasks; toy: "
-                               "toy_reach)")
+                               "the pre-trained task)")
     finetune_frames: int = opt(100_000, "fine-tuning frames")
     extra: list[str] = opt([], "further overrides given to both stages (e.g. render=fast)")
 
@@ -55,6 +57,7 @@ def load_grid(name: str, overrides: list[str]) -> GridConfig:
                         f"valid keys: {', '.join(fields)}")
     base = [f"{k}={_format(v)}" for k, v in values.items()]
     grid = parse(GridConfig, base + overrides, "sweep run")
+    pretrain_task_of(grid)  # one line if it is not a task of the domain
     beyond = [frames for frames in grid.snapshots if frames > grid.pretrain_frames]
     if beyond:
         end = grid.pretrain_frames
@@ -70,16 +73,29 @@ def _format(value) -> str:
     return str(value)
 
 
-def grid_tasks(grid: GridConfig) -> list[str]:
-    """The fine-tuning tasks: ``tasks``, or the domain's URLB tasks; for the toy domain its
-    primal task alone (``toy_explore`` moves the disc otherwise than ``toy_reach``: it is a
-    testbed of its own, not another reward of the same dynamics)."""
+def pretrain_task_of(grid: GridConfig) -> str:
+    """The pre-trained task: ``pretrain_task``, or the domain's primal task."""
     from seex.envs import PRIMAL_TASKS, TASKS, domain_of
+
+    if not grid.pretrain_task:
+        return PRIMAL_TASKS[grid.domain]
+    if grid.pretrain_task not in TASKS or domain_of(grid.pretrain_task) != grid.domain:
+        own = ", ".join(t for t in TASKS if domain_of(t) == grid.domain)
+        raise SeexError(f"pretrain_task={grid.pretrain_task!r} is not a task of domain "
+                        f"{grid.domain}; give one of {own} (or leave it empty)")
+    return grid.pretrain_task
+
+
+def grid_tasks(grid: GridConfig) -> list[str]:
+    """The fine-tuning tasks: ``tasks``, or the domain's URLB tasks; for the toy domain the
+    pre-trained task alone (``toy_explore`` moves the disc otherwise than ``toy_reach``: it is
+    a testbed of its own, not another reward of the same dynamics)."""
+    from seex.envs import TASKS, domain_of
 
     if grid.tasks:
         return list(grid.tasks)
     if grid.domain == "toy":
-        return [PRIMAL_TASKS["toy"]]
+        return [pretrain_task_of(grid)]
     return [t for t in TASKS if domain_of(t) == grid.domain]
 
 

@@ -50,6 +50,7 @@ from seex.run.grid import (
     expected_snapshots,
     grid_tasks,
     load_grid,
+    pretrain_task_of,
     status,
 )
 
@@ -137,12 +138,10 @@ def stage_commands(grid: GridConfig, cfg: SweepRunConfig, root: Path,
                    launcher: list[str] = ()) -> tuple[list, list]:
     """The two ``seex <command> -m ...`` argument lists (fine-tuning over existing snapshots);
     ``launcher``: further ``hydra.launcher.<key>=`` overrides."""
-    from seex.envs import PRIMAL_TASKS
-
     launch = launcher_overrides(cfg, root, launcher)
     pretrain = ["pretrain", "-m", f"agent={','.join(grid.agents)}",
                 f"ablation={','.join(grid.ablations)}",
-                f"seed={','.join(map(str, grid.seeds))}", f"task={PRIMAL_TASKS[grid.domain]}",
+                f"seed={','.join(map(str, grid.seeds))}", f"task={pretrain_task_of(grid)}",
                 f"distractors={grid.distractors}", f"preset={grid.preset}",
                 f"frames={grid.pretrain_frames}",
                 f"snapshots=[{','.join(map(str, grid.snapshots))}]",

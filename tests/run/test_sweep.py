@@ -87,6 +87,22 @@ def test_grid_overrides_and_unknown_grid():
         load_grid("nope", [])
 
 
+def test_a_grid_pretrains_its_pretrain_task_and_fine_tunes_it_on_the_toy_domain(tmp_path):
+    from seex.errors import SeexError
+    from seex.run.grid import grid_tasks
+    from seex.run.sweep import SweepRunConfig, stage_commands
+
+    grid = load_grid("debug_toy", ["pretrain_task=toy_explore"])
+    pretrain, _ = stage_commands(grid, SweepRunConfig(), tmp_path)
+    assert "task=toy_explore" in pretrain and "task=toy_reach" not in pretrain
+    assert grid_tasks(grid) == ["toy_explore"]
+    assert "task=toy_reach" in stage_commands(load_grid("debug_toy", []), SweepRunConfig(),
+                                              tmp_path)[0]
+    with pytest.raises(SeexError, match="pretrain_task='walker_walk' is not a task of domain "
+                                        "toy; give one of toy_reach, toy_explore"):
+        load_grid("debug_toy", ["pretrain_task=walker_walk"])
+
+
 def test_status_of_a_missing_folder_is_an_error(tmp_path, capsys):
     assert main(["sweep", "status", str(tmp_path / "nope")]) == 2
     assert "not a folder" in capsys.readouterr().err

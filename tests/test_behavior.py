@@ -358,3 +358,23 @@ def test_an_unknown_actor_gradient_or_mix_is_refused():
     with pytest.raises(SeexError, match=r"actor_grad_mix=1.5 is not a weight: give a value "
                                         r"in \[0, 1\]"):
         agent("seex", "behavior.actor_grad_mix=1.5")
+
+
+def test_return_norm_divides_the_objective_by_the_running_percentile_spread():
+    model = agent("seex", "behavior.horizon=3", "behavior.return_norm=true",
+                  "behavior.discount=0.5")
+    behavior = model.behavior
+    returns = torch.linspace(0.0, 100.0, 3 * 101).reshape(101, 3)
+    actions = torch.zeros(101, 3, ACTIONS)
+    plain = agent("seex", "behavior.horizon=3", "behavior.discount=0.5").behavior
+    expected = plain.actor_loss(rollout_of(model, 3, actions, returns))
+    # the first update moves each percentile 1 % of the way from 0: the spread stays below 1
+    torch.testing.assert_close(behavior.actor_loss(rollout_of(model, 3, actions, returns)),
+                               expected)
+    low, high = torch.quantile(returns, torch.tensor([0.05, 0.95]))
+    torch.testing.assert_close(behavior.return_percentiles, 0.01 * torch.stack([low, high]))
+    behavior.return_percentiles.copy_(torch.tensor([10.0, 50.0]))  # as after many updates
+    got = behavior.actor_loss(rollout_of(model, 3, actions, returns))
+    spread = 0.99 * 40.0 + 0.01 * float(high - low)
+    torch.testing.assert_close(got, expected / spread)
+    assert "return_percentiles" not in plain.state_dict()  # snapshots without it still load

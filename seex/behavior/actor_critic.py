@@ -17,6 +17,9 @@ of state ``h`` (``h = 0 … H-1``):
   (DreamerV2's ``actor_grad: both`` and ``actor_grad_mix``, as the reference's ``actor_loss``
   computes them): the REINFORCE term needs no gradient through the dynamics, so it still
   moves an actor where the dynamics pass none (a disc pushed against a clipping wall);
+* ``return_norm`` (DreamerV3's): both objectives are divided by ``max(1, P95 − P5)``, the
+  spread of the λ-returns between their 5th and 95th percentiles, each percentile a running
+  mean over updates (decay 0.99), so that one entropy weight ``η`` fits any reward scale;
 * critic: ``L = mean_h γ^h ½ (v(sg(s_h)) - sg(R_h))²``; its target copy is refreshed after
   every ``target_every``-th update (after updates 0, 100, 200, …, as the reference).
 
@@ -180,6 +183,8 @@ class ActorCritic(nn.Module):
                             "zero")
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.register_buffer("updates", torch.zeros((), dtype=torch.long))
+        if config.return_norm:  # running 5th and 95th percentiles of the λ-returns
+            self.register_buffer("return_percentiles", torch.zeros(2))
         self.actor_optimizer = Optimizer.from_config("actor", self.actor.parameters(), optim,
                                                      optim.actor_lr, scaler)
         self.critic_optimizer = Optimizer.from_config("critic", self.critic.parameters(), optim,
@@ -247,16 +252,29 @@ class ActorCritic(nn.Module):
         (``actor_grad``)."""
         config = self.config
         weight = discount_weights(config.horizon - 1, config.discount, rollout.feat.device)
-        objective = rollout.returns[:, 1:]
+        objective = rollout.returns[:, 1:] / self.return_scale(rollout.returns)
         if config.actor_grad != "dynamics":
             feat = rollout.feat[:, :-2].detach()
-            advantage = (objective - self.critic_target(feat).squeeze(-1).float()).detach()
+            baseline = self.critic_target(feat).squeeze(-1).float()
+            advantage = (objective - baseline / self.return_scale()).detach()
             taken = rollout.imagined.action[:, :-1].detach().float()
             reinforce = self.actor(feat).log_prob(taken) * advantage
             mix = config.actor_grad_mix if config.actor_grad == "both" else 0.0
             objective = mix * objective + (1.0 - mix) * reinforce
         objective = objective + config.actor_entropy * rollout.entropy[:, :-1]
         return -(weight * objective).mean()
+
+    def return_scale(self, returns: Tensor | None = None) -> Tensor | float:
+        """``max(1, P95 − P5)`` of the running percentiles (updated first with ``returns``),
+        or 1 without ``return_norm``."""
+        if not self.config.return_norm:
+            return 1.0
+        if returns is not None:
+            quantiles = torch.quantile(returns.detach().float().flatten(),
+                                       torch.tensor([0.05, 0.95], device=returns.device))
+            self.return_percentiles.lerp_(quantiles, 0.01)
+        low, high = self.return_percentiles
+        return torch.clamp(high - low, min=1.0)
 
     def critic_loss(self, rollout: Rollout) -> tuple[Tensor, Tensor]:
         """``mean_h γ^h ½ (v(sg(s_h)) - sg(R_h))²`` and the predicted values ``[N, H]``."""

@@ -40,3 +40,6 @@ class BehaviorConfig:
                                       "mix of the two, actor_grad_mix)")
     actor_grad_mix: float = opt(0.1, "actor_grad=both: the dynamics term's weight, REINFORCE's "
                                      "1 - mix (DreamerV2's actor_grad_mix, 0.1)")
+    return_norm: bool = opt(False, "DreamerV3's return normalisation: the actor's returns and "
+                                   "advantages divided by max(1, P95 - P5) of the λ-returns "
+                                   "(each percentile a running mean, decay 0.99)")

@@ -2,11 +2,14 @@
 sweeps, every analysis, the report's claims, pruning, and a rerun that redoes nothing."""
 
 import json
+from pathlib import Path
 
 import pytest
 
 from seex.cli import main
 from seex.errors import SeexError
+from seex.run.grid import grid_tasks
+from seex.run.sweep import SweepRunConfig, stage_commands
 from seex.study import StudyConfig, analysis_commands, load_study, part_grid, run_label
 
 # SeeX and Plan2Explore, one seed, toy_reach at the debug preset: the smallest grid that makes
@@ -36,6 +39,19 @@ def test_the_cpu_study_names_existing_grids_and_every_analysis():
     assert toy.distractors == "none" and len(toy.seeds) >= 3
     assert set(toy.agents) == {"seex", "plan2explore", "dreamer"}
     assert part_grid(spec.parts[1], []).distractors == "driving"
+
+
+def test_the_explore_study_pretrains_toy_explore_five_seeds_with_reinforce(capsys):
+    spec = load_study("explore_study")
+    assert [(p.name, p.distractors, p.analyses) for p in spec.parts] == [
+        ("explore_none", "none", ["coverage"]), ("explore_driving", "driving", ["coverage"])]
+    grid = part_grid(spec.parts[0], [])
+    assert grid.pretrain_task == "toy_explore" and grid_tasks(grid) == ["toy_explore"]
+    assert set(grid.agents) == {"seex", "plan2explore"} and len(grid.seeds) >= 5
+    assert "agent.behavior.actor_grad=reinforce" in grid.extra
+    assert "task=toy_explore" in stage_commands(grid, SweepRunConfig(), Path("root"))[0]
+    assert main(["study", "study=explore_study", "dry_run=true"]) == 0
+    assert "grid=cpu_study_explore" in capsys.readouterr().out
 
 
 def test_study_files_with_unknown_keys_parts_or_analyses_are_refused(tmp_path, capsys):

@@ -144,6 +144,25 @@ def test_reconstruct_returns_uint8_strips():
     assert set(agent("dreamer").reconstruct(fake_batch())) == {"obs", "recon"}
 
 
+@pytest.mark.parametrize("name", ["seex", "rnd"])
+def test_an_agent_at_another_image_size_updates_acts_and_reconstructs(name):
+    model = agent(name, "world_model.image_size=80")
+    metrics = model.update(fake_batch(side=80), reward="intrinsic")
+    assert all(np.isfinite(value) for value in metrics.values())
+    images = fake_batch(side=80)["image"]
+    action, _ = model.act({"image": images[:, 0].numpy(), "is_first": np.ones(2, bool)})
+    assert action.shape == (2, ACTIONS)
+    strips = model.reconstruct(fake_batch(side=80))
+    assert all(s.shape == (6, 80, 80, 3) for s in strips.values())
+    with pytest.raises(ValueError, match=r"batch\['image'\]: expected shape \(2, 6, 80, 80, 3\)"):
+        model.update(fake_batch(), reward="intrinsic")
+
+
+def test_an_unsupported_image_size_is_a_config_error():
+    with pytest.raises(SeexError, match=r"image_size=100 is not supported.*48, 56, 64"):
+        load_agent_config("debug", "seex", "toy", ["world_model.image_size=100"])
+
+
 def test_reward_modes():
     model = agent("seex")
     intrinsic = model.update(fake_batch(), reward="intrinsic")

@@ -54,9 +54,53 @@ def test_decoder_shapes(outputs):
     assert decoder(torch.randn(2, 3, 10)).shape == (2, 3, outputs, 64, 64)
 
 
+@pytest.mark.parametrize(("size", "side", "kernel"),
+                         [(48, 1, 3), (64, 2, 5), (80, 3, 7), (96, 4, 9), (128, 6, 13)])
+def test_nets_at_each_image_size(size, side, kernel):
+    encoder = ConvEncoder(depth=4, image_size=size)
+    assert encoder.outputs == 8 * 4 * side * side
+    assert encoder(torch.randn(2, 3, 3, size, size)).shape == (2, 3, encoder.outputs)
+    decoder = ConvDecoder(10, depth=4, outputs=6, image_size=size)
+    kernels = [m.kernel_size[0] for m in decoder.net if isinstance(m, torch.nn.ConvTranspose2d)]
+    assert kernels == [kernel, 5, 6, 6] and decoder.linear.out_features == 128
+    assert decoder(torch.randn(2, 3, 10)).shape == (2, 3, 6, size, size)
+
+
+def test_decoder_first_layer_is_its_transposed_conv_at_another_size():
+    decoder = ConvDecoder(10, depth=4, image_size=96)  # first kernel 9
+    x = torch.randn(5, decoder.width)
+    plain = decoder.net[0](x[:, :, None, None])
+    torch.testing.assert_close(decoder.first_layer(x), plain, rtol=1e-5, atol=1e-6)
+
+
+def test_64_is_the_default_and_keeps_the_parameters():
+    torch.manual_seed(0)
+    default = ConvDecoder(10, depth=4).state_dict()
+    torch.manual_seed(0)
+    given = ConvDecoder(10, depth=4, image_size=64).state_dict()
+    assert default.keys() == given.keys()
+    for key, value in default.items():
+        torch.testing.assert_close(value, given[key], rtol=0, atol=0)
+    assert [tuple(v.shape) for v in ConvEncoder(4).state_dict().values()] == [
+        tuple(v.shape) for v in ConvEncoder(4, image_size=64).state_dict().values()]
+
+
+@pytest.mark.parametrize("size", [100, 40, 63, 0])
+def test_unsupported_image_size_names_the_supported_ones(size):
+    from seex.errors import SeexError
+
+    message = rf"world_model.image_size={size} is not supported.*multiple of 8 from 48"
+    with pytest.raises(SeexError, match=message):
+        ConvDecoder(10, depth=4, image_size=size)
+    with pytest.raises(SeexError, match=message):
+        ConvEncoder(4, image_size=size)
+
+
 def test_encoder_rejects_wrong_image_shape():
     with pytest.raises(ValueError, match=r"expected \[\.\.\., 3, 64, 64\], got \(2, 64, 64, 3\)"):
         ConvEncoder(4)(torch.randn(2, 64, 64, 3))
+    with pytest.raises(ValueError, match=r"expected \[\.\.\., 3, 80, 80\], got \(2, 3, 64, 64\)"):
+        ConvEncoder(4, image_size=80)(torch.randn(2, 3, 64, 64))
 
 
 def test_channels_last_gives_the_same_numbers():

@@ -12,11 +12,11 @@ torch.set_num_threads(1)
 ACTIONS = 2
 
 
-def fake_batch(batch=2, length=6, seed=0):
+def fake_batch(batch=2, length=6, seed=0, side=64):
     generator = torch.Generator().manual_seed(seed)
     is_first = torch.zeros(batch, length, dtype=torch.bool)
     is_first[:, 0] = True
-    return {"image": torch.randint(0, 256, (batch, length, 64, 64, 3), dtype=torch.uint8,
+    return {"image": torch.randint(0, 256, (batch, length, side, side, 3), dtype=torch.uint8,
                                    generator=generator),
             "action": torch.rand(batch, length, ACTIONS, generator=generator) * 2 - 1,
             "reward": torch.rand(batch, length, generator=generator),

@@ -125,15 +125,16 @@ class Agent(nn.Module):
 
     def prepare(self, batch: dict[str, Tensor]) -> Batch:
         """Check and move a replay batch (``docs/interfaces.md``) to the device."""
-        return prepare_batch(batch, self.action_size, self.device)
+        return prepare_batch(batch, self.action_size, self.device,
+                             self.config.world_model.image_size)
 
     def update(self, batch: dict[str, Tensor], reward: str = "intrinsic",
                world_model_only: bool = False) -> dict[str, float]:
         """One update of every part on a replay batch; returns float metrics.
 
         Args:
-            batch: ``image uint8 [B, T, 64, 64, 3]``, ``action [B, T, A]``, ``reward [B, T]``,
-                ``is_first [B, T]`` (CPU tensors).
+            batch: ``image uint8 [B, T, S, S, 3]`` (``S = world_model.image_size``),
+                ``action [B, T, A]``, ``reward [B, T]``, ``is_first [B, T]`` (CPU tensors).
             reward: ``"intrinsic"`` (pre-training) or ``"extrinsic"`` (fine-tuning).
             world_model_only: update only the world model (e.g. on a fixed data set).
 
@@ -230,7 +231,7 @@ class Agent(nn.Module):
         """Filter one observation per environment and choose actions.
 
         Args:
-            obs: ``{"image": uint8 [N, 64, 64, 3], "is_first": bool [N]}``.
+            obs: ``{"image": uint8 [N, S, S, 3], "is_first": bool [N]}``.
             state: the previous return value's state, or ``None`` at the start.
             mode: ``"train"`` samples the actor; ``"eval"`` takes its mean action.
 
@@ -288,7 +289,7 @@ class Agent(nn.Module):
     # ---------------------------------------------------------------------- inspection
     @torch.no_grad()
     def reconstruct(self, batch: dict[str, Tensor]) -> dict[str, np.ndarray]:
-        """Decoded strips of the first sequence of a batch, ``uint8 [T, 64, 64, 3]`` each:
+        """Decoded strips of the first sequence of a batch, ``uint8 [T, S, S, 3]`` each:
         ``obs``, ``recon`` and, for SeeX, ``endo``, ``exo`` and ``mask``."""
         first = {key: value[:1] for key, value in batch.items()}
         data = self.prepare(first)

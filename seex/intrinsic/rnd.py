@@ -47,21 +47,22 @@ class RND(ReplayLabelled):
     def __init__(self, config: PluginConfig, world_model: WorldModel, action_size: int,
                  scaler=None):
         super().__init__(config, world_model, action_size)
-        settings, depth = config.intrinsic, config.world_model.encoder_depth
+        settings, wm = config.intrinsic, config.world_model
         self.observation_norm = nn.BatchNorm2d(3, affine=False)
-        self.predictor = self._network(depth, settings)
-        self.target = self._network(depth, settings).requires_grad_(False)
+        self.predictor = self._network(wm.encoder_depth, wm.image_size, settings)
+        self.target = self._network(wm.encoder_depth, wm.image_size,
+                                    settings).requires_grad_(False)
         self.stats = RunningStats()
         self.finish(config, scaler)
 
     @staticmethod
-    def _network(depth: int, settings) -> nn.Sequential:
-        encoder = ConvEncoder(depth)
+    def _network(depth: int, image_size: int, settings) -> nn.Sequential:
+        encoder = ConvEncoder(depth, image_size=image_size)
         return nn.Sequential(encoder, MLP(encoder.outputs, settings.outputs, settings.layers,
                                           settings.units))
 
     def error(self, image: Tensor) -> Tensor:
-        """``mean_d (p(o) - g(o))²`` for images ``[B, T, 3, 64, 64]`` → ``[B, T]``."""
+        """``mean_d (p(o) - g(o))²`` for images ``[B, T, 3, S, S]`` → ``[B, T]``."""
         size = image.shape[:2]
         flat = self.observation_norm(image.flatten(0, 1).float()).clamp(-5.0, 5.0)
         with torch.no_grad():

@@ -183,4 +183,4 @@ class WorldModel(nn.Module, abc.ABC):
 
     @abc.abstractmethod
     def reconstruct(self, data: Batch) -> dict[str, Tensor]:
-        """Images ``[B, T, 3, 64, 64]`` decoded from the posteriors; by subclasses."""
+        """Images ``[B, T, 3, S, S]`` decoded from the posteriors; by subclasses."""

@@ -33,12 +33,12 @@ class Branch(nn.Module):
     def __init__(self, config: WorldModelConfig, action_size: int, mask: bool,
                  channels_last: bool = False):
         super().__init__()
-        self.encoder = ConvEncoder(config.encoder_depth, channels_last)
+        self.encoder = ConvEncoder(config.encoder_depth, channels_last, config.image_size)
         self.rssm = RSSM(self.encoder.outputs, action_size, config.deter, config.hidden,
                          config.stoch, config.classes, config.unimix,
                          zero_actions=config.zero_actions and action_size > 0)
         self.decoder = ConvDecoder(self.rssm.feat_size, config.decoder_depth,
-                                   6 if mask else 3, channels_last)
+                                   6 if mask else 3, channels_last, config.image_size)
         self.mask = mask
         self.kl_balance = config.kl_balance
         own_free = config.endo_kl_free if action_size else config.exo_kl_free
@@ -50,14 +50,14 @@ class Branch(nn.Module):
         return self.rssm.feat_size
 
     def observe(self, data: Batch) -> Observed:
-        """Embed ``data.image`` ``[B, T, 3, 64, 64]`` and filter it into posteriors/priors."""
+        """Embed ``data.image`` ``[B, T, 3, S, S]`` and filter it into posteriors/priors."""
         embed = self.encoder(data.image)
         action = data.action if self.rssm.action_size else None
         post, prior = self.rssm.observe(embed, action, data.is_first)
         return Observed(embed=embed, post=post, prior=prior)
 
     def decode(self, feat: Tensor) -> tuple[Tensor, Tensor | None]:
-        """Feature ``[..., F]`` → image mean ``[..., 3, 64, 64]`` and mask logits (or None)."""
+        """Feature ``[..., F]`` → image mean ``[..., 3, S, S]`` and mask logits (or None)."""
         out = self.decoder(feat)
         if not self.mask:
             return out, None

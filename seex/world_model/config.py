@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from seex.errors import SeexError
+from seex.nets.image import check_image_size
 from seex.options import check_choice, opt
 
 DOMAIN_EXO_REC = {"walker": 3.0, "quadruped": 1.0, "jaco": 1.0, "toy": 1.0}
@@ -23,7 +24,12 @@ CONTINGENCY_SCORES = ("expected", "pointwise")  # seex.world_model.contingency.s
 class WorldModelConfig:
     """Sizes and loss weights of the world model (one branch or the separated pair)."""
 
-    encoder_depth: int = opt(48, "channels of the first encoder conv (×1,2,4,8; embed 32×)")
+    image_size: int = opt(
+        64, "side S of the square images the encoder takes and the decoders draw: 64 (the "
+        "environments', the paper's) or another multiple of 8 from 48 on; the environments "
+        "render 64 only, so another size is for batches from elsewhere (bench/scaling.py)")
+    encoder_depth: int = opt(48, "channels of the first encoder conv (×1,2,4,8; embed 32× at "
+                                 "64 × 64)")
     decoder_depth: int = opt(48, "channels of the last hidden decoder layer (×4,2,1)")
     deter: int = opt(200, "GRU (deterministic) state size D")
     hidden: int = opt(200, "hidden width around the GRU")
@@ -137,6 +143,7 @@ class WorldModelConfig:
     reward_units: int = opt(400, "hidden width of the reward head")
 
     def __post_init__(self) -> None:
+        check_image_size(self.image_size)
         check_choice("world_model.mask_squash", self.mask_squash, MASK_SQUASHES)
         if self.mask_action_steps < 1:
             raise SeexError("world_model.mask_action_steps must be at least 1, got "

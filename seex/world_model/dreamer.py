@@ -42,6 +42,6 @@ class DreamerWorldModel(WorldModel):
         return {"wm/recon": self.nll(data.image, mean)}, {"wm/recon": self.config.image_scale}, {}
 
     def reconstruct(self, data: Batch) -> dict[str, Tensor]:
-        """``{"recon": [B, T, 3, 64, 64]}`` from the posteriors."""
+        """``{"recon": [B, T, 3, S, S]}`` from the posteriors."""
         mean, _ = self.endo.decode(self.endo.observe(data).post.feat())
         return {"recon": mean}

@@ -108,7 +108,7 @@ def action_dependence(rssm: RSSM, decode, post: State, action: Tensor, is_first:
 
     Args:
         rssm: the endogenous RSSM.
-        decode: the endo decoder, ``feat [..., F] → (image [..., 3, 64, 64], logits)``.
+        decode: the endo decoder, ``feat [..., F] → (image [..., 3, S, S], logits)``.
         post: endo posteriors ``[B, T]``.
         action: ``[B, T, A]`` (``action[:, t] = a_{t-1}``).
         is_first: ``[B, T]``.
@@ -116,7 +116,7 @@ def action_dependence(rssm: RSSM, decode, post: State, action: Tensor, is_first:
         temperature: ``τ``.
 
     Returns:
-        ``(y [B, T - k, 64, 64], valid [B, T - k] bool)``, for frames ``k … T - 1``.
+        ``(y [B, T - k, S, S], valid [B, T - k] bool)``, for frames ``k … T - 1``.
     """
     start, own, valid = open_loop_starts(post, action, is_first, steps, "wm/mask_action")
     other = own[torch.randperm(len(own), device=own.device)]
@@ -166,8 +166,8 @@ def mask_action_loss(mask_logit: Tensor, target: Tensor, valid: Tensor) -> Tenso
     """``Σ_pixels mean_c BCE(σ(logit), y)``, averaged over the valid frames.
 
     Args:
-        mask_logit: pre-squash logit of the final mask ``[B, T', 3, 64, 64]``.
-        target: ``y`` ``[B, T', 64, 64]``.
+        mask_logit: pre-squash logit of the final mask ``[B, T', 3, S, S]``.
+        target: ``y`` ``[B, T', S, S]``.
         valid: ``[B, T']`` bool.
     """
     bce = F.binary_cross_entropy_with_logits(

@@ -96,7 +96,7 @@ def open_loop_priors(endo: Branch, exo: Branch, endo_post: State, exo_post: Stat
 
 
 def decode_prediction(branch: Branch, feat: Tensor) -> tuple[Tensor, Tensor]:
-    """``(image, mask logits)`` ``[..., 3, 64, 64]`` of a branch's decoder on predicted
+    """``(image, mask logits)`` ``[..., 3, S, S]`` of a branch's decoder on predicted
     features ``[..., F]``: the image with gradient into the features, the mask logits from the
     detached features (one decoder pass over both)."""
     image, logits = branch.decode(torch.cat([feat, feat.detach()], 0))
@@ -109,9 +109,9 @@ def openloop_losses(target: Tensor, endo: Tensor, exo: Tensor, endo_logits: Tens
     """``(wm/openloop_recon, wm/openloop_mask, mean of m̃)`` over the valid frames.
 
     Args:
-        target: the real frames ``o_t`` ``[B, T', 3, 64, 64]``.
+        target: the real frames ``o_t`` ``[B, T', 3, S, S]``.
         endo, exo: the predicted images ``ô⁺ₖ``, ``ô⁻ₖ``; endo_logits, exo_logits: the
-            decoders' mask logits of the predictions; all ``[B, T', 3, 64, 64]``.
+            decoders' mask logits of the predictions; all ``[B, T', 3, S, S]``.
         mixer: the mask from the two decoders' mask logits (the separated model's
             ``MaskMixer``).
         valid: ``[B, T']`` bool.
@@ -128,7 +128,7 @@ def openloop_losses(target: Tensor, endo: Tensor, exo: Tensor, endo_logits: Tens
 def openloop_terms(endo: Branch, exo: Branch, mixer: Mixer, endo_post: State,
                    exo_post: State, image: Tensor, action: Tensor, is_first: Tensor,
                    steps: int) -> tuple[Tensor, Tensor, Tensor]:
-    """:func:`openloop_losses` of the batch's frames ``image [B, T, 3, 64, 64]`` predicted
+    """:func:`openloop_losses` of the batch's frames ``image [B, T, 3, S, S]`` predicted
     ``k = steps`` steps ahead (:func:`open_loop_priors`)."""
     endo_state, exo_state, valid = open_loop_priors(endo, exo, endo_post, exo_post, action,
                                                     is_first, steps)

@@ -96,7 +96,7 @@ class MaskMixer(nn.Module):
 
     def logit(self, endo: Tensor, exo: Tensor) -> Tensor:
         """The final mask before its squashing, ``m = σ(logit)`` (for ``softmax`` the endo
-        logit minus the exo one): ``[..., 3, 64, 64]`` × 2 → ``[..., 3, 64, 64]``."""
+        logit minus the exo one): ``[..., 3, S, S]`` × 2 → ``[..., 3, S, S]``."""
         logits = mix_logits(endo, exo, self.conv.weight.flatten(1), self.conv.bias)
         if self.squash == "sigmoid":
             return logits
@@ -104,7 +104,7 @@ class MaskMixer(nn.Module):
         return pairs.select(-4, 0) - pairs.select(-4, 1)
 
     def forward(self, endo: Tensor, exo: Tensor) -> Tensor:
-        """Mask logits ``[..., 3, 64, 64]`` of both branches → final mask ``[..., 3, 64, 64]``."""
+        """Mask logits ``[..., 3, S, S]`` of both branches → final mask ``[..., 3, S, S]``."""
         check_shape("exo mask logits", exo, tuple(endo.shape))
         logits = mix_logits(endo, exo, self.conv.weight.flatten(1), self.conv.bias)
         if self.squash == "sigmoid":
@@ -129,9 +129,9 @@ def mixed_image_losses(target: Tensor, endo: Tensor, exo: Tensor, endo_logits: T
     """Both image terms of SeeX from the decoder outputs.
 
     Args:
-        target: observations ``o`` ``[..., 3, 64, 64]``.
+        target: observations ``o`` ``[..., 3, S, S]``.
         endo: endo image ``ô⁺``; exo: exo image ``ô⁻``; endo_logits / exo_logits: the
-            branches' mask logits; all ``[..., 3, 64, 64]``.
+            branches' mask logits; all ``[..., 3, S, S]``.
         mixer: the mask-mixing model.
         chunk: frames per block of the fused sigmoid mix (:data:`MIX_CHUNK`).
 
@@ -195,7 +195,7 @@ class SeparatedWorldModel(WorldModel):
 
     def decode_parts(self, observed: dict[str, Observed]) -> dict[str, Tensor]:
         """Both decoders and the mixer on the posteriors: ``endo``, ``exo``, ``mask``,
-        ``recon`` images ``[B, T, 3, 64, 64]``."""
+        ``recon`` images ``[B, T, 3, S, S]``."""
         endo, endo_mask = self.endo.decode(observed["endo"].post.feat())
         exo, exo_mask = self.exo.decode(observed["exo"].post.feat())
         mask = self.mixer(endo_mask, exo_mask)
@@ -309,5 +309,5 @@ class SeparatedWorldModel(WorldModel):
                                     ("exo", self.config.exo_kl_scale))}
 
     def reconstruct(self, data: Batch) -> dict[str, Tensor]:
-        """``recon``, ``endo``, ``exo`` images and the ``mask`` ``[B, T, 3, 64, 64]``."""
+        """``recon``, ``endo``, ``exo`` images and the ``mask`` ``[B, T, 3, S, S]``."""
         return self.decode_parts(self.observe(data))

@@ -20,7 +20,7 @@ from seex.jsonio import read_jsonl, write_json
 from seex.machine import describe
 from seex.options import help_text, opt, parse, wants_help
 from seex.run import rundir
-from seex.run.snapshot import Snapshot, build_agent, device, open_snapshot, transfer
+from seex.run.snapshot import Snapshot, build_agent, check_images, device, open_snapshot, transfer
 
 
 # ------------------------------------------------------------------------------ commands
@@ -100,9 +100,11 @@ def execute(cfg, phase, kind: str, source: Snapshot | None = None) -> dict[str, 
     ``seex sweep status`` reads up to date; returns the result file's contents."""
     from omegaconf import OmegaConf
 
+    from seex.envs.spaces import observation_space
     from seex.envs.videos import make_source
     from seex.run.estimate import check_memory, replay_memory
 
+    check_images(cfg.agent.world_model.image_size, observation_space())  # before any file
     run_dir = Path(cfg.run_dir)
     reason = resolve_precision(cfg)
     resolved = OmegaConf.to_container(cfg, resolve=True)

@@ -124,9 +124,23 @@ def build_agent(agent_config: Any, env, device_name: str = "auto"):
     # a snapshot made before an option that changed the behaviour ran with its former value
     saved = with_former_defaults(saved, "agent.")
     config = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(AgentConfig), saved))
+    check_images(config.world_model.image_size, env.observation_space)
     if config.precision_auto:  # the run chose its precision from its machine: so does this one
         config.precision = "auto"
     return make_agent(config, action_dim=env.action_space.shape[0], device=device(device_name))
+
+
+def check_images(size: int, space) -> None:
+    """Raise a :class:`SeexError` unless the observation ``space``'s images are ``size × size``
+    RGB (``agent.world_model.image_size``, first checked to be a size the nets take)."""
+    from seex.nets.image import check_image_size
+
+    check_image_size(size, "agent.world_model.image_size")
+    shape = tuple(space["image"].shape)
+    if shape != (size, size, 3):
+        raise SeexError(f"agent.world_model.image_size={size} does not match the environment's "
+                        f"{shape[0]} × {shape[1]} images (seex's environments render 64 × 64 "
+                        f"only); leave agent.world_model.image_size at {shape[0]}")
 
 
 def load_weights(agent, weights: dict, prefixes: tuple[str, ...]) -> dict[str, list[str]]:

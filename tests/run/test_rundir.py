@@ -67,6 +67,17 @@ def test_an_older_snapshot_builds_the_agent_it_was_trained_as():
     assert today.intrinsic.heads.activation is torch.nn.functional.relu
 
 
+def test_a_snapshot_whose_image_size_differs_from_the_environment_is_refused():
+    from seex.envs import make_env
+    from seex.run.snapshot import build_agent
+
+    agent = {**_schema()["agent"], "name": "dreamer"}
+    agent["world_model"]["image_size"] = 80
+    with pytest.raises(SeexError, match="image_size=80 does not match the environment's 64 × 64 "
+                                        "images .*leave agent.world_model.image_size at 64"):
+        build_agent(agent, make_env("toy_reach"), "cpu")
+
+
 def test_fine_tuning_an_older_snapshot_keeps_its_behaviour_unless_told_otherwise():
     from types import SimpleNamespace
 

@@ -130,12 +130,13 @@ def parse_spec(spec: str) -> tuple[str, str, list[str]]:
 
 
 def synthetic_batch(agent, size: int, length: int) -> dict[str, torch.Tensor]:
-    """A replay batch ``[B, T, ...]`` of random images and actions, plus, for skill agents, the
-    skills the loop stores with each step (:meth:`Agent.random_extras`, one call a step; none
-    for the reference)."""
+    """A replay batch ``[B, T, ...]`` of random images (the agent's ``world_model.image_size``;
+    64 for the reference) and actions, plus, for skill agents, the skills the loop stores with
+    each step (:meth:`Agent.random_extras`, one call a step; none for the reference)."""
     is_first = torch.zeros(size, length, dtype=torch.bool)
     is_first[:, 0] = True
-    batch = {"image": torch.randint(0, 256, (size, length, 64, 64, 3), dtype=torch.uint8),
+    side = 64 if isinstance(agent, Reference) else agent.config.world_model.image_size
+    batch = {"image": torch.randint(0, 256, (size, length, side, side, 3), dtype=torch.uint8),
              "action": torch.rand(size, length, agent.action_size) * 2 - 1,
              "reward": torch.rand(size, length), "is_first": is_first,
              "is_terminal": torch.zeros(size, length, dtype=torch.bool)}

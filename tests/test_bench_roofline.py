@@ -2,6 +2,8 @@
 count against hand counts, the stages' bookkeeping, the replay of an op's signature, and each
 script's CPU smoke run at the ``debug`` preset. No timing is asserted."""
 
+import math
+
 import pytest
 import torch
 from benchtools import bench_module, finite, positive, run_bench
@@ -103,6 +105,23 @@ def test_scaling_fits_an_exponent_per_factor_and_plots(tmp_path):
     for factor, slopes in data["exponents"].items():
         assert finite(slopes["time"]) and finite(slopes["flops"]), factor
     assert plot.stat().st_size > 10_000
+    # the image factor merged in: the other factors kept, its exponent fitted on pixels
+    merged = run_bench("scaling.py", tmp_path / "scaling.json", "--preset", "debug",
+                       "--factors", "image", "--image-sizes", "64", "80", "--repeats", "1",
+                       "--threads", "1", "--merge", "--plot", str(plot))
+    assert set(merged["points"]) == {"batch", "heads", "image"}
+    assert merged["points"]["batch"] == data["points"]["batch"]
+    assert [(p["value"], p["work"]) for p in merged["points"]["image"]] == [(64, 4096),
+                                                                          (80, 6400)]
+    small, large = (p["gflop"] for p in merged["points"]["image"])
+    assert merged["exponents"]["image"]["flops"] == pytest.approx(
+        math.log(large / small) / math.log(6400 / 4096))
+    scaling = bench_module("scaling")
+    before = (tmp_path / "scaling.json").read_text()
+    with pytest.raises(SystemExit, match="measured differently.*repeats 1 here 2"):
+        scaling.main(["--preset", "debug", "--factors", "image", "--repeats", "2", "--merge",
+                      "--threads", "1", "--out", str(tmp_path / "scaling.json"), "--plot", ""])
+    assert (tmp_path / "scaling.json").read_text() == before
 
 
 def test_scaling_refuses_points_that_do_not_differ(tmp_path):

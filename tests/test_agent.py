@@ -52,7 +52,7 @@ def test_overrides_apply_and_are_typed():
 
 def test_unknown_key_lists_valid_keys():
     with pytest.raises(SeexError, match=r"world_model\.detr.*valid keys of world_model: "
-                                        r"encoder_depth, decoder_depth, deter"):
+                                        r"encoder_depth, decoder_depth, image_size, deter"):
         load_agent_config("debug", "seex", "toy", ["world_model.detr=3"])
     with pytest.raises(SeexError, match="valid keys: name, domain"):
         load_agent_config("debug", "seex", "toy", ["batchsize=3"])

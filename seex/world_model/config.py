@@ -24,13 +24,13 @@ CONTINGENCY_SCORES = ("expected", "pointwise")  # seex.world_model.contingency.s
 class WorldModelConfig:
     """Sizes and loss weights of the world model (one branch or the separated pair)."""
 
+    encoder_depth: int = opt(48, "channels of the first encoder conv (×1,2,4,8; embed 32× at "
+                                 "64 × 64)")
+    decoder_depth: int = opt(48, "channels of the last hidden decoder layer (×4,2,1)")
     image_size: int = opt(
         64, "side S of the square images the encoder takes and the decoders draw: 64 (the "
         "environments', the paper's) or another multiple of 8 from 48 on; the environments "
         "render 64 only, so another size is for batches from elsewhere (bench/scaling.py)")
-    encoder_depth: int = opt(48, "channels of the first encoder conv (×1,2,4,8; embed 32× at "
-                                 "64 × 64)")
-    decoder_depth: int = opt(48, "channels of the last hidden decoder layer (×4,2,1)")
     deter: int = opt(200, "GRU (deterministic) state size D")
     hidden: int = opt(200, "hidden width around the GRU")
     stoch: int = opt(32, "number of categorical stochastic variables S")

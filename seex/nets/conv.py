@@ -19,7 +19,8 @@ the first layer's matrix-product form (:meth:`ConvDecoder.first_layer`) stay as 
 sizes come every 8 pixels. The other natural choice, a Linear to a ``(32 × depth, s, s)`` start
 and kernels 5, 5, 6, 6 (sizes ``16 s + 48``: every 16 pixels), grows two layers with the image
 instead of one: the Linear's output and the first transposed conv's input both by ``s²``
-(at 128, ``s = 5``, paper sizes: 4.5× the FLOPs of this choice's Linear and first layer).
+(counted at 128, ``s = 5``, depth 48 and 1224 features: 4.6e8 FLOPs a frame for the Linear and
+the first transposed conv, against 1.0e8 for this choice's).
 """
 
 from __future__ import annotations

@@ -41,14 +41,15 @@ def test_the_cpu_study_names_existing_grids_and_every_analysis():
     assert part_grid(spec.parts[1], []).distractors == "driving"
 
 
-def test_the_explore_study_pretrains_toy_explore_five_seeds_with_reinforce(capsys):
+def test_the_explore_study_pretrains_toy_explore_five_seeds_with_dreamerv3_s_actor(capsys):
     spec = load_study("explore_study")
     assert [(p.name, p.distractors, p.analyses) for p in spec.parts] == [
         ("explore_none", "none", ["coverage"]), ("explore_driving", "driving", ["coverage"])]
     grid = part_grid(spec.parts[0], [])
     assert grid.pretrain_task == "toy_explore" and grid_tasks(grid) == ["toy_explore"]
     assert set(grid.agents) == {"seex", "plan2explore"} and len(grid.seeds) >= 5
-    assert "agent.behavior.actor_grad=reinforce" in grid.extra
+    assert {"agent.behavior.actor_grad=reinforce", "agent.behavior.return_norm=true",
+            "agent.behavior.actor_entropy=3e-4"} <= set(grid.extra)
     assert "task=toy_explore" in stage_commands(grid, SweepRunConfig(), Path("root"))[0]
     assert main(["study", "study=explore_study", "dry_run=true"]) == 0
     assert "grid=cpu_study_explore" in capsys.readouterr().out

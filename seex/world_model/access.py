@@ -43,10 +43,10 @@ from seex.nets.distributions import gaussian_nll
 from seex.nets.mix import mix_images
 from seex.types import State
 from seex.world_model.exclusive import check_length
+from seex.world_model.openloop import Mixer
 
 if TYPE_CHECKING:
     from seex.world_model.branch import Branch
-    from seex.world_model.separated import MaskMixer
 
 TERM = "world_model.access_steps"
 
@@ -76,7 +76,7 @@ def blind_prior(exo: Branch, post: State, is_first: Tensor, steps: int) -> tuple
 
 def access_tail_losses(target: Tensor, endo: Tensor, exo: Tensor, endo_logits: Tensor,
                        exo_logits: Tensor, blind: Tensor, blind_logits: Tensor,
-                       mixer: MaskMixer, valid: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+                       mixer: Mixer, valid: Tensor) -> tuple[Tensor, Tensor, Tensor]:
     """The last ``k`` frames' mixed reconstruction, per frame ``[B, k]``, and its blind mask.
 
     Args:
@@ -99,7 +99,7 @@ def access_tail_losses(target: Tensor, endo: Tensor, exo: Tensor, endo_logits: T
 
 
 def access_image_losses(target: Tensor, endo: Tensor, exo: Tensor, endo_logits: Tensor,
-                        exo_logits: Tensor, mixer: MaskMixer, exo_branch: Branch,
+                        exo_logits: Tensor, mixer: Mixer, exo_branch: Branch,
                         exo_post: State, is_first: Tensor, steps: int, mixed_losses
                         ) -> tuple[Tensor, Tensor, Tensor, dict[str, Tensor]]:
     """``(wm/recon, wm/exo_rec, posterior mask, metrics)`` with the last ``k`` frames blind.

@@ -252,11 +252,12 @@ class ActorCritic(nn.Module):
         (``actor_grad``)."""
         config = self.config
         weight = discount_weights(config.horizon - 1, config.discount, rollout.feat.device)
-        objective = rollout.returns[:, 1:] / self.return_scale(rollout.returns)
+        scale = self.return_scale(rollout.returns)
+        objective = rollout.returns[:, 1:] / scale
         if config.actor_grad != "dynamics":
             feat = rollout.feat[:, :-2].detach()
             baseline = self.critic_target(feat).squeeze(-1).float()
-            advantage = (objective - baseline / self.return_scale()).detach()
+            advantage = (objective - baseline / scale).detach()
             taken = rollout.imagined.action[:, :-1].detach().float()
             reinforce = self.actor(feat).log_prob(taken) * advantage
             mix = config.actor_grad_mix if config.actor_grad == "both" else 0.0
@@ -264,15 +265,14 @@ class ActorCritic(nn.Module):
         objective = objective + config.actor_entropy * rollout.entropy[:, :-1]
         return -(weight * objective).mean()
 
-    def return_scale(self, returns: Tensor | None = None) -> Tensor | float:
-        """``max(1, P95 − P5)`` of the running percentiles (updated first with ``returns``),
-        or 1 without ``return_norm``."""
+    def return_scale(self, returns: Tensor) -> Tensor | float:
+        """Move the running percentiles towards this update's ``returns`` and give
+        ``max(1, P95 − P5)`` of them; 1 without ``return_norm``."""
         if not self.config.return_norm:
             return 1.0
-        if returns is not None:
-            quantiles = torch.quantile(returns.detach().float().flatten(),
-                                       torch.tensor([0.05, 0.95], device=returns.device))
-            self.return_percentiles.lerp_(quantiles, 0.01)
+        quantiles = torch.quantile(returns.detach().float().flatten(),
+                                   torch.tensor([0.05, 0.95], device=returns.device))
+        self.return_percentiles.lerp_(quantiles, 0.01)
         low, high = self.return_percentiles
         return torch.clamp(high - low, min=1.0)
 

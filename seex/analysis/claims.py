@@ -5,7 +5,10 @@ Each claim compares SeeX with the other methods on the same runs and states its 
 of runs resampled on its own, as :func:`seex.analysis.aggregate.stratified_bootstrap` does for
 tasks) and a verdict by one rule: **holds** when the interval lies entirely on the side the
 paper claims, **contradicted** when it lies entirely on the other side, **inconclusive** when
-it contains the boundary (0 for a difference, 0.5 for a probability of improvement).
+it contains the boundary (0 for a difference, 0.5 for a probability of improvement). An
+inconclusive verdict carries its **minimum detectable effect** (``mde``,
+:func:`minimum_detectable_effect`): the smallest true difference that as many runs, as spread
+as these, would detect at the same confidence with 80 % power.
 
 * :func:`coverage_claim` — exploration under distractors: per method and distractor set the
   mean coverage of pre-training (``seex analyze coverage``, kNN entropy of the visited states),
@@ -27,6 +30,7 @@ own overall and improvement tables. This module is light (NumPy only).
 from __future__ import annotations
 
 from collections import defaultdict
+from statistics import NormalDist
 from typing import Any
 
 import numpy as np
@@ -42,7 +46,10 @@ GRID_MEASURE = "grid_coverage"
 UNITS = {COVERAGE_MEASURE: "nats", GRID_MEASURE: "share of the grid's cells"}
 SEEX = "seex"
 VERDICT_RULE = ("Verdict: holds when the interval lies on the claimed side of 0, contradicted "
-                "when it lies on the other side, inconclusive when it contains 0. Fine-tuning: "
+                "when it lies on the other side, inconclusive when it contains 0, with its minimum "
+                "detectable effect (MDE: the true difference that as many runs would detect "
+                "with 80 % power at the same confidence, 0.714 × the 95 % interval's width). "
+                "Fine-tuning: "
                 "the IQM, mean and probability-of-improvement tables.")
 
 
@@ -55,6 +62,40 @@ def verdict(low: float, high: float, boundary: float, claimed: str) -> str:
     if claimed == "<":
         return "holds" if below else "contradicted" if above else "inconclusive"
     return "holds" if above else "contradicted" if below else "inconclusive"
+
+
+#: The power at which :func:`minimum_detectable_effect` is quoted.
+POWER = 0.8
+
+
+def minimum_detectable_effect(low: float, high: float, confidence: float = 0.95,
+                              power: float = POWER) -> float:
+    """The minimum detectable effect of an interval ``[low, high]`` at ``confidence``:
+    ``(z_{1-(1-c)/2} + z_power) · SE``, the standard error read off the interval as
+    ``SE = (high - low) / (2 z_{1-(1-c)/2})`` (a normal approximation of the bootstrap's
+    distribution). A true difference of this size lies outside the boundary with probability
+    ``power`` in a rerun of the same size: 0.714 × the interval's width at 95 % and 80 %."""
+    z = NormalDist().inv_cdf(1 - (1 - confidence) / 2)
+    return (z + NormalDist().inv_cdf(power)) * (high - low) / (2 * z)
+
+
+def judged(entry: dict[str, Any], boundary: float, claimed: str,
+           confidence: float) -> dict[str, Any]:
+    """``entry`` (an interval ``low``/``high``) with its :func:`verdict` and, when that is
+    inconclusive and the interval finite, its ``mde``."""
+    found = verdict(entry["low"], entry["high"], boundary, claimed)
+    out = {**entry, "verdict": found}
+    if found == "inconclusive" and np.isfinite(entry["low"]) and np.isfinite(entry["high"]):
+        out["mde"] = minimum_detectable_effect(entry["low"], entry["high"], confidence)
+    return out
+
+
+def verdict_text(entry: dict[str, Any]) -> str:
+    """A judged entry's verdict as a table shows it: ``inconclusive (MDE 0.0123)`` when it
+    has an ``mde``."""
+    if "mde" in entry:
+        return f"{entry['verdict']} (MDE {_significant(entry['mde'])})"
+    return entry["verdict"]
 
 
 def _difference_interval(groups: list[list[float]], signs: list[float], reps: int,
@@ -101,8 +142,7 @@ def coverage_claim(results: list[dict[str, Any]], reps: int = 2000, confidence: 
                              "values": found, **_mean_interval(found, reps, confidence, seed),
                              "random": _mean_interval([b for _, b in paired], reps, confidence,
                                                       seed),
-                             "above_random": {**margin, "verdict": verdict(
-                                 margin["low"], margin["high"], 0.0, ">")}})
+                             "above_random": judged(margin, 0.0, ">", confidence)})
         for d in sets[1:]:
             base = sets[0]
             for agent in agents:
@@ -117,8 +157,8 @@ def coverage_claim(results: list[dict[str, Any]], reps: int = 2000, confidence: 
                           values.get((task, SEEX, d), []), values.get((task, SEEX, base), [])]
                 entry = _difference_interval(groups, [1.0, -1.0, -1.0, 1.0], reps, confidence,
                                              seed)
-                relative.append({"task": task, "agent": agent, "from": base, "to": d, **entry,
-                                 "verdict": verdict(entry["low"], entry["high"], 0.0, "<")})
+                relative.append(judged({"task": task, "agent": agent, "from": base, "to": d,
+                                        **entry}, 0.0, "<", confidence))
     return {"measure": measure, "rows": rows, "changes": changes, "relative": relative,
             "statistic": f"mean {measure} ({UNITS.get(measure, 'as measured')}) over runs; "
                          "change = mean(to) − mean(from); "
@@ -166,8 +206,7 @@ def uncertainty_claim(results: list[dict[str, Any]], reps: int = 2000, confidenc
         for left, right in (("U(s+)", "U(z)"), ("U(z)", "U(s-)"), ("U(s+)", "U(s-)")):
             diff = [a - b for a, b in zip(found[left], found[right], strict=True)]
             interval = _mean_interval(diff, reps, confidence, seed)
-            entry[f"{left} − {right}"] = {**interval, "verdict": verdict(
-                interval["low"], interval["high"], 0.0, "<")}
+            entry[f"{left} − {right}"] = judged(interval, 0.0, "<", confidence)
         rows.append(entry)
     return {"rows": rows, "statistic": "mean over seeds of the per-seed difference of the "
                                        "measures' means over states; "
@@ -195,9 +234,9 @@ def ood_claim(results: list[dict[str, Any]], reps: int = 2000, confidence: float
         for agent in (a for a in agents if a != SEEX):
             entry = _difference_interval([change[(*setting, agent)], change[(*setting, SEEX)]],
                                          [1.0, -1.0], reps, confidence, seed)
-            relative.append({"task": setting[0], "train": setting[1], "test": setting[2],
-                             "agent": agent, **entry,
-                             "verdict": verdict(entry["low"], entry["high"], 0.0, "<")})
+            relative.append(judged({"task": setting[0], "train": setting[1],
+                                    "test": setting[2], "agent": agent, **entry}, 0.0, "<",
+                                   confidence))
     return {"rows": rows, "relative": relative,
             "statistic": "change = normalised score under test − under train, mean over runs; "
                          "relative = change of the method − change of SeeX; "
@@ -240,7 +279,7 @@ def coverage_tables(coverage: dict[str, Any], level: str,
     if against_random:
         headers += [f"random actions [{level} CI]", f"run − random [{level} CI]"]
         rows = [(*row, interval(r["random"]),
-                 f"{interval(r['above_random'])}: {r['above_random']['verdict']}")
+                 f"{interval(r['above_random'])}: {verdict_text(r['above_random'])}")
                 for row, r in zip(rows, coverage["rows"], strict=True)]
         caption = (f"{measure} of pre-training ({UNITS[measure]} ever visited) and of as "
                    "many episodes of uniform random actions: mean over runs, run − random "
@@ -248,7 +287,7 @@ def coverage_tables(coverage: dict[str, Any], level: str,
     changes = [(r["task"], r["agent"], f"{r['from']} → {r['to']}", interval(r))
                for r in coverage["changes"]]
     changes += [(r["task"], f"{r['agent']} − seex", f"{r['from']} → {r['to']}",
-                 f"{interval(r)}: {r['verdict']}") for r in coverage["relative"]]
+                 f"{interval(r)}: {verdict_text(r)}") for r in coverage["relative"]]
     tables: list[Table] = [(headers, rows, caption, 3)]
     if changes:  # only with several distractor sets
         tables.append((["task", "method", "distractors", f"change [{level} CI]"], changes,
@@ -271,7 +310,7 @@ def claim_tables(found: dict[str, Any], confidence: float) -> list[Table]:
         rows = [(r["policy"], r["n"], *(_significant(r["means"][k]) for k in (
                     "U(s+)", "U(z)", "U(s-)")),
                  *(f"{_significant(r[p]['point'])} [{_significant(r[p]['low'])}, "
-                   f"{_significant(r[p]['high'])}]: {r[p]['verdict']}" for p in pairs))
+                   f"{_significant(r[p]['high'])}]: {verdict_text(r[p])}" for p in pairs))
                 for r in uncertainty["rows"]]
         tables.append((["policy", "seeds", "U(s+)", "U(z)", "U(s-)", *pairs], rows,
                        "claim (Table 1): U(s+) < U(z) < U(s-). " + uncertainty["statistic"], 1))
@@ -280,7 +319,7 @@ def claim_tables(found: dict[str, Any], confidence: float) -> list[Table]:
         rows = [(r["task"], r["agent"], f"{r['train']} → {r['test']}", r["n"], interval(r))
                 for r in ood["rows"]]
         rows += [(r["task"], f"{r['agent']} − seex", f"{r['train']} → {r['test']}", r["n"],
-                  f"{interval(r)}: {r['verdict']}") for r in ood["relative"]]
+                  f"{interval(r)}: {verdict_text(r)}") for r in ood["relative"]]
         tables.append((["task", "method", "distractors", "runs", f"change [{level} CI]"], rows,
                        "claim (Fig. 6b): SeeX loses less under unseen distractors "
                        f"(method − seex < 0). {ood['statistic']}", 3))

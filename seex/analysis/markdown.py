@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from seex.analysis.claims import VERDICT_RULE, claim_tables, verdict
+from seex.analysis.claims import VERDICT_RULE, claim_tables, judged, verdict_text
 from seex.analysis.html_format import interval, number
 
 
@@ -46,7 +46,8 @@ def finetune_tables(summary: dict[str, Any]) -> list[str]:
                  and _setting(p["x"]) == _setting(p["y"])]
         if pairs:
             rows = [(p["x"], p["y"], f"{interval(p)}: "
-                     f"{verdict(p['low'], p['high'], 0.5, '>')}") for p in pairs]
+                     f"{verdict_text(judged(p, 0.5, '>', summary['confidence']))}")
+                    for p in pairs]
             out.append(markdown_table(["X", "Y", f"P(X > Y) [{level} CI]"], rows,
                                       f"{domain}: probability of improvement of SeeX over each "
                                       "method with the same settings; the paper claims "

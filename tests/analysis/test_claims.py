@@ -4,11 +4,15 @@ import numpy as np
 import pytest
 
 from seex.analysis.claims import (
+    claim_tables,
     claims,
     coverage_claim,
+    judged,
+    minimum_detectable_effect,
     ood_claim,
     uncertainty_claim,
     verdict,
+    verdict_text,
 )
 
 
@@ -18,6 +22,24 @@ from seex.analysis.claims import (
     (float("nan"), 1.0, "<", "inconclusive")])
 def test_verdict(low, high, claimed, expected):
     assert verdict(low, high, 0.0, claimed) == expected
+
+
+def test_minimum_detectable_effect_is_the_power_analysis_of_the_interval():
+    # a 95 % interval of width 2 · 1.96 · SE with SE = 1: MDE = (1.96 + 0.84) · SE at 80 % power
+    assert minimum_detectable_effect(-1.959964, 1.959964, 0.95) == pytest.approx(2.8016, abs=1e-3)
+    assert minimum_detectable_effect(0.0, 1.0, 0.95, power=0.5) == pytest.approx(0.5)
+    assert minimum_detectable_effect(0.0, 2.0) == pytest.approx(
+        2 * minimum_detectable_effect(0.0, 1.0))  # in proportion to the width
+
+
+def test_only_an_inconclusive_verdict_carries_an_mde():
+    inconclusive = judged({"low": -0.1, "high": 0.3}, 0.0, "<", 0.95)
+    assert inconclusive["verdict"] == "inconclusive"
+    assert inconclusive["mde"] == pytest.approx(0.714 * 0.4, abs=1e-3)
+    assert verdict_text(inconclusive) == "inconclusive (MDE 0.286)"
+    holds = judged({"low": -0.3, "high": -0.1}, 0.0, "<", 0.95)
+    assert "mde" not in holds and verdict_text(holds) == "holds"
+    assert "mde" not in judged({"low": float("nan"), "high": 1.0}, 0.0, "<", 0.95)
 
 
 def _coverage(agent, distractors, value):
@@ -144,3 +166,17 @@ def test_claim_tables_keep_three_significant_digits_of_small_uncertainties():
     assert rows[0][:5] == ("random", 3, "0.00124", "0.0032", "0.0051")
     assert rows[0][5].startswith("-0.00196 [") and rows[0][5].endswith(": holds")
     assert "U(s+) < U(z) < U(s-)" in caption
+
+
+def test_an_inconclusive_coverage_claim_shows_its_mde_in_the_tables():
+    results = [_coverage("seex", "none", v) for v in (2.0, 2.4, 1.6)]
+    results += [_coverage("seex", "driving", v) for v in (1.9, 2.3, 1.5)]
+    results += [_coverage("plan2explore", "none", v) for v in (2.0, 2.4, 1.6)]
+    results += [_coverage("plan2explore", "driving", v) for v in (2.0, 2.2, 1.4)]
+    found = claims({"coverage": results}, reps=500)
+    relative = found["coverage"]["relative"][0]
+    assert relative["verdict"] == "inconclusive"
+    assert relative["mde"] == pytest.approx(
+        minimum_detectable_effect(relative["low"], relative["high"], 0.95))
+    cells = [c for _, rows, _, _ in claim_tables(found, 0.95) for row in rows for c in row]
+    assert any(isinstance(c, str) and "inconclusive (MDE " in c for c in cells)

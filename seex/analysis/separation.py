@@ -36,7 +36,6 @@ from seex.world_model.contingency import (
     SCORES,
     action_spread,
     changed_pixels,
-    score,
     transitions,
 )
 from seex.world_model.data import Batch
@@ -302,9 +301,10 @@ def contingency_scores(agent: Any, rollouts: list[dict[str, np.ndarray]]) -> dic
 
     For every region ``R`` of :func:`truth_regions` (frames ``1 … L``, the frames ``g`` reads
     with their predecessors): ``contingency_expected_<R>`` and ``contingency_pointwise_<R>``,
-    the mean of each score (``seex.world_model.contingency.score``, nats) over the region's
-    pixels, and ``contingency_target_<R>``, the share of the region's changed pixels that the
-    model's own score labels endogenous. Every episode is scored against the spread of the
+    the mean of each score (``Contingency.score``, nats: the pixel head's ``score`` or the
+    mixture head's ``mixture_score``, whose pointwise score is the responsibility) over the
+    region's pixels, and ``contingency_target_<R>``, the share of the region's changed pixels
+    that the model's own score labels endogenous. Every episode is scored against the spread of the
     actions pooled over all the rollouts (as training scores a batch of many episodes against
     the batch's spread), not against its own. With the actions as the world model sees them
     (zeros under ``world_model.zero_actions``). Evaluation only.
@@ -322,8 +322,8 @@ def contingency_scores(agent: Any, rollouts: list[dict[str, np.ndarray]]) -> dic
     sums: dict[str, float] = {}
     for episode, (now, before, taken, inside) in zip(rollouts, pairs, strict=True):
         with agent.autocast():
-            mean, log_std = term.head(now, before)
-        values = {kind: score(mean, log_std, taken, inside, kind, spread) for kind in SCORES}
+            outputs = term.head(now, before)
+        values = {kind: term.score(outputs, taken, inside, kind, spread) for kind in SCORES}
         labelled = term.label(values[term.kind], spread[1])[0].cpu().bool()
         values = {kind: value[0].cpu() for kind, value in values.items()}
         changed = changed_pixels(now, before, term.change)[0].cpu()

@@ -19,6 +19,7 @@ DOMAIN_EXO_REC = {"walker": 3.0, "quadruped": 1.0, "jaco": 1.0, "toy": 1.0}
 MASK_SQUASHES = ("sigmoid", "softmax")
 CONTINGENCY_SCORES = ("expected", "pointwise")  # seex.world_model.contingency.score
 CONTINGENCY_LABELS = ("current", "noisy_or")  # seex.world_model.contingency.Contingency
+CONTINGENCY_HEADS = ("pixel", "mixture")  # seex.world_model.contingency.Contingency
 
 
 @dataclass
@@ -111,20 +112,30 @@ class WorldModelConfig:
         0.0, "weight of wm/contingency_mask: the final mask is trained (BCE, summed over "
         "changed pixels and channels) towards 1[c_p > contingency_threshold] on the pixels that "
         "changed between frames; needs contingency_scale > 0; 0 = off")
+    contingency_head: str = opt(
+        "pixel", "what g's likelihood of a_t-1 is: 'pixel' = each pixel's Gaussian on its own "
+        "(wm/contingency averaged over pixels), 'mixture' = one likelihood per transition, the "
+        "mixture of the pixels' Gaussians weighted by a softmax attention over the pixels that "
+        "g also outputs (after Choi et al. 2019; see contingency_score for its score and "
+        "contingency_gate for the gate's unit)")
     contingency_threshold: float = opt(
-        0.5, "τ_c: nats of g's per-pixel action information above which a changed pixel is "
-        "labelled endogenous")
+        0.5, "τ_c: nats of g's per-pixel score c_p above which a changed pixel is labelled "
+        "endogenous")
     contingency_change: float = opt(
         0.05, "δ: a pixel changed between frames when max_c |o_t - o_t-1| > δ (images in "
         "[-0.5, 0.5])")
     contingency_score: str = opt(
         "expected", "g's per-pixel score c: 'expected' = ½ ln(σ̄²/σ_p²), 'pointwise' = "
         "ln N(a; μ_p, σ_p) - ln N(a; ā, σ̄) for the action taken (nats, summed over action "
-        "dims)")
+        "dims); with contingency_head=mixture 'expected' = ln(H·W·α_p) (the attention, "
+        "without the action), 'pointwise' = ln(H·W·r_p) (the responsibility for the action "
+        "taken)")
     contingency_gate: float = opt(
-        0.05, "nats per pixel by which g's NLL must beat the batch marginal's, Σ_d ½ ln(2πe "
-        "σ̄²_d), for wm/contingency_mask to be fully on; it is off below half this value (an "
-        "untrained g labels every changed pixel 0); 0 = always on")
+        0.05, "nats by which g's NLL (wm/contingency) must beat the batch marginal's, Σ_d ½ "
+        "ln(2πe σ̄²_d), for wm/contingency_mask to be fully on; it is off below half this "
+        "value (an untrained g labels every changed pixel 0); the unit follows "
+        "contingency_head: nats per pixel for 'pixel', per transition for 'mixture'; 0 = "
+        "always on")
     contingency_label: str = opt(
         "current", "what wm/contingency_mask trains towards the label: 'current' = the mask of "
         "frame t, 'noisy_or' = the union of the masks of t-1 and t, 1 - (1 - m_t-1)(1 - m_t) "
@@ -173,6 +184,7 @@ class WorldModelConfig:
                      CONTINGENCY_SCORES)
         check_choice("world_model.contingency_label", self.contingency_label,
                      CONTINGENCY_LABELS)
+        check_choice("world_model.contingency_head", self.contingency_head, CONTINGENCY_HEADS)
         self.check_contingency()
         self.check_openloop()
         self.check_minimums({"inverse_steps_scale": (0, "0 = off"),

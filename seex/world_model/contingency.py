@@ -26,8 +26,8 @@ action that led to the frame, ``N(a_{t-1}; μ_p, σ_p)`` per action dimension:
   on every changed pixel and, from update 0, would drive the mask to 0 before ``g`` knows
   anything. The gate reads ``g``'s information on the batch (``wm/contingency_information``):
   the batch marginal's NLL ``Σ_d ½ ln(2πe σ̄²_d)`` minus ``g``'s NLL (``wm/contingency``), nats
-  per pixel; the term is off below half of ``world_model.contingency_gate``, fully on from it,
-  linear between (always on at 0).
+  per pixel (per transition for the mixture head below); the term is off below half of
+  ``world_model.contingency_gate``, fully on from it, linear between (always on at 0).
 
 Two options for what the label trains (``world_model.contingency_label``,
 ``world_model.contingency_consistency_scale``), beyond the first version above:
@@ -45,8 +45,8 @@ Two options for what the label trains (``world_model.contingency_label``,
   frame, and the consistency carries that label over in time. Its gradient reaches the mask
   path only; not gated (it has no label to wait for). 0 = off.
 
-The score ``c_p`` (nats, summed over the action dimensions whose batch variance ``σ̄²_d`` exceeds
-:data:`MIN_VARIANCE`; 0 where none does) is one of:
+The pixel head's score ``c_p`` (nats, summed over the action dimensions whose batch variance
+``σ̄²_d`` exceeds :data:`MIN_VARIANCE`; 0 where none does) is one of:
 
 * ``"expected"`` — ``½ ln(σ̄²_d / σ²_{p,d})``: how much narrower ``g``'s prediction is at the
   pixel than the batch's spread of the actions (the information ``g`` expects to have there);
@@ -57,6 +57,37 @@ The score ``c_p`` (nats, summed over the action dimensions whose batch variance 
   predicts the same distribution at both, so the expected score is the same at both, but only
   at the one the actions moved does the prediction fit the action taken (positive on average);
   at the other it is on average ≤ 0.
+
+The mixture head (``world_model.contingency_head="mixture"``; the default ``"pixel"`` is the
+head above), after the attentive dynamics model of Choi et al. (2019). The pixel head trains
+every pixel's Gaussian on its own: a look-alike that looks like the agent within the 7 px of the
+receptive field gets the agent's prediction, and ``g``'s information averaged over the image is
+small even where a few pixels know the action well (too small to open the gate). The mixture
+head's ``g`` also outputs one attention logit ``w_p`` per pixel (a ``2A + 1``-th channel of the
+same final conv), ``α = softmax(w)`` over the ``H · W`` pixels of the frame, and the action's
+likelihood is global, one per transition: the mixture of the pixels' Gaussians,
+``p(a | o_t, o_{t-1}) = Σ_p α_p Π_d N(a_d; μ_{p,d}, σ_{p,d})``, computed as a logsumexp in
+fp32 (:func:`mixture_nll`). ``wm/contingency`` is ``-ln p(a)``, nats per transition averaged
+over the pairs inside episodes; only ``g`` learns from it (its inputs are detached, as above),
+and the pixels compete for the action: ``g`` gains by attending where the action can be read.
+Its score (:func:`mixture_score`) is a pixel's share of the transition against a uniform share,
+``c_p = ln(H · W · s_p)`` nats:
+
+* ``"pointwise"`` (what ``ablation=contingency`` sets): ``s = r``, the posterior responsibility
+  ``r_p = α_p N(a; μ_p, σ_p) / p(a)`` of the pixel for the action taken (over the action
+  dimensions that vary, ``Σ_p r_p = 1``).
+* ``"expected"``: ``s = α``, the attention alone.
+
+The responsibility and not ``α``, for the reason the pixel head's pointwise score exists: ``α``
+is computed from the view alone (the frame and its change), so at a look-alike whose view
+matches the agent's, ``α`` is as high as at the agent, whichever of the two the actions moved.
+The responsibility also asks whether the pixel's prediction fits the action that was taken: the
+look-alike's own motion predicts an action that is not the one taken, its component explains
+``a`` worse than the agent's, and its share of the posterior falls. The label is
+:meth:`Contingency.label` of ``c`` on the changed pixels, as for the pixel head. The gate reads
+the information per transition, ``marginal_nll(σ̄²) - (-ln p(a))``
+(``wm/contingency_information``), no longer per pixel: ``world_model.contingency_gate`` keeps
+its meaning (fully on from it, off below half of it) in the head's unit.
 
 ``world_model.contingency_prewarm`` trains ``g`` alone on the seed frames before the first
 world-model update (:meth:`Contingency.prewarm`; the run calls it through the agent's
@@ -76,6 +107,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from seex.errors import SeexError
+from seex.world_model.config import CONTINGENCY_HEADS as HEADS
 from seex.world_model.config import CONTINGENCY_LABELS as LABELS
 from seex.world_model.config import CONTINGENCY_SCORES as SCORES
 from seex.world_model.exclusive import gate
@@ -87,33 +119,43 @@ MIN_VARIANCE = 1e-6
 
 
 class ContingencyHead(nn.Module):
-    """``g``: ``[o_t, o_t - o_{t-1}]`` ``[N, 6, H, W]`` → per-pixel ``(μ, ln σ)`` ``[N, A, H, W]``.
+    """``g``: ``[o_t, o_t - o_{t-1}]`` ``[N, 6, H, W]`` → per-pixel ``(μ, ln σ)`` ``[N, A, H, W]``
+    and, with ``attention``, the attention logits ``w`` ``[N, H, W]`` of the mixture head.
 
     Args:
         action_size: ``A``.
         width: channels of the two hidden convs.
+        attention: one more output channel, ``w`` (the final conv has ``2A + 1`` channels; its
+            ``w`` channel starts at 0, so ``α`` starts uniform). Without it the head is the
+            pixel head, parameter for parameter.
     """
 
-    def __init__(self, action_size: int, width: int = 32):
+    def __init__(self, action_size: int, width: int = 32, attention: bool = False):
         super().__init__()
-        self.action_size = action_size
+        self.action_size, self.attention = action_size, attention
         self.net = nn.Sequential(nn.Conv2d(6, width, 3, padding=1), nn.ELU(),
                                  nn.Conv2d(width, width, 3, padding=1), nn.ELU(),
-                                 nn.Conv2d(width, 2 * action_size, 3, padding=1))
+                                 nn.Conv2d(width, 2 * action_size + int(attention), 3,
+                                           padding=1))
         with torch.no_grad():  # start at σ = ½, near the spread of uniform actions on
             low, high = LOG_STD_RANGE  # [-1, 1] (1/√3 ≈ 0.58): not overconfident
             start = math.log(0.5)
-            self.net[-1].bias[action_size:] = math.log((start - low) / (high - start))
+            last = self.net[-1]
+            last.bias[action_size:2 * action_size] = math.log((start - low) / (high - start))
+            if attention:
+                last.weight[2 * action_size:] = 0.0
+                last.bias[2 * action_size:] = 0.0
 
-    def forward(self, image: Tensor, previous: Tensor) -> tuple[Tensor, Tensor]:
+    def forward(self, image: Tensor, previous: Tensor) -> tuple[Tensor, ...]:
         """Frames ``o_t`` and ``o_{t-1}`` ``[..., 3, H, W]`` → ``(mean, log_std)``
-        ``[..., A, H, W]`` (fp32)."""
+        ``[..., A, H, W]``, and ``w`` ``[..., H, W]`` after them with ``attention`` (fp32)."""
         lead = image.shape[:-3]
         inputs = torch.cat([image, image - previous], -3).flatten(0, -4)
         out = self.net(inputs).float().unflatten(0, lead)
-        mean, raw = out.split(self.action_size, -3)
+        mean, raw, *logit = out.split(self.action_size, -3)
         low, high = LOG_STD_RANGE
-        return mean, low + (high - low) * torch.sigmoid(raw)
+        log_std = low + (high - low) * torch.sigmoid(raw)
+        return (mean, log_std, logit[0][..., 0, :, :]) if self.attention else (mean, log_std)
 
 
 def transitions(image: Tensor, action: Tensor, is_first: Tensor) -> tuple[Tensor, Tensor,
@@ -189,6 +231,57 @@ def score(mean: Tensor, log_std: Tensor, action: Tensor, inside: Tensor,
     return (nats * informative).sum(-3)
 
 
+def mixture_log_joint(mean: Tensor, log_std: Tensor, logit: Tensor, action: Tensor,
+                      dimensions: Tensor | None = None) -> Tensor:
+    """``ln α_p + Σ_d ln N(a_d; μ_{p,d}, σ_{p,d})``, the log of each pixel's component of the
+    mixture head's likelihood, ``[B, T', H, W]`` (fp32; ``α`` the softmax of ``logit
+    [B, T', H, W]`` over the ``H · W`` pixels of a frame).
+
+    Args:
+        mean, log_std: ``[B, T', A, H, W]``; action: ``[B, T', A]``.
+        dimensions: ``[A]`` weights of the action dimensions in the sum (default: all 1).
+    """
+    log_alpha = torch.log_softmax(logit.float().flatten(-2), -1).view_as(logit)
+    log_likelihood = log_normal(action.float()[..., None, None], mean.float(), log_std.float())
+    if dimensions is not None:
+        log_likelihood = log_likelihood * dimensions[:, None, None]
+    return log_alpha + log_likelihood.sum(-3)
+
+
+def mixture_nll(mean: Tensor, log_std: Tensor, logit: Tensor, action: Tensor,
+                inside: Tensor) -> Tensor:
+    """``wm/contingency`` of the mixture head: ``-ln Σ_p α_p N(a; μ_p, σ_p)`` (a logsumexp
+    over the pixels of :func:`mixture_log_joint`), nats per transition, averaged over the pairs
+    inside episodes (``inside [B, T']``)."""
+    nll = -torch.logsumexp(mixture_log_joint(mean, log_std, logit, action).flatten(-2), -1)
+    return (nll * inside).sum() / inside.sum().clamp(min=1.0)
+
+
+def mixture_score(mean: Tensor, log_std: Tensor, logit: Tensor, action: Tensor,
+                  inside: Tensor, kind: str = "expected",
+                  spread: tuple[Tensor, Tensor] | None = None) -> Tensor:
+    """The mixture head's per-pixel score ``c`` (module docstring), in nats: ``[B, T', H, W]``.
+
+    ``ln(H · W · s_p)``, the pixel's share ``s_p`` of the transition against a uniform share:
+    ``s = α`` (``"expected"``, the attention, which does not read the action) or ``s = r``, the
+    posterior responsibility ``α_p N(a; μ_p, σ_p) / Σ_q α_q N(a; μ_q, σ_q)`` of the action
+    taken (``"pointwise"``; over the action dimensions whose variance in ``spread`` exceeds
+    :data:`MIN_VARIANCE`). 0 everywhere when no action dimension varies. Arguments as in
+    :func:`score`, with ``logit [B, T', H, W]`` the attention logits.
+    """
+    variance = (action_spread(action, inside) if spread is None else spread)[1]
+    informative = (variance > MIN_VARIANCE).float()
+    if kind == "expected":
+        share = torch.log_softmax(logit.float().flatten(-2), -1)
+    elif kind == "pointwise":
+        joint = mixture_log_joint(mean, log_std, logit, action, informative).flatten(-2)
+        share = joint - torch.logsumexp(joint, -1, keepdim=True)
+    else:
+        raise SeexError(f"world_model.contingency_score must be one of {SCORES}, got {kind!r}")
+    nats = (share + math.log(share.shape[-1])).view_as(logit)
+    return torch.where(informative.any(), nats, torch.zeros_like(nats))
+
+
 def changed_pixels(image: Tensor, previous: Tensor, threshold: float) -> Tensor:
     """Pixels whose colour changed between two frames: ``max_c |o_t - o_{t-1}| > δ``,
     ``[..., 3, H, W]`` → bool ``[..., H, W]``."""
@@ -262,29 +355,48 @@ class Contingency(nn.Module):
         threshold: ``τ_c`` in nats.
         change: ``δ``, the colour change that makes a pixel "changed" (images in [-½, ½]).
         kind: the score, ``"expected"`` or ``"pointwise"``.
-        gate_nats: ``g``'s information (nats per pixel over the batch marginal) from which
-            the mask term is fully on; off below half of it (0: always on).
+        gate_nats: ``g``'s information over the batch marginal from which the mask term is
+            fully on (nats per pixel for the pixel head, per transition for the mixture
+            head); off below half of it (0: always on).
         pairs: frame pairs of the batch, drawn at random each update, that ``g`` and the mask
             term see (0: all ``B · (T - 1)``); ``g``'s convolutions at full resolution cost
             almost all of the term's time, in proportion to the pairs.
         label: what the label trains, ``"current"`` (``m_t``) or ``"noisy_or"`` (the union of
             ``m_{t-1}`` and ``m_t``).
         consistency_scale: weight of ``wm/contingency_consistency`` (0: off).
+        head: ``"pixel"`` (each pixel's Gaussian on its own) or ``"mixture"`` (the attention
+            mixture of the pixels' Gaussians, one likelihood per transition).
     """
 
     def __init__(self, action_size: int, width: int, head_scale: float, mask_scale: float,
                  threshold: float, change: float, kind: str, gate_nats: float = 0.0,
-                 pairs: int = 0, label: str = "current", consistency_scale: float = 0.0):
+                 pairs: int = 0, label: str = "current", consistency_scale: float = 0.0,
+                 head: str = "pixel"):
         super().__init__()
-        for name, value, choices in (("score", kind, SCORES), ("label", label, LABELS)):
+        for name, value, choices in (("score", kind, SCORES), ("label", label, LABELS),
+                                     ("head", head, HEADS)):
             if value not in choices:
                 raise SeexError(f"world_model.contingency_{name} must be one of {choices}, "
                                 f"got {value!r}")
-        self.head = ContingencyHead(action_size, width)
+        self.head = ContingencyHead(action_size, width, attention=head == "mixture")
         self.head_scale, self.mask_scale = head_scale, mask_scale
         self.threshold, self.change, self.kind = threshold, change, kind
         self.gate_nats, self.pairs = gate_nats, pairs
         self.label_kind, self.consistency_scale = label, consistency_scale
+        self.head_kind = head
+
+    def nll(self, outputs: tuple[Tensor, ...], taken: Tensor, inside: Tensor) -> Tensor:
+        """``wm/contingency`` of the head's ``outputs`` (:class:`ContingencyHead`): nats per
+        pixel (:func:`head_nll`) or per transition (:func:`mixture_nll`)."""
+        loss = mixture_nll if self.head_kind == "mixture" else head_nll
+        return loss(*outputs, taken, inside)
+
+    def score(self, outputs: tuple[Tensor, ...], taken: Tensor, inside: Tensor,
+              kind: str | None = None, spread: tuple[Tensor, Tensor] | None = None) -> Tensor:
+        """The score ``c`` ``[B, T', H, W]`` of the head's ``outputs``: :func:`score` or
+        :func:`mixture_score` (``kind`` default: the term's own)."""
+        scorer = mixture_score if self.head_kind == "mixture" else score
+        return scorer(*outputs, taken, inside, self.kind if kind is None else kind, spread)
 
     def label(self, c: Tensor, variance: Tensor) -> Tensor:
         """``y = 1[c > τ_c]`` ``[B, T', H, W]`` float, and 0 everywhere when no action
@@ -296,8 +408,8 @@ class Contingency(nn.Module):
                ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
         """``(nll, information, c, y, changed)`` of the pairs ``t = 1 … T - 1``: ``g``'s loss
         (with gradient into ``g`` only), its information over the batch marginal (nats per
-        pixel, no gradient), the score ``c`` and its :meth:`label` ``y`` (no gradient)
-        ``[B, T-1, H, W]`` and the changed pixels.
+        pixel, or per transition for the mixture head; no gradient), the score ``c`` and its
+        :meth:`label` ``y`` (no gradient) ``[B, T-1, H, W]`` and the changed pixels.
 
         Args:
             image: ``[B, T, 3, H, W]``.
@@ -310,12 +422,12 @@ class Contingency(nn.Module):
                     ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
         """:meth:`target` of the pairs ``(o_t, o_{t-1}, a_{t-1}, inside)`` of
         :func:`transitions`."""
-        mean, log_std = self.head(now.detach(), before.detach())
-        nll = head_nll(mean, log_std, taken, inside)
+        outputs = self.head(now.detach(), before.detach())
+        nll = self.nll(outputs, taken, inside)
         with torch.no_grad():
             spread = action_spread(taken, inside)
             information = marginal_nll(spread[1]) - nll
-            c = score(mean, log_std, taken, inside, self.kind, spread)
+            c = self.score(outputs, taken, inside, spread=spread)
             y = self.label(c, spread[1])
         return nll, information, c, y, changed_pixels(now, before, self.change)
 

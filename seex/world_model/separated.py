@@ -190,7 +190,7 @@ class SeparatedWorldModel(WorldModel):
                 config.contingency_mask_scale, config.contingency_threshold,
                 config.contingency_change, config.contingency_score, config.contingency_gate,
                 config.contingency_pairs, config.contingency_label,
-                config.contingency_consistency_scale)
+                config.contingency_consistency_scale, config.contingency_head)
         if config.inverse_steps_scale > 0:  # seex.world_model.inverse_steps
             self.inverse_steps = InverseSteps(self.endo.encoder.outputs, action_size,
                                               config.inverse_steps, config.reward_layers,

@@ -14,6 +14,11 @@ every evaluation step scores its label on fresh episodes
   ``g``'s score labels endogenous;
 * ``cP agent`` / ``cP look-alike``: the pointwise score's mean on each disc (nats).
 
+The head is the agent's: with ``world_model.contingency_head=mixture`` among the overrides the
+probe trains the mixture head on its own likelihood, and ``y`` and ``cP`` are its own score
+(the pointwise one, ``ablation=contingency``'s: ln(H·W·r_p), r the responsibility of a pixel
+for the action taken); ``nll`` is then nats per transition, not per pixel.
+
 In fp32 (``precision=fp32``, overridable). ``--zero-actions`` is the control (``g`` is
 shown zeros: its label must be 0 everywhere).
 ``--episodes`` sets the training data: 10 episodes of 100 steps are the study's 1000 seed

@@ -18,6 +18,8 @@ from seex.world_model.contingency import (
     head_nll,
     marginal_nll,
     mask_loss,
+    mixture_nll,
+    mixture_score,
     noisy_or_loss,
     score,
     subsample,
@@ -30,6 +32,7 @@ torch.set_num_threads(1)
 CONTINGENCY = ["world_model.contingency_scale=1", "world_model.contingency_mask_scale=1",
                "world_model.contingency_threshold=-100",  # every changed pixel labelled 1
                "world_model.contingency_gate=0"]  # the mask term on from update 0
+MIXTURE = "world_model.contingency_head=mixture"
 
 
 def _touched(module):
@@ -43,8 +46,9 @@ def _parts(wm, batch):
     return wm.mixer.logit(endo_logits, exo_logits)  # frames 0 … T - 1
 
 
-def test_head_nll_trains_only_the_head():
-    wm = model(*CONTINGENCY)
+@pytest.mark.parametrize("head", [(), (MIXTURE,)])
+def test_head_nll_trains_only_the_head(head):
+    wm = model(*CONTINGENCY, *head)
     batch = data()
     image = batch.image.clone().requires_grad_(True)  # g's input: it must get no gradient
     losses, scales, metrics = wm.contingency.losses(image, batch.action, batch.is_first,
@@ -58,10 +62,11 @@ def test_head_nll_trains_only_the_head():
             assert not _touched(child), name
 
 
-def test_g_learns_from_its_own_nll_alone():
+@pytest.mark.parametrize("head", [(), (MIXTURE,)])
+def test_g_learns_from_its_own_nll_alone(head):
     """Through the whole world-model loss g gets exactly the gradient of ``wm/contingency``:
     neither the mask term (its label) nor any other term reaches g."""
-    wm = model(*CONTINGENCY)
+    wm = model(*CONTINGENCY, *head)
     torch.manual_seed(1)
     output = wm.loss(data(), use_reward=False)
     assert output.scales["wm/contingency_mask"] == 1.0
@@ -500,3 +505,203 @@ def test_fitting_the_world_model_alone_prewarms_g_first():
     data = Data()
     fit_world_model(agent, data, updates=1)
     assert data.drawn == 2 + 1 and int(agent.updates) == 1
+
+
+# ------------------------------------------------------------------------ the mixture head
+def _mixture_outputs(generator, shape=(2, 3), pixels=(3, 4)):
+    """Hand-made mixture outputs ``(μ, ln σ, w)`` and actions for ``shape`` pairs of
+    ``pixels`` frames."""
+    mean = torch.randn(*shape, ACTIONS, *pixels, generator=generator)
+    log_std = torch.rand(*shape, ACTIONS, *pixels, generator=generator) * 2 - 1.5
+    logit = torch.randn(*shape, *pixels, generator=generator) * 2
+    action = torch.rand(*shape, ACTIONS, generator=generator) * 2 - 1
+    return mean, log_std, logit, action
+
+
+def test_mixture_nll_and_responsibilities_match_a_loop_over_pixels():
+    """-ln Σ_p α_p Π_d N(a_d; μ_pd, σ_pd), nats per transition averaged over the pairs inside
+    episodes, against a plain loop; c = ln(H W r_p) with r the posterior responsibilities,
+    which sum to 1 per transition; the expected score is ln(H W α_p)."""
+    generator = torch.Generator().manual_seed(0)
+    mean, log_std, logit, action = _mixture_outputs(generator)
+    inside = torch.tensor([[1.0, 0.0, 1.0], [1.0, 1.0, 1.0]])  # one pair crosses a start
+    batch, length, _, height, width = mean.shape
+    nlls, responsibilities = [], torch.zeros(batch, length, height, width, dtype=torch.float64)
+    for b in range(batch):
+        for t in range(length):
+            weights = [math.exp(float(logit[b, t, i, j])) for i in range(height)
+                       for j in range(width)]
+            components = []
+            for i in range(height):
+                for j in range(width):
+                    density = weights[i * width + j] / sum(weights)
+                    for d in range(ACTIONS):
+                        sd = math.exp(float(log_std[b, t, d, i, j]))
+                        z = (float(action[b, t, d]) - float(mean[b, t, d, i, j])) / sd
+                        density *= math.exp(-0.5 * z * z) / (sd * math.sqrt(2 * math.pi))
+                    components.append(density)
+            if inside[b, t]:
+                nlls.append(-math.log(sum(components)))
+            responsibilities[b, t] = torch.tensor(components).view(height, width) / sum(
+                components)
+    found = mixture_nll(mean, log_std, logit, action, inside)
+    assert float(found) == pytest.approx(sum(nlls) / len(nlls), rel=1e-5)
+    c = mixture_score(mean, log_std, logit, action, inside, "pointwise")
+    share = torch.exp(c.double()) / (height * width)
+    torch.testing.assert_close(share.sum((-2, -1)),  # fp32: to ~1e-7
+                               torch.ones(batch, length, dtype=torch.float64), atol=1e-6,
+                               rtol=0)
+    torch.testing.assert_close(share, responsibilities, rtol=1e-4, atol=1e-7)
+    alpha = torch.softmax(logit.flatten(-2), -1).view_as(logit)
+    torch.testing.assert_close(mixture_score(mean, log_std, logit, action, inside, "expected"),
+                               torch.log(height * width * alpha))
+    with pytest.raises(SeexError, match="contingency_score"):
+        mixture_score(mean, log_std, logit, action, inside, "mean")
+
+
+def test_the_responsibility_tells_the_agent_from_an_identical_disc_and_attention_cannot():
+    """Two identical discs, one moved by the action, one by its own random step: a head that
+    reads only the local view predicts at each disc the action its own motion implies, with
+    the same attention on both. The responsibility labels the agent's changed pixels and not
+    the look-alike's; the attention alone scores both alike."""
+    generator = torch.Generator().manual_seed(0)
+    count = 64
+    action, own = (torch.rand(2, count, ACTIONS, generator=generator) * 2 - 1).unbind(0)
+    agent, lookalike = _disc(4, radius=2), _disc(12, radius=2)  # [16, 16] each
+    inside = torch.ones(count, 1)
+    taken = action[:, None]
+    average, variance = action_spread(taken, inside)
+    mean = average[None, None, :, None, None].expand(count, 1, ACTIONS, SIZE, SIZE).clone()
+    log_std = (0.5 * torch.log(variance))[None, None, :, None, None].expand_as(mean).clone()
+    mean[..., agent] = action[:, None, :, None]  # what the disc's motion implies
+    mean[..., lookalike] = own[:, None, :, None]
+    log_std[..., agent | lookalike] = math.log(0.05)
+    logit = torch.zeros(count, 1, SIZE, SIZE)
+    logit[..., agent | lookalike] = 3.0  # the same view, the same attention
+    term = Contingency(ACTIONS, 8, 1.0, 1.0, 0.5, 0.05, "pointwise", head="mixture")
+    outputs = (mean, log_std, logit)
+    pointwise = term.score(outputs, taken, inside)
+    expected = term.score(outputs, taken, inside, "expected")
+    y = term.label(pointwise, variance)
+    assert float(y[..., agent].mean()) > 0.95 and float(y[..., lookalike].mean()) < 0.05
+    assert float(pointwise[..., agent].mean()) > 2 > -2 > float(pointwise[..., lookalike].mean())
+    torch.testing.assert_close(expected[..., agent], expected[..., lookalike])
+    assert float(expected[..., agent].mean()) > 0.5  # above τ_c on both: no help
+
+
+class _MarginalMixture(nn.Module):
+    """A stand-in mixture g: every pixel predicts the batch marginal of ``taken`` with uniform
+    attention."""
+
+    def __init__(self, taken, inside):
+        super().__init__()
+        self.average, variance = action_spread(taken, inside)
+        self.log_std = 0.5 * torch.log(variance)
+
+    def forward(self, image, previous):
+        shape = (*image.shape[:-3], ACTIONS, *image.shape[-2:])
+        return (self.average[:, None, None].expand(shape),
+                self.log_std[:, None, None].expand(shape), torch.zeros(shape[:-3] + shape[-2:]))
+
+
+def test_mixture_information_is_per_transition_and_zero_for_the_marginal():
+    """Uniform attention and every pixel at the batch marginal: -ln p(a) is the marginal's NLL
+    per transition, whatever the number of pixels, so the information (and the gate) is 0."""
+    generator = torch.Generator().manual_seed(0)
+    image, action, is_first = _pairs(48, generator)
+    now, before, taken, inside = transitions(image, action, is_first)
+    term = Contingency(ACTIONS, 8, 1.0, 1.0, 0.5, 0.01, "pointwise", gate_nats=0.1,
+                       head="mixture")
+    term.head = _MarginalMixture(taken, inside)
+    nll, information, c, y, changed = term.pair_target(now, before, taken, inside)
+    assert float(information) == pytest.approx(0.0, abs=1e-5)
+    torch.testing.assert_close(nll, marginal_nll(action_spread(taken, inside)[1]))
+    torch.testing.assert_close(c, torch.zeros_like(c), atol=1e-5, rtol=0)  # r = α = 1/(HW)
+    assert float(y.sum()) == 0.0 and bool(changed.any())
+    _, scales, metrics = term.losses(image, action, is_first, torch.zeros(48, 2, 3, SIZE, SIZE))
+    assert scales["wm/contingency_mask"] == 0.0 == float(metrics["wm/contingency_gate"])
+
+
+def test_the_mixture_head_learns_to_beat_the_marginal_by_nats_per_transition():
+    """Trained alone on the two ramps (the left one follows the action), its information per
+    transition opens the gate, and the responsibility concentrates on the left half."""
+    torch.manual_seed(0)
+    generator = torch.Generator().manual_seed(0)
+    term = Contingency(ACTIONS, 16, 1.0, 1.0, 0.5, 0.01, "pointwise", gate_nats=0.5,
+                       head="mixture")
+    optimiser = torch.optim.Adam(term.parameters(), 3e-3)
+    for _ in range(100):
+        image, action, is_first = _pairs(8, generator)
+        loss = term.losses(image, action, is_first, None)[0]["wm/contingency"]
+        optimiser.zero_grad()
+        loss.backward()
+        optimiser.step()
+    image, action, is_first = _pairs(64, generator)
+    _, scales, metrics = term.losses(image, action, is_first, torch.zeros(64, 2, 3, SIZE, SIZE))
+    assert float(metrics["wm/contingency_information"]) > 0.5, metrics
+    assert scales["wm/contingency_mask"] == 1.0
+    with torch.no_grad():
+        _, _, c, _, _ = term.pair_target(*transitions(image, action, is_first))
+    share = torch.exp(c) / (SIZE * SIZE)
+    assert float(share[..., _LEFT].sum(-1).mean()) > 0.9
+
+
+def test_zero_action_control_gives_a_zero_target_with_the_mixture_head():
+    wm = model(*CONTINGENCY, MIXTURE, "world_model.zero_actions=true")
+    batch = data()
+    torch.manual_seed(1)
+    output = wm.loss(batch, use_reward=False)
+    assert float(output.metrics["wm/contingency_target"]) == 0.0  # even at τ_c = -100
+    assert float(output.metrics["wm/contingency_changed"]) > 0
+    now, before, taken, inside = transitions(batch.image, torch.zeros_like(batch.action),
+                                             batch.is_first)
+    outputs = wm.contingency.head(now, before)
+    for kind in ("expected", "pointwise"):
+        assert wm.contingency.score(outputs, taken, inside, kind).abs().max() == 0.0
+
+
+def test_the_mixture_head_option_and_its_agent():
+    wm = model(*CONTINGENCY, MIXTURE)
+    last = wm.contingency.head.net[-1]
+    assert wm.contingency.head_kind == "mixture" and last.out_channels == 2 * ACTIONS + 1
+    assert last.weight[-1].abs().sum() == 0 and last.bias[-1] == 0  # α starts uniform
+    assert model(*CONTINGENCY).contingency.head.net[-1].out_channels == 2 * ACTIONS
+    preset = load_agent_config("debug", "seex", "toy", [MIXTURE], ablation="contingency")
+    assert preset.world_model.contingency_head == "mixture"
+    with pytest.raises(SeexError, match="contingency_head"):
+        load_agent_config("debug", "seex", "toy", ["world_model.contingency_head=global"])
+    with pytest.raises(SeexError, match="contingency_head"):
+        Contingency(ACTIONS, 8, 1.0, 1.0, 0.5, 0.05, "expected", head="global")
+    agent = make_agent(load_agent_config("debug", "seex", "toy", [*CONTINGENCY, MIXTURE]),
+                       ACTIONS)
+    metrics = agent.update(fake_batch(2, 8, 0), reward="intrinsic")
+    assert all(math.isfinite(v) for v in metrics.values())
+    assert "wm/contingency_mask" in metrics and metrics["wm/contingency_gate"] == 1.0
+
+
+class _AttentionHead(_SpreadHead):
+    """A stand-in mixture g: every pixel at the pooled spread, attention logit ln 9 on columns
+    0-31 and 0 on the rest."""
+
+    def forward(self, image, previous):
+        mean, log_std = super().forward(image, previous)
+        logit = torch.zeros(*image.shape[:-3], *image.shape[-2:])
+        logit[..., :32] = math.log(9.0)
+        return mean, log_std, logit
+
+
+def test_contingency_scores_of_the_mixture_head_are_its_shares():
+    """Every component alike: r = α, α = 9 / (5 H W) on columns 0-31 (c = ln 1.8 > τ_c) and
+    1 / (5 H W) on the rest (ln 0.2); the changed pixels are rows 0-7."""
+    episodes = _episodes()
+    scores = _scores(episodes, _AttentionHead(episodes), MIXTURE,
+                     "world_model.contingency_score=pointwise")
+    on, off, rest = math.log(1.8), math.log(0.2), 16 / 40
+    expected = {"agent": on, "lookalike": off, "rest": rest * on + (1 - rest) * off}
+    for kind in ("expected", "pointwise"):
+        for region, value in expected.items():
+            key = f"contingency_{kind}_{region}"
+            assert scores[key] == pytest.approx(value, abs=1e-5), key
+    targets = {"agent": 1.0, "lookalike": 0.0, "rest": rest}
+    for region, value in targets.items():
+        assert scores[f"contingency_target_{region}"] == pytest.approx(value, abs=1e-5)

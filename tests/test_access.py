@@ -68,13 +68,14 @@ def test_rows_that_cross_an_episode_start_keep_the_papers_reconstruction(mixed):
     batch = data()
     batch.is_first[:, -1] = True
     observed, *parts = _decoded(wm, batch)
-    recon, exo_rec, mask, metrics = access_image_losses(
+    recon, exo_rec, mask, mixed_exo, metrics = access_image_losses(
         batch.image, *parts, wm.mixer, wm.exo, observed["exo"].post, batch.is_first, STEPS,
         mixed)
     expected = mixed(batch.image, *parts, wm.mixer)
     torch.testing.assert_close(recon, expected[0])
     torch.testing.assert_close(exo_rec, expected[1])
     torch.testing.assert_close(mask, expected[2])
+    torch.testing.assert_close(mixed_exo, parts[3])  # the posterior's logits everywhere
     assert float(metrics["wm/access_rows"]) == 0.0
 
 
@@ -107,3 +108,34 @@ def test_access_settings_and_an_agent_update():
     metrics = agent.update(fake_batch(2, 8, 0), reward="intrinsic")
     assert all(torch.isfinite(torch.tensor(v)) for v in metrics.values())
     assert "wm/access_recon" in metrics
+
+
+def test_with_the_contingency_label_the_blind_frames_train_the_mask_they_were_mixed_with():
+    """Both terms on: the exo mask logits the label trains are the exo prediction's on the
+    valid rows' blind frames (where only the endo branch can know where the actions put the
+    agent) and the posterior's elsewhere."""
+    wm = model(ON)
+    batch = data()
+    batch.is_first[1, -1] = True  # the second row keeps the paper's mix
+    observed, *parts = _decoded(wm, batch)
+    torch.manual_seed(2)  # the blind prior samples
+    *_, mixed_exo, _ = access_image_losses(
+        batch.image, *parts, wm.mixer, wm.exo, observed["exo"].post, batch.is_first, STEPS,
+        mixed_image_losses)
+    torch.manual_seed(2)
+    prior, _ = blind_prior(wm.exo, observed["exo"].post, batch.is_first, STEPS)
+    _, blind_logits = wm.exo.decode(prior.feat())
+    exo_logits = parts[3]
+    torch.testing.assert_close(mixed_exo[0, -STEPS:], blind_logits[0])
+    torch.testing.assert_close(mixed_exo[0, :-STEPS], exo_logits[0, :-STEPS])
+    torch.testing.assert_close(mixed_exo[1], exo_logits[1])
+    label = ["world_model.contingency_scale=1", "world_model.contingency_mask_scale=1",
+             "world_model.contingency_gate=0", "world_model.contingency_threshold=-100"]
+
+    def reached(*overrides):  # does the label's loss train the exo prior (the blind frames)?
+        wm = model(*overrides)
+        wm.loss(data(), use_reward=False).losses["wm/contingency_mask"].backward()
+        grads = [p.grad for n, p in wm.exo.rssm.named_parameters() if n.startswith("prior_head")]
+        return any(g is not None and g.abs().sum() > 0 for g in grads)
+
+    assert reached(ON, *label) and not reached(*label)

@@ -26,6 +26,12 @@ term). The term is on from the first update, not on the separation schedule: whi
 the agent is decided within the first ~75 updates (docs/separation.md), long before Exo-Rec
 ramps in.
 
+With the contingency term's mask label on as well (``ablation=contingency``,
+:mod:`seex.world_model.contingency`), the label trains the mask that mixed each frame: on the
+blind frames of the valid rows that is ``m̃``, whose exo logits come from the exo prediction,
+which cannot know where the actions put the agent, so there only the endo branch can place the
+labelled mask (:func:`access_image_losses` returns the exo mask logits it mixed with).
+
 Under ``world_model.zero_actions`` nothing changes here (the exo branch has no action anyway):
 the endo posterior still sees the frame, so this term alone cannot tell the actions from any
 other unpredictable motion, and its zero-action control is not expected to fail
@@ -101,15 +107,19 @@ def access_tail_losses(target: Tensor, endo: Tensor, exo: Tensor, endo_logits: T
 def access_image_losses(target: Tensor, endo: Tensor, exo: Tensor, endo_logits: Tensor,
                         exo_logits: Tensor, mixer: Mixer, exo_branch: Branch,
                         exo_post: State, is_first: Tensor, steps: int, mixed_losses
-                        ) -> tuple[Tensor, Tensor, Tensor, dict[str, Tensor]]:
-    """``(wm/recon, wm/exo_rec, posterior mask, metrics)`` with the last ``k`` frames blind.
+                        ) -> tuple[Tensor, Tensor, Tensor, Tensor, dict[str, Tensor]]:
+    """``(wm/recon, wm/exo_rec, posterior mask, mixed exo logits, metrics)`` with the last
+    ``k`` frames blind.
 
     The first ``T - k`` frames go through ``mixed_losses`` (the separated model's
     ``mixed_image_losses``: ``(recon, exo_rec, mask)`` means over their frames); the last
     ``k`` through :func:`access_tail_losses`; both losses are then the mean over all frames.
     Metrics: ``wm/access_recon`` (the blind reconstruction's mean over the valid rows' last
     frames), ``wm/access_mask_mean`` (m̃'s mean there) and ``wm/access_rows`` (the valid
-    rows' share).
+    rows' share). The mixed exo logits ``[B, T, 3, 64, 64]`` are the exo mask logits each
+    frame's reconstruction was mixed with: the exo prediction's on the valid rows' last ``k``
+    frames, the posterior's elsewhere (what the contingency label trains, with the endo
+    logits, when it is on).
 
     Args:
         target: ``o`` ``[B, T, 3, 64, 64]``; endo, exo, endo_logits, exo_logits: the decoder
@@ -140,6 +150,8 @@ def access_image_losses(target: Tensor, endo: Tensor, exo: Tensor, endo_logits: 
     metrics = {"wm/access_recon": (unseen * weight).sum() / count,
                "wm/access_mask_mean": (blind_mask.flatten(2).mean(-1) * weight).sum() / count,
                "wm/access_rows": valid.float().mean()}
+    used = torch.where(valid[:, None, None, None, None], blind_logits, exo_logits[:, tail])
     return (share * recon + (1 - share) * tail_recon.mean(),
             share * exo_rec + (1 - share) * tail_exo_rec.mean(),
-            torch.cat([mask, tail_mask], 1), metrics)
+            torch.cat([mask, tail_mask], 1), torch.cat([exo_logits[:, head], used], 1),
+            metrics)

@@ -226,8 +226,9 @@ class SeparatedWorldModel(WorldModel):
         exo, exo_logits = self.exo.decode(observed["exo"].post.feat())
         config = self.config
         metrics = {}
+        mixed_exo_logits = exo_logits  # the exo mask logits each frame was mixed with
         if config.access_steps > 0:  # seex.world_model.access: the last k frames exo-blind
-            recon, exo_rec, mask, metrics = access_image_losses(
+            recon, exo_rec, mask, mixed_exo_logits, metrics = access_image_losses(
                 data.image, endo, exo, endo_logits, exo_logits, self.mixer, self.exo,
                 observed["exo"].post, data.is_first, config.access_steps, mixed_image_losses)
         else:
@@ -241,7 +242,7 @@ class SeparatedWorldModel(WorldModel):
             losses["wm/endo_rec"] = self.nll(data.image, endo)
             scales["wm/endo_rec"] = config.endo_rec_scale
         if hasattr(self, "contingency"):
-            logit = (self.mixer.logit(endo_logits, exo_logits)
+            logit = (self.mixer.logit(endo_logits, mixed_exo_logits)
                      if config.contingency_mask_scale > 0
                      or config.contingency_consistency_scale > 0 else None)
             for part, found in zip((losses, scales, metrics), self.contingency.losses(

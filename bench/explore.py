@@ -24,6 +24,11 @@ For SeeX runs it also records each branch's KL and the mask's mean along the run
 ``--table FILE --branches`` prints, per run, the final values and whether the endo branch has
 collapsed (its KL below the free nats: the exo branch then holds what moves).
 
+``--study ROOT`` prints the same for the runs of a ``seex study`` (each part's coverage
+analyses, ``<ROOT>/<part>/analysis/coverage_*.json``, beside the branch KLs at the end of the
+run's ``metrics.jsonl``): whether the branch SeeX's reward reads held anything in the runs a
+claim rests on.
+
 ``--variant NAME:OVERRIDE,OVERRIDE`` adds a variant of every agent (any ``seex pretrain``
 override); the defaults are variant ``default``. ``--reference DIR`` adds URLB-pixels'
 Plan2Explore (a checkout of mazpie/mastering-urlb; ``bench/parity.py`` prepares a scratch copy
@@ -351,6 +356,9 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--headings", action="store_true",
                         help="with --table: each run's mean collected action per 10 episodes "
                         "instead")
+    parser.add_argument("--study", type=Path, metavar="ROOT",
+                        help="print each run of the seex study under ROOT: its coverage "
+                        "beside the branches' KLs, and exit")
     parser.add_argument("--job", help=argparse.SUPPRESS)
     return parser.parse_args(argv)
 
@@ -515,8 +523,52 @@ def branch_markdown(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def study_rows(root: Path) -> list[dict]:
+    """One row per coverage analysis of a ``seex study`` under ``root``: its part, method,
+    seed, grid coverage, random actions', wall share and, from the run's ``metrics.jsonl``,
+    the last logged value of each of :data:`BRANCHES` (absent for methods without branches)."""
+    rows = []
+    for path in sorted(root.glob("*/analysis/coverage_*.json")):
+        found = json.loads(path.read_text())
+        last: dict[str, float] = {}
+        for line in (Path(found["run_dir"]) / "metrics.jsonl").read_text().splitlines():
+            record = json.loads(line)
+            last |= {key.removeprefix("pretrain/"): record[key] for key in BRANCHES
+                     if record.get(key) is not None}
+        rows.append({"part": path.parent.parent.name, "agent": found["agent"],
+                     "seed": int(found["run_dir"].rsplit("/s", 1)[1]),
+                     "grid": found["run"]["grid_coverage"],
+                     "grid_random": found["baseline"]["grid_coverage"],
+                     "wall_share": found["run"]["wall_share"], "final": last})
+    return rows
+
+
+def study_markdown(rows: list[dict]) -> str:
+    """``--study``: per run, the coverage beside the KLs of its latent states (``endo KL`` is
+    the only one of a method with one latent state, which logs it under the endo name) and the
+    mask's mean (``n/a`` where there is none)."""
+    lines = ["| part | method | seed | grid | random | wall share | endo KL | exo KL | "
+             "mask mean | endo collapsed |", "|---|---|---|---|---|---|---|---|---|---|"]
+
+    def cell(value: float | None, digits: int) -> str:
+        return "n/a" if value is None else f"{value:.{digits}f}"
+
+    for row in sorted(rows, key=lambda r: (r["part"], r["agent"], r["seed"])):
+        final = row["final"]
+        endo = final.get("wm/endo/kl_value")
+        collapsed = "n/a" if endo is None else "yes" if endo < COLLAPSED_KL else "no"
+        lines.append(f"| {row['part']} | {row['agent']} | {row['seed']} | {row['grid']:.3f} | "
+                     f"{row['grid_random']:.3f} | {row['wall_share']:.3f} | {cell(endo, 2)} | "
+                     f"{cell(final.get('wm/exo/kl_value'), 2)} | "
+                     f"{cell(final.get('wm/mask_mean'), 3)} | {collapsed} |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse(argv)
+    if args.study:
+        print(study_markdown(study_rows(args.study)))
+        return 0
     if args.job:
         run_job(json.loads(args.job))
     if args.table:

@@ -71,6 +71,29 @@ def test_the_branch_table_marks_a_collapsed_endo_branch():
                          "| seex default | 1 | 5.47 | 7.53 | 0.110 | no |"]
 
 
+def test_the_study_table_joins_each_coverage_analysis_with_its_runs_branches(tmp_path):
+    explore = bench_module("explore")
+    for agent, seed, lines in (
+            ("seex", 3, [{"frame": 10, "pretrain/wm/endo/kl_value": 4.0},
+                         {"frame": 20, "pretrain/wm/endo/kl_value": 0.66,
+                          "pretrain/wm/exo/kl_value": 6.63, "pretrain/wm/mask_mean": 0.765},
+                         {"frame": 30, "pretrain/actor/std": 0.4}]),  # later line, no branch
+            ("plan2explore", 0, [{"frame": 20, "pretrain/wm/endo/kl_value": 6.09}])):
+        run = tmp_path / "part" / "pretrain" / agent / "none" / f"s{seed}"
+        run.mkdir(parents=True)
+        (run / "metrics.jsonl").write_text("\n".join(json.dumps(line) for line in lines))
+        analysis = tmp_path / "part" / "analysis"
+        analysis.mkdir(exist_ok=True)
+        (analysis / f"coverage_{agent}_s{seed}.json").write_text(json.dumps({
+            "agent": agent, "run_dir": str(run), "run": {"grid_coverage": 0.17,
+                                                         "wall_share": 0.887},
+            "baseline": {"grid_coverage": 0.253}}))
+    table = explore.study_markdown(explore.study_rows(tmp_path)).splitlines()
+    assert table[2:] == [
+        "| part | plan2explore | 0 | 0.170 | 0.253 | 0.887 | 6.09 | n/a | n/a | no |",
+        "| part | seex | 3 | 0.170 | 0.253 | 0.887 | 0.66 | 6.63 | 0.765 | yes |"]
+
+
 def test_curves_score_the_mask_and_the_coverage_at_each_snapshot(tmp_path):
     data = run_bench("curves.py", tmp_path / "curve.json", "--updates", "20", "--points", "2",
                      "--episodes", "1", "--root", str(tmp_path / "runs"), "--override",

@@ -1,0 +1,146 @@
+# written by seex 0.1.0, git commit a3cac5e08a0c6eba69518f155a1b7f56b30d3773
+seed: 0
+device: auto
+render: paper
+boundary: ''
+envs: 1
+preset_name: small
+ablation_name: none
+debug: false
+train:
+  seed_frames: 1000
+  train_every: 10
+  log_every: 250
+  checkpoint_every: 10000
+  eval_every: 2500
+  eval_episodes: 5
+  eval_top_k: 0
+  media_every: 11000
+  max_episode_frames: 0
+  max_nonfinite: 10
+augment:
+  pretrain: false
+  finetune: false
+  pad: 4
+  copies: 1
+replay:
+  capacity: 0
+logger:
+  tensorboard: false
+  wandb: false
+  wandb_project: seex
+  wandb_entity: ''
+  wandb_group: ''
+  progress: false
+task: toy_explore
+distractors: none
+frames: 11000
+snapshots:
+- 11000
+reward: intrinsic
+run_dir: results/explore_study/explore_none/pretrain/seex/none/s0
+agent:
+  name: seex
+  domain: toy
+  precision: bf16
+  precision_auto: true
+  channels_last: false
+  batch_size: 8
+  batch_length: 32
+  policy_input: endo
+  world_model:
+    encoder_depth: 16
+    decoder_depth: 16
+    image_size: 64
+    deter: 128
+    hidden: 128
+    stoch: 16
+    classes: 16
+    unimix: 0.0
+    kl_balance: 0.8
+    kl_free: 1.0
+    endo_kl_scale: 1.0
+    exo_kl_scale: 1.0
+    exo_rec_scale: null
+    separation_delay: 200
+    separation_ramp: 200
+    kl_delay: null
+    kl_ramp: null
+    mask_squash: sigmoid
+    image_scale: 1.0
+    inverse_scale: 0.0
+    inverse_steps_scale: 0.0
+    inverse_steps: 3
+    zero_actions: false
+    endo_kl_free: null
+    exo_kl_free: null
+    endo_rec_scale: 0.0
+    mask_action_scale: 0.0
+    mask_action_steps: 3
+    mask_action_temperature: 0.02
+    mask_action_gate: 0.5
+    exo_adversary_scale: 0.0
+    contingency_scale: 0.0
+    contingency_width: 32
+    contingency_mask_scale: 0.0
+    contingency_threshold: 0.5
+    contingency_change: 0.05
+    contingency_score: expected
+    contingency_gate: 0.05
+    contingency_label: current
+    contingency_consistency_scale: 0.0
+    contingency_prewarm: 0
+    contingency_prewarm_lr: 0.001
+    contingency_pairs: 64
+    openloop_scale: 0.0
+    openloop_steps: 3
+    openloop_mask_scale: 0.0
+    access_steps: 0
+    reward_scale: 1.0
+    reward_layers: 2
+    reward_units: 128
+  behavior:
+    horizon: 15
+    discount: 0.99
+    return_lambda: 0.95
+    actor_layers: 2
+    actor_units: 128
+    critic_layers: 2
+    critic_units: 128
+    actor_entropy: 0.0003
+    actor_dist: trunc_normal
+    actor_min_std: 0.1
+    actor_init_std: 0.0
+    critic_init: zero
+    target_every: 100
+    actor_grad: reinforce
+    actor_grad_mix: 0.1
+    return_norm: true
+  intrinsic:
+    heads: 5
+    target: embedding
+    head_loss: norm
+    action_input: true
+    head_activation: relu
+    layers: 1
+    units: 256
+    scale: 1.0
+    normalize: true
+    momentum: 0.95
+    outputs: 512
+    knn_k: 12
+    knn_rms: true
+    knn_clip: 0.0
+    knn_memory_mb: 256
+    skills: 50
+    skill_every: 50
+  optim:
+    world_model_lr: 0.001
+    actor_lr: 8.0e-05
+    critic_lr: 8.0e-05
+    intrinsic_lr: 0.0003
+    eps: 1.0e-05
+    clip: 100.0
+    weight_decay: 1.0e-06
+    nan_loss: []
+    nan_loss_from: 1

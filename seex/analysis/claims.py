@@ -48,7 +48,7 @@ SEEX = "seex"
 VERDICT_RULE = ("Verdict: holds when the interval lies on the claimed side of 0, contradicted "
                 "when it lies on the other side, inconclusive when it contains 0, with its minimum "
                 "detectable effect (MDE: the true difference that as many runs would detect "
-                "with 80 % power at the same confidence, 0.714 × the 95 % interval's width). "
+                "with 80 % power at the same confidence, 0.715 × the 95 % interval's width). "
                 "Fine-tuning: "
                 "the IQM, mean and probability-of-improvement tables.")
 
@@ -74,7 +74,7 @@ def minimum_detectable_effect(low: float, high: float, confidence: float = 0.95,
     ``(z_{1-(1-c)/2} + z_power) · SE``, the standard error read off the interval as
     ``SE = (high - low) / (2 z_{1-(1-c)/2})`` (a normal approximation of the bootstrap's
     distribution). A true difference of this size lies outside the boundary with probability
-    ``power`` in a rerun of the same size: 0.714 × the interval's width at 95 % and 80 %."""
+    ``power`` in a rerun of the same size: 0.715 × the interval's width at 95 % and 80 %."""
     z = NormalDist().inv_cdf(1 - (1 - confidence) / 2)
     return (z + NormalDist().inv_cdf(power)) * (high - low) / (2 * z)
 

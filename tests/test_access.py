@@ -139,3 +139,25 @@ def test_with_the_contingency_label_the_blind_frames_train_the_mask_they_were_mi
         return any(g is not None and g.abs().sum() > 0 for g in grads)
 
     assert reached(ON, *label) and not reached(*label)
+
+
+def test_with_access_endo_grad_the_blind_frames_train_the_endo_image_too():
+    wm = model(ON)
+    batch = data()
+    _, endo, exo, endo_logits, exo_logits = _decoded(wm, batch)
+    tail = slice(-STEPS, None)
+    leaves = [t.detach()[:, tail].requires_grad_(True) for t in (endo, exo, endo_logits,
+                                                                  exo_logits)]
+    blind = torch.rand_like(leaves[0])
+    valid = torch.tensor([True, True])
+    for endo_grad in (False, True):
+        for leaf in leaves:
+            leaf.grad = None
+        recon, _, _ = access_tail_losses(batch.image[:, tail], *leaves, blind,
+                                         torch.zeros_like(blind), wm.mixer, valid, endo_grad)
+        recon.sum().backward()
+        assert (leaves[0].grad.abs().sum() > 0) == endo_grad
+    with pytest.raises(SeexError, match="access_endo_grad needs"):
+        load_agent_config("debug", "seex", "toy", ["world_model.access_endo_grad=true"])
+    output = model(ON, "world_model.access_endo_grad=true").loss(data(), use_reward=False)
+    assert torch.isfinite(output.losses["wm/recon"])

@@ -18,6 +18,11 @@ frames the term trains the exo dynamics, both decoders' mask channels and the mi
 the rollout, the exo posterior it starts from), never the endo branch's image: the endo branch
 learns its images from the other frames, as in the paper.
 
+With ``world_model.access_endo_grad`` the blind frames' reconstruction uses ``ô⁺`` without the
+gradient stop, so it also trains the endo branch, the only one that sees those frames, to draw
+what the exo prediction cannot (an unpredictable video as well as the agent: the zero-action
+control does not fail by construction).
+
 The term replaces ``wm/recon`` on those frames (``wm/recon`` stays the mean over all ``B · T``
 frames, so its scale is unchanged), except in the rows whose last ``k + 1`` frames contain an
 episode start: there the rollout would cross the start, and those frames keep the paper's mixed
@@ -82,7 +87,8 @@ def blind_prior(exo: Branch, post: State, is_first: Tensor, steps: int) -> tuple
 
 def access_tail_losses(target: Tensor, endo: Tensor, exo: Tensor, endo_logits: Tensor,
                        exo_logits: Tensor, blind: Tensor, blind_logits: Tensor,
-                       mixer: Mixer, valid: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+                       mixer: Mixer, valid: Tensor, endo_grad: bool = False
+                       ) -> tuple[Tensor, Tensor, Tensor]:
     """The last ``k`` frames' mixed reconstruction, per frame ``[B, k]``, and its blind mask.
 
     Args:
@@ -91,6 +97,7 @@ def access_tail_losses(target: Tensor, endo: Tensor, exo: Tensor, endo_logits: T
         blind, blind_logits: the exo prediction's image and mask logits.
         mixer: the mask-mixing model.
         valid: ``[B]`` (the rows that use the blind prediction).
+        endo_grad: train the endo image from the blind frames too (no ``sg``).
 
     Returns:
         ``(recon [B, k], blind_recon [B, k] (no gradient), blind mask m̃ [B, k, 3, 64, 64]
@@ -99,14 +106,16 @@ def access_tail_losses(target: Tensor, endo: Tensor, exo: Tensor, endo_logits: T
     """
     seen = gaussian_nll(target, mix_images(endo, exo, mixer(endo_logits, exo_logits)), 3)
     mask = mixer(endo_logits, blind_logits)
-    unseen = gaussian_nll(target, mix_images(endo.detach(), blind, mask), 3)
+    unseen = gaussian_nll(target, mix_images(endo if endo_grad else endo.detach(), blind, mask),
+                          3)
     recon = torch.where(valid[:, None], unseen, seen)
     return recon, unseen.detach(), mask.detach()
 
 
 def access_image_losses(target: Tensor, endo: Tensor, exo: Tensor, endo_logits: Tensor,
                         exo_logits: Tensor, mixer: Mixer, exo_branch: Branch,
-                        exo_post: State, is_first: Tensor, steps: int, mixed_losses
+                        exo_post: State, is_first: Tensor, steps: int, mixed_losses,
+                        endo_grad: bool = False
                         ) -> tuple[Tensor, Tensor, Tensor, Tensor, dict[str, Tensor]]:
     """``(wm/recon, wm/exo_rec, posterior mask, mixed exo logits, metrics)`` with the last
     ``k`` frames blind.
@@ -130,6 +139,7 @@ def access_image_losses(target: Tensor, endo: Tensor, exo: Tensor, endo_logits: 
         steps: ``k``.
         mixed_losses: ``(target, endo, exo, endo_logits, exo_logits, mixer) → (recon,
             exo_rec, mask)``.
+        endo_grad: ``world_model.access_endo_grad`` (:func:`access_tail_losses`).
     """
     length = target.shape[1]
     prior, valid = blind_prior(exo_branch, exo_post, is_first, steps)
@@ -140,7 +150,7 @@ def access_image_losses(target: Tensor, endo: Tensor, exo: Tensor, endo_logits: 
                                         endo_logits[:, head], exo_logits[:, head], mixer)
     tail_recon, unseen, blind_mask = access_tail_losses(
         target[:, tail], endo[:, tail], exo[:, tail], endo_logits[:, tail],
-        exo_logits[:, tail], blind, blind_logits, mixer, valid)
+        exo_logits[:, tail], blind, blind_logits, mixer, valid, endo_grad)
     tail_exo_rec = gaussian_nll(target[:, tail], exo[:, tail], 3)
     share = (length - steps) / length
     with torch.no_grad():

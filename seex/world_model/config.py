@@ -170,6 +170,10 @@ class WorldModelConfig:
         "every training sequence the exo image and mask logits are decoded from the exo prior "
         "rolled k steps open-loop (it sees no frame there), and the mixed reconstruction uses "
         "sg(endo image) with them; on from update 0; 0 = off, as in the paper")
+    access_endo_grad: bool = opt(
+        False, "with access_steps: the blind frames' reconstruction also trains the endo image "
+        "(no sg), so the endo branch, the only one that sees those frames, is pushed to draw "
+        "what the exo prediction cannot")
     reward_scale: float = opt(1.0, "weight of the reward loss (when a reward is learned)")
     reward_layers: int = opt(4, "hidden layers of the reward head")
     reward_units: int = opt(400, "hidden width of the reward head")
@@ -190,6 +194,9 @@ class WorldModelConfig:
         self.check_minimums({"inverse_steps_scale": (0, "0 = off"),
                              "access_steps": (0, "k, the blind steps; 0 = off"),
                              "inverse_steps": (1, "K, the largest step of wm/inverse_steps")})
+        if self.access_endo_grad and self.access_steps <= 0:
+            raise SeexError("world_model.access_endo_grad needs information access: set "
+                            "world_model.access_steps > 0")
         if self.mask_action_temperature <= 0 or self.mask_action_gate < 0:
             raise SeexError("world_model.mask_action_temperature must be > 0 and "
                             "world_model.mask_action_gate >= 0")

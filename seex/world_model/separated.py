@@ -230,7 +230,8 @@ class SeparatedWorldModel(WorldModel):
         if config.access_steps > 0:  # seex.world_model.access: the last k frames exo-blind
             recon, exo_rec, mask, mixed_exo_logits, metrics = access_image_losses(
                 data.image, endo, exo, endo_logits, exo_logits, self.mixer, self.exo,
-                observed["exo"].post, data.is_first, config.access_steps, mixed_image_losses)
+                observed["exo"].post, data.is_first, config.access_steps, mixed_image_losses,
+                config.access_endo_grad)
         else:
             recon, exo_rec, mask = mixed_image_losses(data.image, endo, exo, endo_logits,
                                                       exo_logits, self.mixer)

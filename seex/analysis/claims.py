@@ -73,8 +73,9 @@ def minimum_detectable_effect(low: float, high: float, confidence: float = 0.95,
     """The minimum detectable effect of an interval ``[low, high]`` at ``confidence``:
     ``(z_{1-(1-c)/2} + z_power) · SE``, the standard error read off the interval as
     ``SE = (high - low) / (2 z_{1-(1-c)/2})`` (a normal approximation of the bootstrap's
-    distribution). A true difference of this size lies outside the boundary with probability
-    ``power`` in a rerun of the same size: 0.715 × the interval's width at 95 % and 80 %."""
+    distribution). A true difference of this size gives an interval that excludes the boundary
+    with probability ``power`` in a rerun of the same size: 0.715 × the interval's width at
+    95 % and 80 %."""
     z = NormalDist().inv_cdf(1 - (1 - confidence) / 2)
     return (z + NormalDist().inv_cdf(power)) * (high - low) / (2 * z)
 
